@@ -1,0 +1,40 @@
+# svae_lab — run `make help` for the targets.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+export PIP_DISABLE_PIP_VERSION_CHECK := 1
+
+.DEFAULT_GOAL := help
+.PHONY: help install test test-all lint format simulate clean
+
+help: ## List the targets and what they do
+	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  %-18s %s\n", $$1, $$2}'
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev]'
+	touch $(STAMP)
+
+install: $(STAMP) ## Create .venv and install svae_lab with its dev tools (pinned by constraints.txt; no-op when done)
+
+test: $(STAMP) ## Install if needed, then run the test suite (without the slow tests)
+	$(BIN)/python -m pytest -m "not slow" -q
+
+test-all: $(STAMP) ## The whole test suite, slow tests included
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP) ## ruff check and format check
+	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff format --check src tests benchmarks
+
+format: $(STAMP) ## Apply ruff's fixes and formatting
+	$(BIN)/ruff check --fix src tests benchmarks
+	$(BIN)/ruff format src tests benchmarks
+
+simulate: $(STAMP) ## Write the default simulated benchmark (cached) and its preview figure
+	$(BIN)/python -m svae_lab.simulate --preview
+
+clean: ## Remove caches and outputs (keeps .venv and mlruns/)
+	rm -rf .pytest_cache .ruff_cache outputs multirun

@@ -1,0 +1,38 @@
+# TerraSentia (EarthSense), the robot of the paper: Hokuyo UST-10LX, 270° at 0.25°, 40 Hz;
+# Hall-effect wheel encoders with 64 counts per revolution; labels at the 5 Hz system rate.
+name: terrasentia
+lidar:
+  n_beams: 1080
+  angle_min_deg: -135.0
+  angle_increment_deg: 0.25
+  range_max_m: 30.0
+  range_units: m
+  rate_hz: 40.0
+  range_noise_m: 0.01
+  dropout_prob: 0.01
+encoders:
+  counts_per_rev: 64
+  wheel_radius_m: 0.085
+body:
+  width_m: 0.31
+  length_m: 0.52
+  lidar_offset_m: 0.15
+  cruise_speed_mps: 0.35
+  max_speed_mps: 0.6
+system_rate_hz: 5.0
+clip_m: 1.8
+# Paper §4.1: [π/3, 5π/12] … [7π/12, 2π/3] with π/2 straight ahead = these, from straight ahead.
+sectors_deg: [[-30.0, -15.0], [-15.0, 0.0], [0.0, 15.0], [15.0, 30.0]]
+# The paper's numbering: 0 normal, 1 row collision, 2 untraversable, 3 traversable obstacle.
+class_names: [normal, row_collision, untraversable_obstacle, traversable_obstacle]
+event_classes:
+  normal: normal
+  row_collision: row_collision
+  untraversable_obstacle: untraversable_obstacle
+  traversable_obstacle: traversable_obstacle
+# Training-set balancing (paper §4.2; copies as in the authors' code).
+balance:
+  normal: {keep: 0.142857, copies: 1}
+  row_collision: {keep: 1.0, copies: 2}
+  untraversable_obstacle: {keep: 1.0, copies: 3}
+  traversable_obstacle: {keep: 1.0, copies: 2}

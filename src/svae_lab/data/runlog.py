@@ -1,0 +1,295 @@
+"""Run logs, the on-disk dataset format (DESIGN.md §3).
+
+A dataset is a directory::
+
+    dataset.json            robot, beam geometry, range units, class names, format version, runs
+    runs/<run_id>.parquet   one row per time step: t, ranges, v_left, v_right, label, reset
+
+`read_dataset` validates everything and fails with a `RunLogError` that names the file, the row
+and the field; nothing is silently dropped or reordered.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from svae_lab.robot import RobotConfig
+
+FORMAT_VERSION = 1
+COLUMNS = ("t", "ranges", "v_left", "v_right", "label", "reset")
+UNLABELLED = -1
+_RANGE_SCALE = {"m": 1.0, "mm": 1e-3}
+
+
+class RunLogError(ValueError):
+    """A dataset on disk is malformed; the message names the file, row and field."""
+
+
+@dataclass
+class RunLog:
+    """One run: T time steps at the system rate. Ranges are in metres, +inf for no return."""
+
+    run_id: str
+    t: np.ndarray  # (T,) float64, seconds, strictly increasing
+    ranges: np.ndarray  # (T, H) float32, metres
+    v_left: np.ndarray  # (T,) float32, m/s
+    v_right: np.ndarray  # (T,) float32, m/s
+    label: np.ndarray  # (T,) int8, class index or -1 (unlabelled)
+    reset: np.ndarray  # (T,) bool, the operator repositioned the robot before this step
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.t)
+
+
+@dataclass
+class DatasetInfo:
+    """The contents of `dataset.json`."""
+
+    robot: str
+    n_beams: int
+    angle_min_deg: float
+    angle_increment_deg: float
+    class_names: list[str]
+    system_rate_hz: float
+    runs: dict[str, int] = field(default_factory=dict)  # run_id -> number of steps
+    range_units: str = "m"
+    format_version: int = FORMAT_VERSION
+    source: dict[str, Any] = field(default_factory=dict)  # where the data came from
+
+    @classmethod
+    def for_robot(cls, robot: RobotConfig, source: dict[str, Any] | None = None) -> DatasetInfo:
+        return cls(
+            robot=robot.name,
+            n_beams=robot.lidar.n_beams,
+            angle_min_deg=robot.lidar.angle_min_deg,
+            angle_increment_deg=robot.lidar.angle_increment_deg,
+            class_names=list(robot.class_names),
+            system_rate_hz=robot.system_rate_hz,
+            source=dict(source or {}),
+        )
+
+
+@dataclass
+class Dataset:
+    root: Path
+    info: DatasetInfo
+    runs: list[RunLog]
+
+    @property
+    def n_steps(self) -> int:
+        return sum(run.n_steps for run in self.runs)
+
+    def class_counts(self) -> dict[str, int]:
+        labels = np.concatenate([run.label for run in self.runs])
+        return {name: int((labels == i).sum()) for i, name in enumerate(self.info.class_names)}
+
+
+def write_dataset(root: str | Path, info: DatasetInfo, runs: list[RunLog]) -> Path:
+    """Write runs and `dataset.json` under `root` (created; existing run files are replaced)."""
+    root = Path(root)
+    (root / "runs").mkdir(parents=True, exist_ok=True)
+    info.runs = {}
+    for run in runs:
+        _write_run(root / "runs" / f"{run.run_id}.parquet", run, info.n_beams)
+        info.runs[run.run_id] = run.n_steps
+    (root / "dataset.json").write_text(json.dumps(asdict(info), indent=2) + "\n")
+    return root
+
+
+def _write_run(path: Path, run: RunLog, n_beams: int) -> None:
+    ranges = np.ascontiguousarray(run.ranges, dtype=np.float32)
+    if ranges.ndim != 2 or ranges.shape[1] != n_beams:
+        raise RunLogError(f"{path}: ranges has shape {ranges.shape}, expected (T, {n_beams})")
+    table = pa.table(
+        {
+            "t": pa.array(np.asarray(run.t, dtype=np.float64)),
+            "ranges": pa.FixedSizeListArray.from_arrays(pa.array(ranges.reshape(-1)), n_beams),
+            "v_left": pa.array(np.asarray(run.v_left, dtype=np.float32)),
+            "v_right": pa.array(np.asarray(run.v_right, dtype=np.float32)),
+            "label": pa.array(np.asarray(run.label, dtype=np.int8)),
+            "reset": pa.array(np.asarray(run.reset, dtype=bool)),
+        }
+    )
+    pq.write_table(table, path, compression="zstd")
+
+
+def read_info(root: str | Path) -> DatasetInfo:
+    """Read and check `dataset.json`."""
+    path = Path(root) / "dataset.json"
+    if not path.is_file():
+        raise RunLogError(f"{path}: missing; a run-log dataset needs a dataset.json")
+    try:
+        raw = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise RunLogError(f"{path}: not valid JSON ({error})") from None
+    if not isinstance(raw, dict):
+        raise RunLogError(f"{path}: expected a JSON object at the top level")
+    required = ("robot", "n_beams", "angle_min_deg", "angle_increment_deg", "class_names")
+    for key in (*required, "system_rate_hz", "runs"):
+        if key not in raw:
+            raise RunLogError(f"{path}: field '{key}' is missing")
+    unknown = set(raw) - set(DatasetInfo.__dataclass_fields__)
+    if unknown:
+        raise RunLogError(f"{path}: unknown field(s) {sorted(unknown)}")
+    info = DatasetInfo(**raw)
+    if info.format_version != FORMAT_VERSION:
+        raise RunLogError(
+            f"{path}: field 'format_version' is {info.format_version}, "
+            f"this svae_lab reads version {FORMAT_VERSION}"
+        )
+    if not isinstance(info.n_beams, int) or info.n_beams <= 0:
+        raise RunLogError(f"{path}: field 'n_beams' must be a positive integer, got {info.n_beams}")
+    if info.range_units not in _RANGE_SCALE:
+        raise RunLogError(f"{path}: field 'range_units' must be 'm' or 'mm', got {info.range_units}")
+    if not isinstance(info.runs, dict) or not info.runs:
+        raise RunLogError(f"{path}: field 'runs' must map run ids to step counts, and not be empty")
+    return info
+
+
+def check_robot_matches(info: DatasetInfo, robot: RobotConfig, where: str) -> None:
+    """A dataset can only be used with the robot whose beams and classes it was recorded with."""
+    expected = {
+        "n_beams": robot.lidar.n_beams,
+        "angle_min_deg": robot.lidar.angle_min_deg,
+        "angle_increment_deg": robot.lidar.angle_increment_deg,
+        "class_names": list(robot.class_names),
+    }
+    for key, value in expected.items():
+        actual = getattr(info, key)
+        same = math.isclose(actual, value) if isinstance(value, float) else actual == value
+        if not same:
+            raise RunLogError(
+                f"{where}: field '{key}' is {actual!r} but robot '{robot.name}' has {value!r}"
+            )
+
+
+def read_dataset(root: str | Path, robot: RobotConfig | None = None) -> Dataset:
+    """Read and validate a run-log dataset (checked against `robot` when given)."""
+    root = Path(root)
+    info = read_info(root)
+    if robot is not None:
+        check_robot_matches(info, robot, str(root / "dataset.json"))
+    files = {p.stem for p in (root / "runs").glob("*.parquet")}
+    listed = set(info.runs)
+    if listed - files:
+        raise RunLogError(
+            f"{root / 'dataset.json'}: field 'runs' lists {sorted(listed - files)} "
+            f"but there is no such file under {root / 'runs'}"
+        )
+    if files - listed:
+        raise RunLogError(
+            f"{root / 'runs'}: file(s) {sorted(f + '.parquet' for f in files - listed)} "
+            f"are not listed in dataset.json field 'runs'"
+        )
+    runs = [_read_run(root / "runs" / f"{run_id}.parquet", run_id, info) for run_id in info.runs]
+    return Dataset(root=root, info=info, runs=runs)
+
+
+def _read_run(path: Path, run_id: str, info: DatasetInfo) -> RunLog:
+    try:
+        table = pq.read_table(path)
+    except (OSError, pa.ArrowException) as error:
+        raise RunLogError(f"{path}: not a readable Parquet file ({error})") from None
+    missing = [name for name in COLUMNS if name not in table.column_names]
+    if missing:
+        raise RunLogError(f"{path}: missing column(s) {missing}; expected {list(COLUMNS)}")
+    n_rows = table.num_rows
+    if n_rows == 0:
+        raise RunLogError(f"{path}: the run is empty (0 rows)")
+    if info.runs[run_id] != n_rows:
+        raise RunLogError(
+            f"{path}: has {n_rows} rows but dataset.json field 'runs' says {info.runs[run_id]}"
+        )
+    ranges = _read_ranges(path, table.column("ranges"), info.n_beams)
+    ranges *= np.float32(_RANGE_SCALE[info.range_units])
+    run = RunLog(
+        run_id=run_id,
+        t=_numeric(path, table, "t", np.float64),
+        ranges=ranges,
+        v_left=_numeric(path, table, "v_left", np.float32),
+        v_right=_numeric(path, table, "v_right", np.float32),
+        label=_numeric(path, table, "label", np.int64),
+        reset=_numeric(path, table, "reset", bool),
+    )
+    _check_run(path, run, len(info.class_names))
+    run.label = run.label.astype(np.int8)
+    return run
+
+
+def _read_ranges(path: Path, column: pa.ChunkedArray, n_beams: int) -> np.ndarray:
+    array = column.combine_chunks()
+    if column.null_count:
+        row = int(np.flatnonzero(array.is_null().to_numpy(zero_copy_only=False))[0])
+        raise RunLogError(f"{path}: row {row}, field 'ranges': null instead of a list of ranges")
+    if pa.types.is_fixed_size_list(array.type):
+        width = array.type.list_size
+        if width != n_beams:
+            raise RunLogError(
+                f"{path}: row 0, field 'ranges': {width} beams, dataset.json says {n_beams}"
+            )
+    elif pa.types.is_list(array.type) or pa.types.is_large_list(array.type):
+        lengths = np.diff(array.offsets.to_numpy())
+        wrong = np.flatnonzero(lengths != n_beams)
+        if wrong.size:
+            row = int(wrong[0])
+            raise RunLogError(
+                f"{path}: row {row}, field 'ranges': {lengths[row]} beams, "
+                f"dataset.json says {n_beams}"
+            )
+    else:
+        raise RunLogError(f"{path}: field 'ranges' has type {array.type}, expected a list of floats")
+    values = array.flatten().to_numpy(zero_copy_only=False).astype(np.float32, copy=False)
+    return values.reshape(len(array), n_beams).copy()
+
+
+def _numeric(path: Path, table: pa.Table, name: str, dtype: type) -> np.ndarray:
+    column = table.column(name)
+    if column.null_count:
+        row = int(np.flatnonzero(column.is_null().to_numpy(zero_copy_only=False))[0])
+        raise RunLogError(f"{path}: row {row}, field '{name}': null")
+    values = column.to_numpy()
+    if dtype is not bool and not np.issubdtype(values.dtype, np.number):
+        raise RunLogError(f"{path}: field '{name}' has type {column.type}, expected a number")
+    return values.astype(dtype, copy=False)
+
+
+def _first(mask: np.ndarray) -> int | None:
+    rows = np.flatnonzero(mask)
+    return int(rows[0]) if rows.size else None
+
+
+def _check_run(path: Path, run: RunLog, n_classes: int) -> None:
+    nan_rows = np.isnan(run.ranges).any(axis=1)
+    if (row := _first(nan_rows)) is not None:
+        beam = int(np.flatnonzero(np.isnan(run.ranges[row]))[0])
+        raise RunLogError(f"{path}: row {row}, field 'ranges': NaN at beam {beam}")
+    negative = (run.ranges < 0).any(axis=1)
+    if (row := _first(negative)) is not None:
+        beam = int(np.flatnonzero(run.ranges[row] < 0)[0])
+        raise RunLogError(
+            f"{path}: row {row}, field 'ranges': negative range {run.ranges[row, beam]} "
+            f"at beam {beam}"
+        )
+    for name in ("t", "v_left", "v_right"):
+        if (row := _first(~np.isfinite(getattr(run, name)))) is not None:
+            raise RunLogError(f"{path}: row {row}, field '{name}': not a finite number")
+    if (row := _first(np.diff(run.t) <= 0)) is not None:
+        raise RunLogError(
+            f"{path}: row {row + 1}, field 't': time {run.t[row + 1]} does not increase "
+            f"(previous row: {run.t[row]})"
+        )
+    bad_label = (run.label < UNLABELLED) | (run.label >= n_classes)
+    if (row := _first(bad_label)) is not None:
+        raise RunLogError(
+            f"{path}: row {row}, field 'label': {run.label[row]} is outside the class list "
+            f"(0..{n_classes - 1}, or -1 for unlabelled)"
+        )

@@ -1,0 +1,253 @@
+"""Robot configuration: everything robot-specific, loaded from `conf/robot/<name>.yaml`.
+
+    from svae_lab.robot import load_robot
+    robot = load_robot("terrasentia")          # or a path, a dict, or a Hydra node
+
+Model input sizes, class counts, sector features and the simulator's geometry are all derived
+from a `RobotConfig`; nothing downstream names a particular robot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+"""The project's config tree (next to `src/` in a checkout or editable install)."""
+
+SIMULATOR_EVENTS = ("normal", "row_collision", "untraversable_obstacle", "traversable_obstacle")
+"""The situations the field simulator can produce; a robot maps each to one of its classes."""
+
+
+class ConfigError(ValueError):
+    """A config failed validation; the message names the file (if any) and the key."""
+
+
+@dataclass
+class LidarConfig:
+    """A 2-D scanner in the ROS `LaserScan` convention (0 rad ahead, counter-clockwise positive)."""
+
+    n_beams: int = 1080
+    angle_min_deg: float = -135.0
+    angle_increment_deg: float = 0.25
+    range_max_m: float = 30.0
+    range_units: str = "m"  # units of the ranges in the robot's own logs: "m" or "mm"
+    rate_hz: float = 40.0
+    range_noise_m: float = 0.01  # std of the Gaussian range noise, used by the simulator
+    dropout_prob: float = 0.01  # chance a beam returns nothing (+inf), used by the simulator
+
+
+@dataclass
+class EncoderConfig:
+    """Wheel encoders: speeds are measured by counting ticks over one system period."""
+
+    counts_per_rev: int = 64
+    wheel_radius_m: float = 0.085
+
+
+@dataclass
+class BodyConfig:
+    """The robot's size and speeds (used by the field simulator)."""
+
+    width_m: float = 0.31
+    length_m: float = 0.52
+    lidar_offset_m: float = 0.15  # LiDAR ahead of the wheel axle
+    cruise_speed_mps: float = 0.35
+    max_speed_mps: float = 0.6
+
+
+@dataclass
+class ClassBalance:
+    """How the training set treats one class: keep a fraction, then add noisy copies.
+
+    The final count is about `keep × copies × n`: the kept originals plus `copies − 1`
+    noisy copies of each (paper §4.2: normal keep 1/7; authors' code: copies 3/2/2).
+    """
+
+    keep: float = 1.0
+    copies: int = 1
+
+
+@dataclass
+class RobotConfig:
+    name: str = "terrasentia"
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    encoders: EncoderConfig = field(default_factory=EncoderConfig)
+    body: BodyConfig = field(default_factory=BodyConfig)
+    system_rate_hz: float = 5.0  # labelled steps per second
+    clip_m: float = 1.8  # ranges are clipped here and divided by it
+    # Angular sectors [lo, hi] in degrees from straight ahead whose mean clipped range is a feature.
+    sectors_deg: list[Any] = field(
+        default_factory=lambda: [[-30.0, -15.0], [-15.0, 0.0], [0.0, 15.0], [15.0, 30.0]]
+    )
+    class_names: list[str] = field(
+        default_factory=lambda: [
+            "normal",
+            "row_collision",
+            "untraversable_obstacle",
+            "traversable_obstacle",
+        ]
+    )
+    # Which class each simulator situation is labelled as (a robot with fewer classes merges them).
+    event_classes: dict[str, str] = field(
+        default_factory=lambda: {event: event for event in SIMULATOR_EVENTS}
+    )
+    # Default training-set balancing per class name (data.balance overrides it).
+    balance: dict[str, ClassBalance] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.sectors_deg = [_as_sector(i, sector) for i, sector in enumerate(self.sectors_deg)]
+        _check_robot(self)
+
+    @property
+    def n_beams(self) -> int:
+        return self.lidar.n_beams
+
+    @property
+    def n_classes(self) -> int:
+        return len(self.class_names)
+
+    @property
+    def n_low_dim(self) -> int:
+        """Size of x_l: the two wheel speeds and one mean per sector."""
+        return 2 + len(self.sectors_deg)
+
+    @property
+    def beam_angles_rad(self) -> np.ndarray:
+        """(H,) beam angles, 0 straight ahead, counter-clockwise positive."""
+        k = np.arange(self.lidar.n_beams, dtype=np.float64)
+        return np.deg2rad(self.lidar.angle_min_deg + k * self.lidar.angle_increment_deg)
+
+    @property
+    def sector_beam_slices(self) -> list[slice]:
+        """The beams whose angle lies in each sector (inclusive bounds)."""
+        angles = self.lidar.angle_min_deg + np.arange(self.lidar.n_beams) * (
+            self.lidar.angle_increment_deg
+        )
+        slices = []
+        for lo, hi in self.sectors_deg:
+            inside = np.flatnonzero((angles >= lo - 1e-9) & (angles <= hi + 1e-9))
+            slices.append(slice(int(inside[0]), int(inside[-1]) + 1))
+        return slices
+
+    def class_index(self, name: str) -> int:
+        return self.class_names.index(name)
+
+
+def _fail(key: str, message: str) -> None:
+    raise ConfigError(f"robot.{key}: {message}")
+
+
+def _as_sector(i: int, sector: Any) -> list[float]:
+    try:
+        lo, hi = (float(bound) for bound in sector)
+    except (TypeError, ValueError):
+        _fail(f"sectors_deg[{i}]", f"must be a pair [lo, hi] of angles in degrees, got {sector!r}")
+    return [lo, hi]
+
+
+def _check_robot(robot: RobotConfig) -> None:
+    lidar = robot.lidar
+    if lidar.n_beams <= 0:
+        _fail("lidar.n_beams", f"must be a positive beam count, got {lidar.n_beams}")
+    if lidar.angle_increment_deg <= 0:
+        _fail("lidar.angle_increment_deg", f"must be > 0, got {lidar.angle_increment_deg}")
+    fov = lidar.n_beams * lidar.angle_increment_deg
+    if fov > 360.0 + 1e-6:
+        _fail("lidar", f"{lidar.n_beams} beams × {lidar.angle_increment_deg}° exceed 360°")
+    if lidar.range_units not in ("m", "mm"):
+        _fail("lidar.range_units", f"must be 'm' or 'mm', got {lidar.range_units!r}")
+    for key in ("range_max_m", "rate_hz"):
+        if getattr(lidar, key) <= 0:
+            _fail(f"lidar.{key}", f"must be > 0, got {getattr(lidar, key)}")
+    if lidar.range_noise_m < 0:
+        _fail("lidar.range_noise_m", f"must be >= 0, got {lidar.range_noise_m}")
+    if not 0.0 <= lidar.dropout_prob < 1.0:
+        _fail("lidar.dropout_prob", f"must be in [0, 1), got {lidar.dropout_prob}")
+    if robot.encoders.counts_per_rev <= 0:
+        _fail("encoders.counts_per_rev", f"must be > 0, got {robot.encoders.counts_per_rev}")
+    if robot.encoders.wheel_radius_m <= 0:
+        _fail("encoders.wheel_radius_m", f"must be > 0, got {robot.encoders.wheel_radius_m}")
+    for key in ("width_m", "length_m", "cruise_speed_mps", "max_speed_mps"):
+        if getattr(robot.body, key) <= 0:
+            _fail(f"body.{key}", f"must be > 0, got {getattr(robot.body, key)}")
+    if robot.system_rate_hz <= 0:
+        _fail("system_rate_hz", f"must be > 0, got {robot.system_rate_hz}")
+    if not 0 < robot.clip_m <= lidar.range_max_m:
+        _fail("clip_m", f"must be in (0, lidar.range_max_m={lidar.range_max_m}], got {robot.clip_m}")
+    angle_max = lidar.angle_min_deg + (lidar.n_beams - 1) * lidar.angle_increment_deg
+    if not robot.sectors_deg:
+        _fail("sectors_deg", "needs at least one sector")
+    for i, sector in enumerate(robot.sectors_deg):
+        if not sector[0] < sector[1]:
+            _fail(f"sectors_deg[{i}]", f"must be [lo, hi] with lo < hi, got {list(sector)}")
+        lo, hi = sector
+        if lo < lidar.angle_min_deg - 1e-9 or hi > angle_max + 1e-9:
+            _fail(
+                f"sectors_deg[{i}]",
+                f"[{lo}, {hi}]° lies outside the field of view "
+                f"[{lidar.angle_min_deg}, {angle_max}]°",
+            )
+        if math.floor(hi / lidar.angle_increment_deg) < math.ceil(lo / lidar.angle_increment_deg):
+            _fail(f"sectors_deg[{i}]", f"[{lo}, {hi}]° contains no beam")
+    if len(robot.class_names) < 2:
+        _fail("class_names", f"needs at least two classes, got {list(robot.class_names)}")
+    if len(set(robot.class_names)) != len(robot.class_names):
+        _fail("class_names", f"has duplicates: {list(robot.class_names)}")
+    for event, class_name in robot.event_classes.items():
+        if event not in SIMULATOR_EVENTS:
+            _fail(f"event_classes.{event}", f"unknown situation; known: {list(SIMULATOR_EVENTS)}")
+        if class_name not in robot.class_names:
+            _fail(f"event_classes.{event}", f"{class_name!r} is not in class_names")
+    if robot.event_classes.get("normal") != robot.class_names[0]:
+        _fail("event_classes.normal", "must map to the first class (class 0 is normal operation)")
+    for class_name, rule in robot.balance.items():
+        if class_name not in robot.class_names:
+            _fail(f"balance.{class_name}", f"is not in class_names {list(robot.class_names)}")
+        check_balance(rule, f"robot.balance.{class_name}")
+
+
+def check_balance(rule: ClassBalance, key: str) -> None:
+    if not 0 < rule.keep <= 1:
+        raise ConfigError(f"{key}.keep: must be in (0, 1], got {rule.keep}")
+    if rule.copies < 1:
+        raise ConfigError(f"{key}.copies: must be >= 1, got {rule.copies}")
+
+
+def load_robot(source: str | Path | dict[str, Any] | DictConfig | RobotConfig) -> RobotConfig:
+    """Build a validated `RobotConfig` from a config name, a YAML path, a dict or a Hydra node.
+
+    Raises:
+        ConfigError: naming the file and the offending key.
+    """
+    if isinstance(source, RobotConfig):
+        return source
+    origin = "<config>"
+    if isinstance(source, str | Path):
+        path = Path(source)
+        if not path.suffix:
+            path = CONF_DIR / "robot" / f"{source}.yaml"
+        if not path.is_file():
+            known = sorted(p.stem for p in (CONF_DIR / "robot").glob("*.yaml"))
+            raise ConfigError(f"{path}: no such robot config (known robots: {known})")
+        origin = str(path)
+        node: Any = OmegaConf.load(path)
+    else:
+        node = source
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(RobotConfig), node)
+        robot = OmegaConf.to_object(merged)
+    except OmegaConfBaseException as error:
+        key = getattr(error, "full_key", None) or "?"
+        reason = str(error.msg).splitlines()[0]
+        raise ConfigError(f"{origin}: robot.{key}: {reason}") from None
+    except ConfigError as error:
+        raise ConfigError(f"{origin}: {error}") from None
+    assert isinstance(robot, RobotConfig)
+    return robot
