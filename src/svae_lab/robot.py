@@ -180,7 +180,9 @@ def _check_robot(robot: RobotConfig) -> None:
     if robot.system_rate_hz <= 0:
         _fail("system_rate_hz", f"must be > 0, got {robot.system_rate_hz}")
     if not 0 < robot.clip_m <= lidar.range_max_m:
-        _fail("clip_m", f"must be in (0, lidar.range_max_m={lidar.range_max_m}], got {robot.clip_m}")
+        _fail(
+            "clip_m", f"must be in (0, lidar.range_max_m={lidar.range_max_m}], got {robot.clip_m}"
+        )
     angle_max = lidar.angle_min_deg + (lidar.n_beams - 1) * lidar.angle_increment_deg
     if not robot.sectors_deg:
         _fail("sectors_deg", "needs at least one sector")

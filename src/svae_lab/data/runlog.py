@@ -149,7 +149,9 @@ def read_info(root: str | Path) -> DatasetInfo:
     if not isinstance(info.n_beams, int) or info.n_beams <= 0:
         raise RunLogError(f"{path}: field 'n_beams' must be a positive integer, got {info.n_beams}")
     if info.range_units not in _RANGE_SCALE:
-        raise RunLogError(f"{path}: field 'range_units' must be 'm' or 'mm', got {info.range_units}")
+        raise RunLogError(
+            f"{path}: field 'range_units' must be 'm' or 'mm', got {info.range_units}"
+        )
     if not isinstance(info.runs, dict) or not info.runs:
         raise RunLogError(f"{path}: field 'runs' must map run ids to step counts, and not be empty")
     return info
@@ -246,7 +248,9 @@ def _read_ranges(path: Path, column: pa.ChunkedArray, n_beams: int) -> np.ndarra
                 f"dataset.json says {n_beams}"
             )
     else:
-        raise RunLogError(f"{path}: field 'ranges' has type {array.type}, expected a list of floats")
+        raise RunLogError(
+            f"{path}: field 'ranges' has type {array.type}, expected a list of floats"
+        )
     values = array.flatten().to_numpy(zero_copy_only=False).astype(np.float32, copy=False)
     return values.reshape(len(array), n_beams).copy()
 

@@ -1,0 +1,311 @@
+"""The LightningDataModule: run logs → split by run → balanced, augmented in-memory batches.
+
+    dm = FieldDataModule(load_robot("terrasentia"))            # the simulated default benchmark
+    dm = FieldDataModule(robot, path="logs/my_field_runs")      # any run-log directory
+    dm.setup()
+    batch = next(iter(dm.train_dataloader()))  # {"x_h": (B, H), "x_l": (B, L), "y": (B,)}
+
+Balancing (paper §4.2) touches the training set only: each class keeps a fraction of its steps
+(normal: 1 in 7) and gains `copies − 1` noisy copies (authors' code: 3× untraversable, 2× row
+collision and traversable) with multiplicative Gaussian noise — ranges ×(1 + 0.1ε), sector means
+×(1 + 0.4ε), clipped to [0, 1]. With `augmentation="fresh"` the noise is drawn anew every epoch;
+`"fixed"` draws the copies once, as the authors' code does; `"none"` repeats them unchanged.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import numpy as np
+import torch
+
+from svae_lab.data.features import FeatureStats, run_features
+from svae_lab.data.runlog import Dataset, read_dataset
+from svae_lab.data.splits import RunSplit, split_runs
+from svae_lab.robot import ClassBalance, ConfigError, RobotConfig, check_balance
+
+AUGMENTATION_MODES = ("fresh", "fixed", "none")
+
+
+@dataclass
+class Split:
+    """The steps of one split, features unstandardised: x_h (N, H), x_l (N, L), y (N,)."""
+
+    x_h: np.ndarray
+    x_l: np.ndarray
+    y: np.ndarray
+    run_ids: list[str]
+    run_index: np.ndarray  # (N,) index into run_ids
+    t: np.ndarray  # (N,)
+    reset: np.ndarray  # (N,)
+
+    def __len__(self) -> int:
+        return len(self.y)
+
+    def select(self, rows: np.ndarray) -> Split:
+        return Split(
+            self.x_h[rows],
+            self.x_l[rows],
+            self.y[rows],
+            self.run_ids,
+            self.run_index[rows],
+            self.t[rows],
+            self.reset[rows],
+        )
+
+
+class InMemoryBatches:
+    """Batches sliced from tensors held in memory (no per-sample `__getitem__` + collate).
+
+    `make_epoch(epoch)` supplies the epoch's (x_h, x_l, y) tensors, so augmentation can be
+    drawn afresh each time the loader is iterated.
+    """
+
+    def __init__(self, make_epoch, n_rows: int, batch_size: int, shuffle: bool, seed: int):
+        self.make_epoch = make_epoch
+        self.n_rows = n_rows
+        self.batch_size = batch_size
+        self.shuffle = shuffle
+        self.generator = torch.Generator().manual_seed(seed)
+        self.epoch = 0
+
+    def __len__(self) -> int:
+        return math.ceil(self.n_rows / self.batch_size)
+
+    def __iter__(self) -> Iterator[dict[str, torch.Tensor]]:
+        x_h, x_l, y = self.make_epoch(self.epoch)
+        self.epoch += 1
+        n = len(y)
+        order = torch.randperm(n, generator=self.generator) if self.shuffle else None
+        for start in range(0, n, self.batch_size):
+            if order is None:
+                rows = slice(start, start + self.batch_size)
+            else:
+                rows = order[start : start + self.batch_size]
+            yield {"x_h": x_h[rows], "x_l": x_l[rows], "y": y[rows]}
+
+
+class FieldDataModule(L.LightningDataModule):
+    """Run-based splits and the paper's training-set balancing, for any robot config.
+
+    Args:
+        robot: the robot whose logs these are (beam count and classes are checked on read).
+        path: a run-log directory; None uses the simulated default benchmark (generated and
+            cached on first use).
+        simulator: simulator config name (or node) for the default benchmark.
+        split_seed: seed of the run split and the under-sampling, fixed by default so that the
+            training seed varies only the weights, as in the paper.
+        seed: seed of the shuffling and the augmentation noise.
+        balance: per class name `{keep, copies}`; None uses the robot config's `balance`.
+    """
+
+    def __init__(
+        self,
+        robot: RobotConfig,
+        path: str | Path | None = None,
+        simulator: Any = "default",
+        split_seed: int = 0,
+        seed: int = 0,
+        test_fraction: float = 0.2,
+        val_fraction: float = 0.1,
+        batch_size: int = 64,
+        eval_batch_size: int = 1024,
+        balance: dict[str, Any] | None = None,
+        augmentation: str = "fresh",
+        range_noise: float = 0.1,
+        sector_noise: float = 0.4,
+        cache_dir: str | Path | None = None,
+    ):
+        super().__init__()
+        if augmentation not in AUGMENTATION_MODES:
+            raise ConfigError(
+                f"data.augmentation: must be one of {list(AUGMENTATION_MODES)}, got {augmentation!r}"
+            )
+        if batch_size <= 0:
+            raise ConfigError(f"data.batch_size: must be a positive integer, got {batch_size}")
+        self.robot = robot
+        self.path = Path(path) if path is not None else None
+        self.simulator = simulator
+        self.split_seed = split_seed
+        self.seed = seed
+        self.test_fraction = test_fraction
+        self.val_fraction = val_fraction
+        self.batch_size = batch_size
+        self.eval_batch_size = eval_batch_size
+        self.balance = self._balance_rules(balance)
+        self.augmentation = augmentation
+        self.range_noise = range_noise
+        self.sector_noise = sector_noise
+        self.cache_dir = cache_dir
+        self.dataset: Dataset | None = None
+
+    def _balance_rules(self, balance: dict[str, Any] | None) -> list[ClassBalance]:
+        given = self.robot.balance if balance is None else balance
+        unknown = set(given) - set(self.robot.class_names)
+        if unknown:
+            raise ConfigError(
+                f"data.balance: class(es) {sorted(unknown)} are not among robot "
+                f"'{self.robot.name}' classes {self.robot.class_names}"
+            )
+        rules = []
+        for name in self.robot.class_names:
+            rule = given.get(name, ClassBalance())
+            if not isinstance(rule, ClassBalance):
+                rule = ClassBalance(**dict(rule))
+            check_balance(rule, f"data.balance.{name}")
+            rules.append(rule)
+        return rules
+
+    def dataset_path(self) -> Path:
+        if self.path is not None:
+            return self.path
+        from svae_lab.simulate import ensure_benchmark
+
+        return ensure_benchmark(self.robot, self.simulator, cache_dir=self.cache_dir)
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.dataset is not None:
+            return
+        self.dataset = read_dataset(self.dataset_path(), self.robot)
+        runs = self.dataset.runs
+        self.run_split: RunSplit = split_runs(
+            runs, self.robot.n_classes, self.test_fraction, self.val_fraction, self.split_seed
+        )
+        by_id = {run.run_id: run for run in runs}
+        self.train_split = self._gather([by_id[i] for i in self.run_split.train])
+        self.val_split = self._gather([by_id[i] for i in self.run_split.val])
+        self.test_split = self._gather([by_id[i] for i in self.run_split.test])
+        self.stats = FeatureStats.fit(self.train_split.x_l)
+        self._balanced_originals, self._copy_rows = self._balance_plan()
+        self._fixed_copies = self._noisy_copies(np.random.default_rng(self.seed))
+
+    def _gather(self, runs: list) -> Split:
+        parts = [run_features(run, self.robot) for run in runs]
+        labelled = [run.label >= 0 for run in runs]
+        if not runs:
+            return Split(
+                np.zeros((0, self.robot.n_beams), np.float32),
+                np.zeros((0, self.robot.n_low_dim), np.float32),
+                np.zeros(0, np.int64),
+                [],
+                np.zeros(0, np.int64),
+                np.zeros(0),
+                np.zeros(0, bool),
+            )
+        return Split(
+            x_h=np.concatenate([x_h[m] for (x_h, _), m in zip(parts, labelled)]),
+            x_l=np.concatenate([x_l[m] for (_, x_l), m in zip(parts, labelled)]),
+            y=np.concatenate([run.label[m] for run, m in zip(runs, labelled)]).astype(np.int64),
+            run_ids=[run.run_id for run in runs],
+            run_index=np.concatenate(
+                [np.full(int(m.sum()), i) for i, m in enumerate(labelled)]
+            ).astype(np.int64),
+            t=np.concatenate([run.t[m] for run, m in zip(runs, labelled)]),
+            reset=np.concatenate([run.reset[m] for run, m in zip(runs, labelled)]),
+        )
+
+    def _balance_plan(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rows of the training split kept as originals, and the rows copied with noise."""
+        rng = np.random.default_rng(self.split_seed)
+        kept, copies = [], []
+        for label, rule in enumerate(self.balance):
+            rows = np.flatnonzero(self.train_split.y == label)
+            n_keep = max(1, round(rule.keep * len(rows))) if len(rows) else 0
+            rows = np.sort(rng.choice(rows, size=n_keep, replace=False))
+            kept.append(rows)
+            copies.extend([rows] * (rule.copies - 1))
+        empty = np.zeros(0, np.int64)
+        return np.concatenate(kept), np.concatenate(copies) if copies else empty
+
+    def _noisy_copies(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        x_h = self.train_split.x_h[self._copy_rows]
+        x_l = self.train_split.x_l[self._copy_rows].copy()
+        if self.augmentation == "none":
+            return x_h, x_l
+        x_h = x_h * (1 + self.range_noise * rng.standard_normal(x_h.shape, dtype=np.float32))
+        sectors = x_l[:, 2:]
+        x_l[:, 2:] = sectors * (1 + self.sector_noise * rng.standard_normal(sectors.shape))
+        x_l[:, 2:] = np.clip(x_l[:, 2:], 0.0, 1.0)
+        return np.clip(x_h, 0.0, 1.0), x_l
+
+    @property
+    def n_train(self) -> int:
+        """Size of the balanced training set (one epoch)."""
+        return len(self._balanced_originals) + len(self._copy_rows)
+
+    @property
+    def n_train_batches(self) -> int:
+        return math.ceil(self.n_train / self.batch_size)
+
+    def train_class_counts(self) -> dict[str, int]:
+        labels = self.train_split.y[np.concatenate([self._balanced_originals, self._copy_rows])]
+        counts = np.bincount(labels, minlength=self.robot.n_classes)
+        return dict(zip(self.robot.class_names, counts.tolist()))
+
+    def fingerprint(self) -> str:
+        """A short hash of the dataset's manifest and the split: equal data → equal fingerprint."""
+        assert self.dataset is not None, "call setup() first"
+        manifest = (self.dataset.root / "dataset.json").read_text()
+        digest = hashlib.sha256(manifest.encode())
+        digest.update(repr(self.run_split).encode())
+        return digest.hexdigest()[:12]
+
+    def _tensors(self, x_h, x_l, y) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        return (
+            torch.from_numpy(np.ascontiguousarray(x_h, dtype=np.float32)),
+            torch.from_numpy(self.stats.apply(x_l)),
+            torch.from_numpy(np.asarray(y, dtype=np.int64)),
+        )
+
+    def _train_epoch(self, epoch: int):
+        if self.augmentation == "fresh":
+            rng = np.random.default_rng([self.seed, epoch])
+            copy_x_h, copy_x_l = self._noisy_copies(rng)
+        else:
+            copy_x_h, copy_x_l = self._fixed_copies
+        originals = self._balanced_originals
+        split = self.train_split
+        return self._tensors(
+            np.concatenate([split.x_h[originals], copy_x_h]),
+            np.concatenate([split.x_l[originals], copy_x_l]),
+            np.concatenate([split.y[originals], split.y[self._copy_rows]]),
+        )
+
+    def train_dataloader(self) -> InMemoryBatches:
+        return InMemoryBatches(self._train_epoch, self.n_train, self.batch_size, True, self.seed)
+
+    def _eval_loader(self, split: Split) -> InMemoryBatches:
+        tensors = self._tensors(split.x_h, split.x_l, split.y)
+        return InMemoryBatches(lambda _: tensors, len(split), self.eval_batch_size, False, 0)
+
+    def val_dataloader(self) -> InMemoryBatches:
+        # Without validation runs, model selection falls back to the training runs (unbalanced).
+        return self._eval_loader(self.val_split if len(self.val_split) else self.train_split)
+
+    def test_dataloader(self) -> InMemoryBatches:
+        return self._eval_loader(self.test_split)
+
+    def test_run(self, run_id: str | None = None) -> dict[str, np.ndarray]:
+        """One whole test run as standardised arrays (for timelines); default: the test run
+        with the most anomalous steps."""
+        split = self.test_split
+        if run_id is None:
+            anomalies = np.bincount(split.run_index[split.y > 0], minlength=len(split.run_ids))
+            index = int(np.argmax(anomalies))
+        else:
+            index = split.run_ids.index(run_id)
+        rows = split.run_index == index
+        return {
+            "run_id": split.run_ids[index],
+            "t": split.t[rows],
+            "x_h": split.x_h[rows],
+            "x_l": self.stats.apply(split.x_l[rows]),
+            "y": split.y[rows],
+            "reset": split.reset[rows],
+        }
