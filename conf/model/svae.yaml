@@ -1,0 +1,11 @@
+# The supervised VAE (paper §3, DESIGN.md §2). The training code passes `task=`.
+_target_: svae_lab.models.svae.SVAE
+latent_dim: 2
+encoder_hidden: [128]
+decoder_hidden: [128]
+classifier_hidden: [64]
+loss: ${loss}
+optimizer:
+  _target_: torch.optim.Adam
+  _partial_: true
+  lr: 5.0e-4

@@ -1,0 +1,217 @@
+"""What every method shares: the task it is built for, the loss settings, metrics and logging.
+
+A method subclasses `FailureIdentifier` (or `GenerativeFailureIdentifier` when it has a decoder)
+and provides `forward` (logits) and `loss_terms`; the base class logs the loss terms, the paper's
+scores (DESIGN.md §5) and keeps the test confusion matrix for the training code's artefacts.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, fields
+
+import numpy as np
+import torch
+from lightning import LightningModule
+from torch import Tensor, nn
+from torchmetrics.classification import MulticlassConfusionMatrix
+
+from svae_lab.models.metrics import scores
+
+Batch = Mapping[str, Tensor]
+OptimizerFactory = Callable[[Iterable[nn.Parameter]], torch.optim.Optimizer]
+
+
+@dataclass
+class TaskSpec:
+    """What the robot config and the data decide; the training code builds it and passes `task=`.
+
+    Attributes:
+        n_beams: H, the size of x_h.
+        n_low_dim: L, the size of x_l.
+        class_names: Names of the C classes, in label order.
+        clip_m: Clip distance of the ranges in metres (x_h = clipped range / clip_m).
+        n_train: N, the number of training datapoints (after balancing).
+        n_train_batches: Number of training batches per epoch.
+    """
+
+    n_beams: int
+    n_low_dim: int
+    class_names: list[str]
+    clip_m: float
+    n_train: int
+    n_train_batches: int
+
+    @property
+    def n_classes(self) -> int:
+        return len(self.class_names)
+
+
+ALPHA_BASES = ("none", "n_train", "n_batches")
+
+
+@dataclass
+class LossConfig:
+    """σ² and α of the SVAE loss (DESIGN.md §2); α = alpha_factor × basis.
+
+    | source                       | alpha_factor | alpha_basis | α               |
+    |------------------------------|--------------|-------------|-----------------|
+    | authors' published code      | 0.01         | n_batches   | 0.01 × batches  |
+    | paper §3.2                   | 0.1          | n_train     | 0.1 · N         |
+    | a fixed weight               | any          | none        | alpha_factor    |
+
+    The default is the authors' code, which produced their published weights.
+
+    Attributes:
+        sigma2: σ² of the Gaussian likelihood; 0.5 gives the plain sum of squared errors.
+        alpha_factor: Multiplier of the basis.
+        alpha_basis: `none` (1), `n_train` (N datapoints) or `n_batches` (training batches).
+    """
+
+    sigma2: float = 0.5
+    alpha_factor: float = 0.01
+    alpha_basis: str = "n_batches"
+
+    def __post_init__(self) -> None:
+        if not self.sigma2 > 0:
+            raise ValueError(f"loss.sigma2 must be > 0, got {self.sigma2!r}")
+        if not self.alpha_factor >= 0:
+            raise ValueError(f"loss.alpha_factor must be >= 0, got {self.alpha_factor!r}")
+        if self.alpha_basis not in ALPHA_BASES:
+            raise ValueError(
+                f"loss.alpha_basis must be one of {', '.join(ALPHA_BASES)}, "
+                f"got {self.alpha_basis!r}"
+            )
+
+    @classmethod
+    def from_mapping(cls, loss: LossConfig | Mapping | None) -> LossConfig:
+        """Accept a `LossConfig`, a mapping such as Hydra's `loss` node, or None (defaults)."""
+        if loss is None:
+            return cls()
+        if isinstance(loss, LossConfig):
+            return loss
+        known = {field.name for field in fields(cls)}
+        unknown = sorted(set(loss) - known)
+        if unknown:
+            raise ValueError(f"loss.{unknown[0]} is not a loss setting; known: {sorted(known)}")
+        return cls(**dict(loss))
+
+    def alpha(self, task: TaskSpec) -> float:
+        """α for this task."""
+        basis = {"none": 1, "n_train": task.n_train, "n_batches": task.n_train_batches}
+        return self.alpha_factor * basis[self.alpha_basis]
+
+
+class FailureIdentifier(LightningModule, ABC):
+    """Base of the five methods: logging, val/test scores and the inference API.
+
+    Subclasses implement `forward(x_h, x_l) -> logits (B, C)` and
+    `loss_terms(batch) -> (terms, logits)`, where `terms` holds `loss` and, where the method has
+    them, `recon`, `kl`, `ce`.
+
+    Args:
+        task: What the data decides (sizes, class names, dataset size).
+        optimizer: Optimiser factory completed with the parameters (Hydra `_partial_: true`);
+            None for a method without gradient training.
+    """
+
+    is_generative: bool = False
+
+    def __init__(self, task: TaskSpec, optimizer: OptimizerFactory | None) -> None:
+        super().__init__()
+        # Collects the arguments of the subclass' __init__ too, so checkpoints rebuild the method.
+        self.save_hyperparameters(logger=False)
+        self.task = task
+        self.optimizer_factory = optimizer
+        self.confusion = nn.ModuleDict(
+            {stage: MulticlassConfusionMatrix(task.n_classes) for stage in ("val", "test")}
+        )
+        self.test_confusion: np.ndarray | None = None
+
+    @abstractmethod
+    def loss_terms(self, batch: Batch) -> tuple[dict[str, Tensor], Tensor]:
+        """Loss terms (scalars) and logits (B, C) of one batch."""
+
+    def predict_proba(self, x_h: Tensor, x_l: Tensor) -> Tensor:
+        """(B, H), (B, L) → (B, C) class probabilities q(y | x)."""
+        with torch.no_grad():
+            return torch.softmax(self(x_h, x_l), dim=1)
+
+    def planned_epochs(self, max_epochs: int) -> int:
+        """Epochs the Trainer must run for a training budget of `max_epochs`."""
+        return max_epochs
+
+    def configure_optimizers(self) -> torch.optim.Optimizer:
+        return self.optimizer_factory(self.parameters())
+
+    def log_terms(self, stage: str, terms: Mapping[str, Tensor], batch_size: int) -> None:
+        """Log `<stage>/<term>` as epoch means weighted by batch size."""
+        for name, value in terms.items():
+            self.log(f"{stage}/{name}", value, on_step=False, on_epoch=True, batch_size=batch_size)
+
+    def training_step(self, batch: Batch, batch_idx: int) -> Tensor:
+        terms, _ = self.loss_terms(batch)
+        self.log_terms("train", terms, len(batch["y"]))
+        return terms["loss"]
+
+    def validation_step(self, batch: Batch, batch_idx: int) -> None:
+        self._evaluate("val", batch)
+
+    def test_step(self, batch: Batch, batch_idx: int) -> None:
+        self._evaluate("test", batch)
+
+    def _evaluate(self, stage: str, batch: Batch) -> None:
+        terms, logits = self.loss_terms(batch)
+        self.log_terms(stage, terms, len(batch["y"]))
+        self.confusion[stage].update(logits.argmax(dim=1), batch["y"])
+
+    def on_validation_epoch_end(self) -> None:
+        result = scores(self.confusion["val"].compute())
+        self.confusion["val"].reset()
+        self.log_dict(
+            {"val/kappa": result["kappa"].float(), "val/avg_acc": result["avg_acc"].float()},
+            on_step=False,
+            on_epoch=True,
+        )
+
+    def on_test_epoch_end(self) -> None:
+        confusion = self.confusion["test"].compute()  # (C, C), rows = actual class
+        self.confusion["test"].reset()
+        self.test_confusion = confusion.cpu().numpy()
+        result = scores(confusion)
+        metrics = {"test/kappa": result["kappa"], "test/avg_acc": result["avg_acc"]}
+        for name, recall in zip(self.task.class_names, result["recall"], strict=True):
+            metrics[f"test/acc/{name}"] = recall
+        self.log_dict({k: v.float() for k, v in metrics.items()}, on_step=False, on_epoch=True)
+
+
+class GenerativeFailureIdentifier(FailureIdentifier):
+    """A method with an encoder q(z | x) and a decoder of x_h; adds `test/recon_mae_m`.
+
+    Subclasses set `latent_dim` and implement `encode` and `decode`.
+    """
+
+    is_generative = True
+    latent_dim: int
+
+    @abstractmethod
+    def encode(self, x_h: Tensor, x_l: Tensor) -> tuple[Tensor, Tensor]:
+        """(B, H), (B, L) → (mu, log_var) of q(z | x), each (B, d)."""
+
+    @abstractmethod
+    def decode(self, z: Tensor) -> Tensor:
+        """(B, d) → (B, H) mean of the reconstructed x_h."""
+
+    def reconstruct(self, x_h: Tensor, x_l: Tensor) -> Tensor:
+        """(B, H), (B, L) → (B, H) x̂_h decoded from mu (no sampling)."""
+        with torch.no_grad():
+            mu, _ = self.encode(x_h, x_l)
+            return self.decode(mu)
+
+    def test_step(self, batch: Batch, batch_idx: int) -> None:
+        super().test_step(batch, batch_idx)
+        x_h_hat = self.reconstruct(batch["x_h"], batch["x_l"])  # (B, H)
+        # Each batch holds B·H points, so the batch-size-weighted epoch mean is the mean per point.
+        mae_m = (x_h_hat - batch["x_h"]).abs().mean() * self.task.clip_m
+        self.log_terms("test", {"recon_mae_m": mae_m}, len(batch["y"]))

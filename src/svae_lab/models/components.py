@@ -1,0 +1,95 @@
+"""Plain `nn.Module` blocks shared by every method (paper §3, appendix C).
+
+The LightningModules in this package only wire these blocks together; none of them defines its own
+layers. Hidden layers use ReLU, as in the paper's appendix C.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import Tensor, nn
+
+
+def positive_int(value: object, key: str) -> int:
+    """Return `value` if it is a positive integer, else raise a `ValueError` naming `key`."""
+    if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+        raise ValueError(f"{key} must be a positive integer, got {value!r}")
+    return value
+
+
+def hidden_sizes(value: object, key: str) -> list[int]:
+    """Return `value` as a non-empty list of positive layer sizes, else raise naming `key`."""
+    if isinstance(value, str | bytes) or not isinstance(value, Sequence) or len(value) == 0:
+        raise ValueError(f"{key} must be a non-empty list of positive integers, got {value!r}")
+    return [positive_int(size, f"{key}[{i}]") for i, size in enumerate(value)]
+
+
+def build_mlp(in_features: int, hidden: Sequence[int], out_features: int) -> nn.Sequential:
+    """Linear layers with ReLU between them and no activation on the output.
+
+    Args:
+        in_features: Input width.
+        hidden: Widths of the hidden layers (may be empty: a single linear layer).
+        out_features: Output width.
+    """
+    widths = [in_features, *hidden]
+    layers: list[nn.Module] = []
+    for width_in, width_out in zip(widths[:-1], widths[1:], strict=True):
+        layers += [nn.Linear(width_in, width_out), nn.ReLU()]
+    layers.append(nn.Linear(widths[-1], out_features))
+    return nn.Sequential(*layers)
+
+
+class GaussianEncoder(nn.Module):
+    """q(z | x) = N(mu(x), diag(exp(log_var(x)))): an MLP trunk with two linear heads.
+
+    Args:
+        in_features: Input width.
+        hidden: Widths of the hidden layers of the trunk.
+        latent_dim: d, the size of z.
+    """
+
+    def __init__(self, in_features: int, hidden: Sequence[int], latent_dim: int) -> None:
+        super().__init__()
+        self.trunk = nn.Sequential(build_mlp(in_features, hidden[:-1], hidden[-1]), nn.ReLU())
+        self.mu = nn.Linear(hidden[-1], latent_dim)
+        self.log_var = nn.Linear(hidden[-1], latent_dim)
+
+    def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """(B, in_features) → (mu, log_var), each (B, d)."""
+        features = self.trunk(x)  # (B, hidden[-1])
+        return self.mu(features), self.log_var(features)
+
+
+class GaussianDecoder(nn.Module):
+    """Mean of p(x | z) = N(MLP(z), sigma² I).
+
+    The first `n_bounded` outputs pass through a sigmoid (inputs normalised to [0, 1], such as
+    x_h); the remaining `n_unbounded` outputs are left linear (standardised inputs, such as x_l).
+
+    Args:
+        latent_dim: d, the size of z.
+        hidden: Widths of the hidden layers.
+        n_bounded: Number of outputs in [0, 1].
+        n_unbounded: Number of unbounded outputs after them.
+    """
+
+    def __init__(
+        self, latent_dim: int, hidden: Sequence[int], n_bounded: int, n_unbounded: int = 0
+    ) -> None:
+        super().__init__()
+        self.n_bounded = n_bounded
+        self.net = build_mlp(latent_dim, hidden, n_bounded + n_unbounded)
+
+    def forward(self, z: Tensor) -> Tensor:
+        """(B, d) → (B, n_bounded + n_unbounded) mean of the reconstruction."""
+        out = self.net(z)
+        bounded, unbounded = out[:, : self.n_bounded], out[:, self.n_bounded :]
+        return torch.cat([torch.sigmoid(bounded), unbounded], dim=1)
+
+
+def reparameterise(mu: Tensor, log_var: Tensor) -> Tensor:
+    """Sample z = mu + sigma · eps, eps ~ N(0, I), differentiably in mu and log_var; (B, d)."""
+    return mu + torch.exp(0.5 * log_var) * torch.randn_like(mu)
