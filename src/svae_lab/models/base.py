@@ -47,6 +47,20 @@ class TaskSpec:
     def n_classes(self) -> int:
         return len(self.class_names)
 
+    @classmethod
+    def from_mapping(cls, task: TaskSpec | Mapping) -> TaskSpec:
+        """Accept a `TaskSpec` or a mapping of its fields (Hydra turns `task=` into a config)."""
+        if isinstance(task, TaskSpec):
+            return task
+        return cls(
+            n_beams=int(task["n_beams"]),
+            n_low_dim=int(task["n_low_dim"]),
+            class_names=[str(name) for name in task["class_names"]],
+            clip_m=float(task["clip_m"]),
+            n_train=int(task["n_train"]),
+            n_train_batches=int(task["n_train_batches"]),
+        )
+
 
 ALPHA_BASES = ("none", "n_train", "n_batches")
 
@@ -111,21 +125,21 @@ class FailureIdentifier(LightningModule, ABC):
     them, `recon`, `kl`, `ce`.
 
     Args:
-        task: What the data decides (sizes, class names, dataset size).
+        task: What the data decides (sizes, class names, dataset size), or a mapping of it.
         optimizer: Optimiser factory completed with the parameters (Hydra `_partial_: true`);
             None for a method without gradient training.
     """
 
     is_generative: bool = False
 
-    def __init__(self, task: TaskSpec, optimizer: OptimizerFactory | None) -> None:
+    def __init__(self, task: TaskSpec | Mapping, optimizer: OptimizerFactory | None) -> None:
         super().__init__()
         # Collects the arguments of the subclass' __init__ too, so checkpoints rebuild the method.
         self.save_hyperparameters(logger=False)
-        self.task = task
+        self.task = TaskSpec.from_mapping(task)
         self.optimizer_factory = optimizer
         self.confusion = nn.ModuleDict(
-            {stage: MulticlassConfusionMatrix(task.n_classes) for stage in ("val", "test")}
+            {stage: MulticlassConfusionMatrix(self.task.n_classes) for stage in ("val", "test")}
         )
         self.test_confusion: np.ndarray | None = None
 

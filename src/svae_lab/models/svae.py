@@ -46,7 +46,7 @@ class SVAE(GenerativeFailureIdentifier):
 
     def __init__(
         self,
-        task: TaskSpec,
+        task: TaskSpec | Mapping,
         optimizer: OptimizerFactory,
         loss: LossConfig | Mapping | None = None,
         latent_dim: int = 2,
@@ -59,15 +59,15 @@ class SVAE(GenerativeFailureIdentifier):
         self.alpha = self.loss_config.alpha(task)
         self.latent_dim = positive_int(latent_dim, "model.latent_dim")
         self.encoder = GaussianEncoder(
-            task.n_beams, hidden_sizes(encoder_hidden, "model.encoder_hidden"), self.latent_dim
+            self.task.n_beams, hidden_sizes(encoder_hidden, "model.encoder_hidden"), self.latent_dim
         )
         self.decoder = GaussianDecoder(
-            self.latent_dim, hidden_sizes(decoder_hidden, "model.decoder_hidden"), task.n_beams
+            self.latent_dim, hidden_sizes(decoder_hidden, "model.decoder_hidden"), self.task.n_beams
         )
         self.classifier = build_mlp(
-            2 * self.latent_dim + task.n_low_dim,
+            2 * self.latent_dim + self.task.n_low_dim,
             hidden_sizes(classifier_hidden, "model.classifier_hidden"),
-            task.n_classes,
+            self.task.n_classes,
         )
 
     def encode(self, x_h: Tensor, x_l: Tensor) -> tuple[Tensor, Tensor]:

@@ -1,0 +1,11 @@
+# The uni-modal SVAE baseline (paper appendix C, DESIGN.md §2). The training code passes `task=`.
+_target_: svae_lab.models.svae_uni.SVAEUni
+latent_dim: 128
+encoder_hidden: [2048, 1024]
+decoder_hidden: [1024, 2048]
+classifier_hidden: [64]
+loss: ${loss}
+optimizer:
+  _target_: torch.optim.Adam
+  _partial_: true
+  lr: 5.0e-4

@@ -1,0 +1,15 @@
+# The two-stage VAE+MLP baseline (paper appendix C, DESIGN.md §2). The training code passes `task=`.
+# Stage lengths: null → the trainer's max_epochs each; the Trainer runs their sum.
+_target_: svae_lab.models.vae_mlp.VAEMLP
+latent_dim: 2
+encoder_hidden: [128]
+decoder_hidden: [128]
+classifier_hidden: [64]
+vae_epochs: null
+classifier_epochs: null
+# Only loss.sigma2 is used: the two stages have no α.
+loss: ${loss}
+optimizer:
+  _target_: torch.optim.Adam
+  _partial_: true
+  lr: 5.0e-4

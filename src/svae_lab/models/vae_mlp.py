@@ -1,0 +1,140 @@
+"""The two-stage VAE+MLP baseline (paper appendix C), both stages inside one `Trainer.fit`.
+
+    python -m svae_lab.train model=vae_mlp seed=0
+
+Epochs [0, vae_epochs) train the VAE on the negative ELBO; epochs
+[vae_epochs, vae_epochs + classifier_epochs) freeze it and train the classifier on the encoder's
+(mu, log_var) and x_l with the cross-entropy. `train/loss` is the objective of the current stage;
+`train/recon`, `train/kl`, `train/ce` and `train/stage` (1 or 2) are logged in every epoch, so
+both stages show in the curves.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import torch
+from lightning.pytorch.utilities import rank_zero_warn
+from torch import Tensor
+from torch.nn import functional as F
+
+from svae_lab.models.base import (
+    Batch,
+    GenerativeFailureIdentifier,
+    LossConfig,
+    OptimizerFactory,
+    TaskSpec,
+)
+from svae_lab.models.components import (
+    GaussianDecoder,
+    GaussianEncoder,
+    build_mlp,
+    hidden_sizes,
+    positive_int,
+    reparameterise,
+)
+from svae_lab.models.losses import elbo_terms
+
+
+class VAEMLP(GenerativeFailureIdentifier):
+    """A VAE of x_h, then a classifier on its frozen encoder.
+
+    Args:
+        task: What the data decides (sizes, class names, dataset size).
+        optimizer: Optimiser factory (Hydra `_partial_: true`); one optimiser over all weights,
+            of which each stage leaves the other stage's weights without gradients.
+        loss: The loss node; only σ² is used (there is no α in the two-stage method).
+        latent_dim: d, the size of z (paper: 2).
+        encoder_hidden: Hidden sizes of the encoder (paper: [128]).
+        decoder_hidden: Hidden sizes of the decoder (paper: [128]).
+        classifier_hidden: Hidden sizes of the classifier (paper: [64]).
+        vae_epochs: Length of stage 1; None takes the Trainer budget `max_epochs`.
+        classifier_epochs: Length of stage 2; None takes the Trainer budget `max_epochs`.
+    """
+
+    def __init__(
+        self,
+        task: TaskSpec | Mapping,
+        optimizer: OptimizerFactory,
+        loss: LossConfig | Mapping | None = None,
+        latent_dim: int = 2,
+        encoder_hidden: Sequence[int] = (128,),
+        decoder_hidden: Sequence[int] = (128,),
+        classifier_hidden: Sequence[int] = (64,),
+        vae_epochs: int | None = None,
+        classifier_epochs: int | None = None,
+    ) -> None:
+        super().__init__(task, optimizer)
+        self.sigma2 = LossConfig.from_mapping(loss).sigma2
+        self.latent_dim = positive_int(latent_dim, "model.latent_dim")
+        self.configured_stage_epochs = (
+            None if vae_epochs is None else positive_int(vae_epochs, "model.vae_epochs"),
+            None
+            if classifier_epochs is None
+            else positive_int(classifier_epochs, "model.classifier_epochs"),
+        )
+        self.vae_epochs: int | None = None
+        self.classifier_epochs: int | None = None
+        self.encoder = GaussianEncoder(
+            self.task.n_beams, hidden_sizes(encoder_hidden, "model.encoder_hidden"), self.latent_dim
+        )
+        self.decoder = GaussianDecoder(
+            self.latent_dim, hidden_sizes(decoder_hidden, "model.decoder_hidden"), self.task.n_beams
+        )
+        self.classifier = build_mlp(
+            2 * self.latent_dim + self.task.n_low_dim,
+            hidden_sizes(classifier_hidden, "model.classifier_hidden"),
+            self.task.n_classes,
+        )
+
+    def planned_epochs(self, max_epochs: int) -> int:
+        """Fix the stage lengths (None → `max_epochs`) and return their sum."""
+        vae_epochs, classifier_epochs = self.configured_stage_epochs
+        self.vae_epochs = max_epochs if vae_epochs is None else vae_epochs
+        self.classifier_epochs = max_epochs if classifier_epochs is None else classifier_epochs
+        return self.vae_epochs + self.classifier_epochs
+
+    @property
+    def in_classifier_stage(self) -> bool:
+        return self.vae_epochs is not None and self.current_epoch >= self.vae_epochs
+
+    def on_fit_start(self) -> None:
+        if self.vae_epochs is None:
+            self.planned_epochs(self.trainer.max_epochs)
+        planned = self.vae_epochs + self.classifier_epochs
+        if self.trainer.max_epochs < planned and not self.trainer.fast_dev_run:
+            rank_zero_warn(
+                f"vae_mlp plans {planned} epochs but the Trainer stops after "
+                f"{self.trainer.max_epochs}; set its max_epochs from model.planned_epochs()"
+            )
+
+    def on_train_epoch_start(self) -> None:
+        stage_2 = self.in_classifier_stage
+        self.encoder.requires_grad_(not stage_2)
+        self.decoder.requires_grad_(not stage_2)
+        self.classifier.requires_grad_(stage_2)
+        self.log("train/stage", 2.0 if stage_2 else 1.0, on_step=False, on_epoch=True)
+
+    def encode(self, x_h: Tensor, x_l: Tensor) -> tuple[Tensor, Tensor]:
+        return self.encoder(x_h)
+
+    def decode(self, z: Tensor) -> Tensor:
+        return self.decoder(z)
+
+    def forward(self, x_h: Tensor, x_l: Tensor) -> Tensor:
+        """(B, H), (B, L) → (B, C) logits."""
+        mu, log_var = self.encode(x_h, x_l)
+        return self.classifier(torch.cat([mu, log_var, x_l], dim=1))
+
+    def loss_terms(self, batch: Batch) -> tuple[dict[str, Tensor], Tensor]:
+        x_h, x_l = batch["x_h"], batch["x_l"]  # (B, H), (B, L)
+        stage_2 = self.in_classifier_stage
+        with torch.set_grad_enabled(torch.is_grad_enabled() and not stage_2):
+            mu, log_var = self.encode(x_h, x_l)  # (B, d) each
+            z = reparameterise(mu, log_var) if self.training and not stage_2 else mu
+            terms = elbo_terms(x_h, self.decode(z), mu, log_var, self.sigma2)
+        # The classifier never sends gradients into the encoder: its features are fixed inputs.
+        features = torch.cat([mu.detach(), log_var.detach(), x_l], dim=1)  # (B, 2d + L)
+        logits = self.classifier(features)  # (B, C)
+        ce = F.cross_entropy(logits, batch["y"])
+        return {**terms, "loss": ce if stage_2 else terms["loss"], "ce": ce}, logits
