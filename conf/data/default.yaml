@@ -1,0 +1,16 @@
+# The data module (svae_lab.data.datamodule.FieldDataModule).
+# A run-log directory (DESIGN.md §3); null uses the simulated default benchmark, generated and
+# cached on first use.
+path: null
+simulator: default        # conf/simulator/<name>.yaml, used when path is null
+cache_dir: null           # null: $SVAE_LAB_CACHE or .cache/datasets in the project
+split_seed: 0             # run split and under-sampling; fixed so that seeds vary only weights
+test_fraction: 0.2        # share of steps in the test runs (every class present)
+val_fraction: 0.1         # share of steps in validation runs, for model selection
+batch_size: 64
+eval_batch_size: 1024
+# Per class name {keep, copies}; null uses the robot config's `balance` (paper §4.2).
+balance: null
+augmentation: fresh       # fresh: new noise every epoch | fixed: the authors' fixed copies | none
+range_noise: 0.1          # copies: ranges × (1 + 0.1 ε)
+sector_noise: 0.4         # copies: sector means × (1 + 0.4 ε)

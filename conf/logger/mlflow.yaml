@@ -1,0 +1,5 @@
+# MLflow tracking (DESIGN.md §5).
+tracking_uri: null        # null: $MLFLOW_TRACKING_URI, else sqlite:///<project>/mlruns/mlflow.db
+experiment_name: svae_lab
+artifact_location: null   # null: <project>/mlruns/artifacts for the default store
+log_artifacts: true       # figures, confusion matrices, timeline and checkpoint

@@ -1,0 +1,39 @@
+# python -m svae_lab.train [group=option …] [key=value …]; see README.md.
+defaults:
+  - robot: terrasentia
+  - data: default
+  - model: svae
+  - trainer: default
+  - logger: mlflow
+  - experiment: null
+  - override hydra/launcher: joblib
+  - _self_
+
+# Seeds the weights, the batch order and the augmentation noise; the run split and the
+# under-sampling use data.split_seed, fixed by default, so seeds vary only the weights (paper §4.3).
+seed: 0
+# Intra-op threads per job; null shares the machine's cores among the parallel jobs of a sweep.
+threads: null
+# The validation metric whose best epoch is kept and tested (and returned to sweepers).
+select_metric: val/avg_acc
+# The SVAE loss (DESIGN.md §2): α = alpha_factor × basis, basis one of none | n_train | n_batches.
+#   authors' code (default): 0.01 × n_batches      paper §3.2: alpha_factor=0.1 alpha_basis=n_train
+loss:
+  sigma2: 0.5
+  alpha_factor: 0.01
+  alpha_basis: n_batches
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: outputs/${hydra:runtime.choices.model}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}-${hydra:runtime.choices.model}-seed${seed}
+  launcher:
+    # Parallel local jobs: -1 runs one job per core; each job then takes cores / n_jobs threads.
+    n_jobs: -1
+  callbacks:
+    mlflow_sweep:
+      _target_: svae_lab.tracking.SweepCallback

@@ -1,0 +1,10 @@
+# Arguments of lightning.Trainer (max_epochs is the training budget; see the model's planned_epochs).
+max_epochs: 30
+accelerator: cpu          # auto: a GPU where there is one
+devices: 1
+precision: 32-true
+num_sanity_val_steps: 0
+log_every_n_steps: 10
+enable_model_summary: false
+enable_progress_bar: true
+deterministic: false

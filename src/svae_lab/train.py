@@ -1,0 +1,179 @@
+"""Train, select and test one method; every run is tracked in MLflow.
+
+    python -m svae_lab.train model=svae seed=0
+    python -m svae_lab.train -m 'seed=range(10)' model=svae,vae_mlp      # a sweep, jobs in parallel
+    python -m svae_lab.train robot=orchard_scout data.path=logs/my_runs  # another robot's logs
+
+`train(cfg)` is a plain function returning the test metrics (tests call it); the Hydra main only
+wraps it and returns the selection metric for sweepers. The weights of the epoch with the best
+`select_metric` on the validation runs are tested once, at the end.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import hydra
+import lightning as L
+import torch
+from hydra.core.hydra_config import HydraConfig
+from hydra.utils import instantiate
+from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.loggers import MLFlowLogger
+from mlflow.tracking import MlflowClient
+from omegaconf import DictConfig, OmegaConf
+
+from svae_lab import tracking
+from svae_lab.artifacts import write_artifacts
+from svae_lab.data.datamodule import FieldDataModule
+from svae_lab.models.base import TaskSpec
+from svae_lab.robot import CONF_DIR, RobotConfig, load_robot
+
+
+def _hydra_config() -> Any | None:
+    return HydraConfig.get() if HydraConfig.initialized() else None
+
+
+def thread_count(cfg: DictConfig) -> int:
+    """Intra-op threads for this job: `threads`, else the cores shared among parallel jobs."""
+    if cfg.get("threads"):
+        return int(cfg.threads)
+    cores = os.cpu_count() or 1
+    hydra_cfg = _hydra_config()
+    n_jobs = 1
+    if hydra_cfg is not None and hydra_cfg.mode.name == "MULTIRUN":
+        n_jobs = int(hydra_cfg.launcher.get("n_jobs", 1) or 1)
+        n_jobs = cores if n_jobs < 0 else n_jobs
+    return max(1, cores // n_jobs)
+
+
+def build_datamodule(cfg: DictConfig, robot: RobotConfig) -> FieldDataModule:
+    data = OmegaConf.to_container(cfg.data, resolve=True)
+    return FieldDataModule(robot, seed=cfg.seed, **data)
+
+
+def build_task(robot: RobotConfig, datamodule: FieldDataModule) -> TaskSpec:
+    return TaskSpec(
+        n_beams=robot.n_beams,
+        n_low_dim=robot.n_low_dim,
+        class_names=list(robot.class_names),
+        clip_m=robot.clip_m,
+        n_train=datamodule.n_train,
+        n_train_batches=datamodule.n_train_batches,
+    )
+
+
+def method_name(cfg: DictConfig) -> str:
+    hydra_cfg = _hydra_config()
+    if hydra_cfg is not None:
+        return hydra_cfg.runtime.choices.get("model", "model")
+    return str(cfg.get("method") or cfg.model._target_.rsplit(".", 1)[-1].lower())
+
+
+def _start_run(cfg: DictConfig, method: str, robot: RobotConfig, dm: FieldDataModule):
+    client = MlflowClient(tracking.tracking_uri(cfg.logger.tracking_uri))
+    sweep = None
+    hydra_cfg = _hydra_config()
+    if hydra_cfg is not None and hydra_cfg.mode.name == "MULTIRUN":
+        sweep = tracking.sweep_parent(hydra_cfg.sweep.dir)
+    experiment_id = (
+        sweep["experiment_id"]
+        if sweep
+        else tracking.get_experiment_id(
+            client, cfg.logger.experiment_name, cfg.logger.artifact_location
+        )
+    )
+    tags = {
+        "method": method,
+        "seed": str(cfg.seed),
+        "robot": robot.name,
+        "dataset_fingerprint": dm.fingerprint(),
+        "git_commit": tracking.git_commit(),
+        "svae_lab.sweep_id": sweep["sweep_id"] if sweep else "none",
+    }
+    if sweep:
+        tags["mlflow.parentRunId"] = sweep["run_id"]
+    run = tracking.retry(
+        lambda: client.create_run(experiment_id, run_name=f"{method}-seed{cfg.seed}", tags=tags)
+    )
+    return client, run.info.run_id
+
+
+def train(cfg: DictConfig) -> dict[str, float]:
+    """Train one method as `cfg` says, select on validation, test once; return the metrics."""
+    started = time.perf_counter()
+    torch.set_num_threads(thread_count(cfg))
+    robot = load_robot(cfg.robot)
+    L.seed_everything(cfg.seed, workers=False, verbose=False)
+    datamodule = build_datamodule(cfg, robot)
+    datamodule.setup()
+    model = instantiate(cfg.model, task=build_task(robot, datamodule), _convert_="object")
+    method = method_name(cfg)
+    client, run_id = _start_run(cfg, method, robot, datamodule)
+    try:
+        tracking.log_params(client, run_id, cfg)
+        tracking.log_metrics(
+            client,
+            run_id,
+            {f"data/n_train/{k}": v for k, v in datamodule.train_class_counts().items()},
+        )
+        with tempfile.TemporaryDirectory(prefix="svae_lab-") as tmp:
+            tmp = Path(tmp)
+            checkpoint = ModelCheckpoint(
+                dirpath=tmp / "checkpoints",
+                filename="best",
+                monitor=cfg.select_metric,
+                mode="max",
+                save_top_k=1,
+                save_weights_only=True,
+            )
+            trainer_args = OmegaConf.to_container(cfg.trainer, resolve=True)
+            max_epochs = model.planned_epochs(trainer_args.pop("max_epochs"))
+            trainer = L.Trainer(
+                max_epochs=max_epochs,
+                logger=MLFlowLogger(run_id=run_id, tracking_uri=client.tracking_uri),
+                callbacks=[checkpoint],
+                default_root_dir=tmp,
+                **trainer_args,
+            )
+            trainer.fit(model, datamodule=datamodule)
+            # Our own checkpoint, written a moment ago: it may hold the TaskSpec and optimiser factory.
+            tested = trainer.test(
+                model, datamodule=datamodule, ckpt_path="best", verbose=False, weights_only=False
+            )
+            metrics = {key: float(value) for key, value in tested[0].items()}
+            metrics[f"best/{cfg.select_metric}"] = float(checkpoint.best_model_score)
+            metrics["time/train_s"] = time.perf_counter() - started
+            tracking.log_metrics(client, run_id, metrics, step=trainer.global_step)
+            (tmp / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+            client.log_artifact(run_id, str(tmp / "config.yaml"))
+            if cfg.logger.log_artifacts:
+                write_artifacts(model, datamodule, robot, checkpoint.best_model_path, tmp / "out")
+                client.log_artifacts(run_id, str(tmp / "out"))
+        tracking.retry(lambda: client.set_terminated(run_id, "FINISHED"))
+    except BaseException as error:
+        message = "".join(traceback.format_exception(error))[-5000:]
+        tracking.retry(lambda: client.set_tag(run_id, "error", message))
+        tracking.retry(lambda: client.set_terminated(run_id, "FAILED"))
+        raise
+    print(
+        f"[svae_lab] {method} seed={cfg.seed}: test/avg_acc={metrics['test/avg_acc']:.4f} "
+        f"test/kappa={metrics['test/kappa']:.4f} ({metrics['time/train_s']:.0f} s, run {run_id})",
+        flush=True,
+    )
+    return metrics
+
+
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="train")
+def main(cfg: DictConfig) -> float:
+    metrics = train(cfg)
+    return metrics[f"best/{cfg.select_metric}"]
+
+
+if __name__ == "__main__":
+    main()
