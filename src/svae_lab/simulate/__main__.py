@@ -1,0 +1,73 @@
+"""Write a simulated dataset (and optionally its preview figure).
+
+    python -m svae_lab.simulate [robot=terrasentia] [simulator=default] [--out DIR] [--preview]
+                                [--force]
+
+- `robot=` and `simulator=` name configs under `conf/robot/` and `conf/simulator/` (or YAML paths).
+- Without `--out` the dataset goes to the benchmark cache (`$SVAE_LAB_CACHE`, default
+  `.cache/datasets` in the checkout) and is reused if it is already there; `--force` regenerates.
+- With `--out DIR` it is written to DIR (atomically, replacing what is there).
+- `--preview` also writes `preview.png` (example scans per class, one run's wheel speeds) into
+  the dataset directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from svae_lab.data.runlog import read_dataset
+from svae_lab.robot import load_robot
+from svae_lab.simulate.benchmark import ensure_benchmark, write_benchmark
+from svae_lab.simulate.config import load_simulator
+from svae_lab.simulate.preview import write_preview
+
+
+def parse(argv: list[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="python -m svae_lab.simulate", description=__doc__.splitlines()[0]
+    )
+    parser.add_argument("overrides", nargs="*", help="robot=NAME and/or simulator=NAME")
+    parser.add_argument("--out", type=Path, help="write the dataset here instead of the cache")
+    parser.add_argument("--preview", action="store_true", help="also write preview.png")
+    parser.add_argument("--force", action="store_true", help="regenerate a cached dataset")
+    args = parser.parse_args(argv)
+    args.robot, args.simulator = "terrasentia", "default"
+    for item in args.overrides:
+        key, sep, value = item.partition("=")
+        if not sep or key not in ("robot", "simulator") or not value:
+            parser.error(f"unknown argument {item!r}; expected robot=NAME or simulator=NAME")
+        setattr(args, key, value)
+    return args
+
+
+def main(argv: list[str] | None = None) -> Path:
+    args = parse(sys.argv[1:] if argv is None else argv)
+    robot, sim = load_robot(args.robot), load_simulator(args.simulator)
+    start = time.perf_counter()
+    if args.out is None:
+        root = ensure_benchmark(robot, sim, force=args.force, progress=True)
+    else:
+        root = args.out
+        root.parent.mkdir(parents=True, exist_ok=True)
+        temporary = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
+        write_benchmark(robot, sim, temporary, progress=True)
+        if root.exists():
+            shutil.rmtree(root)
+        os.rename(temporary, root)
+    dataset = read_dataset(root, robot)
+    counts = ", ".join(f"{name} {n}" for name, n in dataset.class_counts().items())
+    print(f"{root}: {len(dataset.runs)} runs, {dataset.n_steps} steps ({counts})")
+    if args.preview:
+        print(f"preview: {write_preview(dataset, robot, root / 'preview.png')}")
+    print(f"done in {time.perf_counter() - start:.1f} s")
+    return root
+
+
+if __name__ == "__main__":
+    main()
