@@ -1,0 +1,132 @@
+"""The field simulator: determinism, sensors, physical sanity, the cached benchmark."""
+
+import math
+
+import numpy as np
+import pytest
+
+from svae_lab.data.features import run_features, scan_features, sector_means
+from svae_lab.data.runlog import read_dataset
+from svae_lab.robot import ConfigError, load_robot
+from svae_lab.simulate import benchmark
+from svae_lab.simulate.benchmark import ensure_benchmark
+from svae_lab.simulate.config import load_simulator
+from svae_lab.simulate.drive import simulate_run
+from svae_lab.simulate.motion import encoder_quantum
+from svae_lab.simulate.raycast import BeamGeometry, cast_scan
+
+TERRASENTIA = load_robot("terrasentia")
+
+
+@pytest.fixture(scope="module")
+def tiny(tiny_dataset):
+    return read_dataset(tiny_dataset, TERRASENTIA)
+
+
+def degrees(robot):
+    return np.rad2deg(robot.beam_angles_rad)
+
+
+def test_tiny_dataset_round_trips_with_every_class_in_three_runs(tiny):
+    assert tiny.info.source["simulator"] == "tiny"
+    assert tiny.runs[0].ranges.shape[1] == 1080
+    for c, name in enumerate(TERRASENTIA.class_names):
+        runs_with = sum(bool((run.label == c).any()) for run in tiny.runs)
+        assert runs_with >= 3, name
+    assert sum(int(run.reset.sum()) for run in tiny.runs) > 0
+
+
+def test_encoder_speeds_are_whole_ticks_per_period(tiny):
+    quantum = 2 * math.pi * 0.085 / (64 * 0.2)
+    assert encoder_quantum(TERRASENTIA) == pytest.approx(quantum)
+    speeds = np.concatenate([np.r_[run.v_left, run.v_right] for run in tiny.runs]) / quantum
+    assert np.abs(speeds - np.round(speeds)).max() < 1e-4
+    assert len(np.unique(np.round(speeds))) > 3  # not all stopped or all one speed
+
+
+def test_sector_means_of_a_wall_ahead():
+    # A wall across the lane 1 m ahead: beam θ reads 1 / cos θ.
+    beams = BeamGeometry.for_robot(TERRASENTIA)
+    ranges = cast_scan(np.zeros((0, 3)), np.array([[1.0, -5.0, 1.0, 5.0]]), beams)
+    means = sector_means(scan_features(ranges[None], TERRASENTIA), TERRASENTIA)[0]
+    angle = degrees(TERRASENTIA)
+    for (lo, hi), mean in zip(TERRASENTIA.sectors_deg, means, strict=True):
+        inside = np.deg2rad(angle[(angle >= lo - 1e-9) & (angle <= hi + 1e-9)])
+        expected = np.mean(np.minimum(1.0 / np.cos(inside), 1.8) / 1.8)
+        assert mean == pytest.approx(expected, abs=1e-6)
+
+
+def test_same_seed_same_log_other_seed_other_log():
+    sim = load_simulator("tiny")
+    first, again = simulate_run(TERRASENTIA, sim, 3), simulate_run(TERRASENTIA, sim, 3)
+    for name in ("t", "ranges", "v_left", "v_right", "label", "reset"):
+        np.testing.assert_array_equal(getattr(first, name), getattr(again, name))
+    other = simulate_run(TERRASENTIA, load_simulator({"name": "tiny", "seed": 6}), 3)
+    n = min(first.n_steps, other.n_steps)
+    assert not np.array_equal(first.ranges[:n], other.ranges[:n])
+
+
+def _features(dataset):
+    x_l = np.concatenate([run_features(run, TERRASENTIA)[1] for run in dataset.runs])
+    x_h = np.concatenate([scan_features(run.ranges, TERRASENTIA) for run in dataset.runs])
+    labels = np.concatenate([run.label for run in dataset.runs])
+    return x_h, x_l, labels
+
+
+def test_untraversable_obstacle_closes_the_front(tiny):
+    _, x_l, labels = _features(tiny)
+    front = x_l[:, 3:5].mean(axis=1)  # the two sectors either side of straight ahead
+    untraversable = TERRASENTIA.class_index("untraversable_obstacle")
+    assert front[labels == untraversable].mean() < front[labels == 0].mean() - 0.1
+
+
+def test_row_collision_shows_a_rotated_corridor(tiny):
+    # Pushed into one row, the robot sees that row much closer than the other.
+    ranges = np.concatenate([np.minimum(run.ranges, 1.8) for run in tiny.runs])
+    labels = np.concatenate([run.label for run in tiny.runs])
+    angle = degrees(TERRASENTIA)
+    left = np.percentile(ranges[:, (angle > 30) & (angle < 120)], 10, axis=1)
+    right = np.percentile(ranges[:, (angle < -30) & (angle > -120)], 10, axis=1)
+    asymmetry = np.abs(np.log(left / right))
+    collision = TERRASENTIA.class_index("row_collision")
+    assert asymmetry[labels == collision].mean() > 1.5 * asymmetry[labels == 0].mean()
+
+
+def test_orchard_scout_simulates_its_own_beams_and_classes(tiny_dataset_orchard):
+    robot = load_robot("orchard_scout")
+    dataset = read_dataset(tiny_dataset_orchard, robot)
+    assert dataset.runs[0].ranges.shape[1] == 720
+    labels = np.concatenate([run.label for run in dataset.runs])
+    assert set(np.unique(labels)) == {0, 1, 2}
+    behind = np.abs(np.rad2deg(robot.beam_angles_rad)) > 150
+    assert np.isfinite(dataset.runs[0].ranges[:, behind]).any()  # a 360° scanner sees behind
+
+
+def test_cache_is_reused_and_keyed_by_config(tmp_path, monkeypatch):
+    sim = load_simulator({"name": "tiny3", "n_runs": 3, "run_steps": [5, 8]})
+    root = ensure_benchmark(TERRASENTIA, sim, cache_dir=tmp_path)
+    stamp = (root / "dataset.json").stat().st_mtime_ns
+
+    def fail(*args, **kwargs):
+        raise AssertionError("regenerated a cached dataset")
+
+    monkeypatch.setattr(benchmark, "write_benchmark", fail)
+    assert ensure_benchmark(TERRASENTIA, sim, cache_dir=tmp_path) == root
+    assert (root / "dataset.json").stat().st_mtime_ns == stamp
+    monkeypatch.undo()
+    changed = load_simulator({"name": "tiny3", "n_runs": 3, "run_steps": [5, 8], "seed": 9})
+    other = ensure_benchmark(TERRASENTIA, changed, cache_dir=tmp_path)
+    assert other != root and (other / "dataset.json").is_file()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left
+
+
+def test_cache_root_from_environment(tmp_path, monkeypatch):
+    monkeypatch.setenv(benchmark.CACHE_ENV, str(tmp_path))
+    assert benchmark.default_cache_dir() == tmp_path
+
+
+def test_bad_simulator_config_names_the_key():
+    with pytest.raises(ConfigError, match=r"simulator\.field\.plant_spacing_m"):
+        load_simulator({"field": {"plant_spacing_m": [0.3, 0.1]}})
+    with pytest.raises(ConfigError, match=r"simulator\.events\.weights\.crash"):
+        load_simulator({"events": {"weights": {"crash": 1.0}}})
