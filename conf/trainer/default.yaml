@@ -8,3 +8,5 @@ log_every_n_steps: 10
 enable_model_summary: false
 enable_progress_bar: true
 deterministic: false
+limit_train_batches: null # null: all; an int or fraction for quick checks
+limit_val_batches: null

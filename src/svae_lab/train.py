@@ -69,10 +69,11 @@ def build_task(robot: RobotConfig, datamodule: FieldDataModule) -> TaskSpec:
 
 
 def method_name(cfg: DictConfig) -> str:
+    """The model config's name (`model=…`), or its module's name outside a Hydra app."""
     hydra_cfg = _hydra_config()
     if hydra_cfg is not None:
         return hydra_cfg.runtime.choices.get("model", "model")
-    return str(cfg.get("method") or cfg.model._target_.rsplit(".", 1)[-1].lower())
+    return cfg.model._target_.split(".")[-2]  # svae_lab.models.<method>.<Class>
 
 
 def _start_run(cfg: DictConfig, method: str, robot: RobotConfig, dm: FieldDataModule):
@@ -142,18 +143,25 @@ def train(cfg: DictConfig) -> dict[str, float]:
                 **trainer_args,
             )
             trainer.fit(model, datamodule=datamodule)
-            # Our own checkpoint, written a moment ago: it may hold the TaskSpec and optimiser factory.
+            best_path, best_score = checkpoint.best_model_path, checkpoint.best_model_score
+            if not best_path:
+                # A method without gradient steps (pca_mlr) never advances global_step, so
+                # ModelCheckpoint saves nothing: its single fitted state is the selected one.
+                best_path = str(tmp / "checkpoints" / "fitted.ckpt")
+                trainer.save_checkpoint(best_path, weights_only=True)
+                best_score = trainer.callback_metrics[cfg.select_metric]
+            # Our own checkpoint, written moments ago: it holds the TaskSpec and optimiser factory.
             tested = trainer.test(
-                model, datamodule=datamodule, ckpt_path="best", verbose=False, weights_only=False
+                model, datamodule=datamodule, ckpt_path=best_path, verbose=False, weights_only=False
             )
             metrics = {key: float(value) for key, value in tested[0].items()}
-            metrics[f"best/{cfg.select_metric}"] = float(checkpoint.best_model_score)
+            metrics[f"best/{cfg.select_metric}"] = float(best_score)
             metrics["time/train_s"] = time.perf_counter() - started
             tracking.log_metrics(client, run_id, metrics, step=trainer.global_step)
             (tmp / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
             client.log_artifact(run_id, str(tmp / "config.yaml"))
             if cfg.logger.log_artifacts:
-                write_artifacts(model, datamodule, robot, checkpoint.best_model_path, tmp / "out")
+                write_artifacts(model, datamodule, robot, best_path, tmp / "out")
                 client.log_artifacts(run_id, str(tmp / "out"))
         tracking.retry(lambda: client.set_terminated(run_id, "FINISHED"))
     except BaseException as error:

@@ -165,9 +165,9 @@ class FieldDataModule(L.LightningDataModule):
     def dataset_path(self) -> Path:
         if self.path is not None:
             return self.path
-        from svae_lab.simulate import ensure_benchmark
+        from svae_lab.simulate.benchmark import ensure_benchmark
 
-        return ensure_benchmark(self.robot, self.simulator, cache_dir=self.cache_dir)
+        return ensure_benchmark(self.robot, self.simulator, cache_dir=self.cache_dir, progress=True)
 
     def setup(self, stage: str | None = None) -> None:
         if self.dataset is not None:

@@ -1,0 +1,160 @@
+"""The training entry point end to end: every method, MLflow records, sweeps, failures."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.errors import InstantiationException, MissingConfigException
+from mlflow.tracking import MlflowClient
+
+from svae_lab.robot import CONF_DIR
+from svae_lab.train import train
+
+METHODS = sorted(path.stem for path in (CONF_DIR / "model").glob("*.yaml"))
+GENERATIVE = {"svae", "svae_uni", "vae_mlp"}
+
+
+@pytest.fixture()
+def store(tmp_path, monkeypatch):
+    """An MLflow store of this test alone."""
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    return uri, (tmp_path / "artifacts").as_uri()
+
+
+def make_cfg(dataset: Path, artifacts: str, *overrides: str):
+    quick = [
+        f"data.path={dataset}",
+        f"logger.artifact_location={artifacts}",
+        "trainer.max_epochs=1",
+        "trainer.limit_train_batches=3",
+        "trainer.enable_progress_bar=false",
+    ]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("train", overrides=quick + list(overrides))
+
+
+def the_run(uri: str):
+    client = MlflowClient(uri)
+    experiment = client.get_experiment_by_name("svae_lab")
+    (run,) = client.search_runs([experiment.experiment_id])
+    return client, run
+
+
+def artifact_names(client, run_id, path=None):
+    names = set()
+    for entry in client.list_artifacts(run_id, path):
+        if entry.is_dir:
+            names |= artifact_names(client, run_id, entry.path)
+        else:
+            names.add(entry.path)
+    return names
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_trains_tests_and_is_tracked(method, tiny_dataset, store):
+    uri, artifacts = store
+    cfg = make_cfg(tiny_dataset, artifacts, f"model={method}", "seed=3")
+    metrics = train(cfg)
+    class_names = list(cfg.robot.class_names)
+    expected = {"test/kappa", "test/avg_acc", *(f"test/acc/{name}" for name in class_names)}
+    if method in GENERATIVE:
+        expected.add("test/recon_mae_m")
+    assert expected <= set(metrics)
+    assert all(value == value and abs(value) < float("inf") for value in metrics.values())
+    assert -1.0 <= metrics["test/kappa"] <= 1.0 and 0.0 <= metrics["test/avg_acc"] <= 1.0
+
+    client, run = the_run(uri)
+    assert run.info.status == "FINISHED" and run.info.run_name == f"{method}-seed3"
+    assert expected <= set(run.data.metrics)
+    assert run.data.tags["method"] == method and run.data.tags["seed"] == "3"
+    assert run.data.tags["robot"] == "terrasentia" and run.data.tags["dataset_fingerprint"]
+    assert run.data.params["model._target_"] == cfg.model._target_
+    curves = {"train/loss", "val/avg_acc", "val/kappa"}
+    if method in GENERATIVE - {"vae_mlp"}:
+        curves |= {"train/recon", "train/kl", "train/ce", "val/recon", "val/kl", "val/ce"}
+    assert curves <= set(run.data.metrics)
+    names = artifact_names(client, run.info.run_id)
+    wanted = {
+        "config.yaml",
+        "confusion.json",
+        "confusion.csv",
+        "confusion.png",
+        "timeline.png",
+        "timeline.npz",
+        "model/model.ckpt",
+        "model/feature_stats.json",
+        "model/robot.yaml",
+    }
+    if method in GENERATIVE:
+        wanted |= {"reconstructions.png", "latent_space.png"}
+    if cfg.model.get("latent_dim") == 2:
+        wanted.add("latent_grid.png")
+    assert wanted <= names
+
+
+def test_second_robot_trains_without_code_change(tiny_dataset_orchard, store):
+    uri, artifacts = store
+    cfg = make_cfg(tiny_dataset_orchard, artifacts, "robot=orchard_scout", "model=svae")
+    metrics = train(cfg)
+    assert {"test/acc/normal", "test/acc/collision", "test/acc/obstacle"} <= set(metrics)
+    assert "test/acc/row_collision" not in metrics
+
+
+def test_same_seed_gives_the_same_test_metrics(tiny_dataset, store):
+    _, artifacts = store
+    first = train(make_cfg(tiny_dataset, artifacts, "model=svae", "seed=5"))
+    second = train(make_cfg(tiny_dataset, artifacts, "model=svae", "seed=5"))
+    for key in ("test/kappa", "test/avg_acc", "test/recon_mae_m", "test/loss"):
+        assert first[key] == second[key]
+
+
+def test_a_failing_run_is_marked_failed_with_its_error(tiny_dataset, store):
+    uri, artifacts = store
+    cfg = make_cfg(tiny_dataset, artifacts, "model=mlp", "select_metric=val/no_such_metric")
+    with pytest.raises(Exception, match="no_such_metric"):
+        train(cfg)
+    _, run = the_run(uri)
+    assert run.info.status == "FAILED"
+    assert "no_such_metric" in run.data.tags["error"]
+
+
+def test_bad_overrides_name_what_is_wrong(tiny_dataset, store):
+    _, artifacts = store
+    with pytest.raises(MissingConfigException, match="no_such_method"):
+        make_cfg(tiny_dataset, artifacts, "model=no_such_method")
+    cfg = make_cfg(tiny_dataset, artifacts, "model=svae", "model.latent_dim=-2")
+    with pytest.raises(InstantiationException, match=r"model.latent_dim must be a positive"):
+        train(cfg)
+
+
+def test_two_job_multirun_lands_in_one_store_under_one_parent(tiny_dataset, tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    env = dict(os.environ, MLFLOW_TRACKING_URI=uri)
+    command = [
+        sys.executable, "-m", "svae_lab.train", "-m", "seed=0,1", "model=svae",
+        f"data.path={tiny_dataset}", f"logger.artifact_location={(tmp_path / 'a').as_uri()}",
+        "trainer.max_epochs=1", "trainer.limit_train_batches=2",
+        "trainer.enable_progress_bar=false", "hydra.launcher.n_jobs=2",
+        f"hydra.sweep.dir={tmp_path / 'sweep'}",
+    ]  # fmt: skip
+    done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    client = MlflowClient(uri)
+    experiment = client.get_experiment_by_name("svae_lab")
+    runs = client.search_runs([experiment.experiment_id])
+    (parent,) = [run for run in runs if run.data.tags.get("svae_lab.role") == "sweep"]
+    children = [
+        run for run in runs if run.data.tags.get("mlflow.parentRunId") == parent.info.run_id
+    ]
+    assert sorted(run.info.run_name for run in children) == ["svae-seed0", "svae-seed1"]
+    assert parent.info.status == "FINISHED" and parent.data.metrics["sweep/n_failed"] == 0
+    for run in children:
+        assert run.info.status == "FINISHED"
+        assert run.data.tags["svae_lab.sweep_id"] == parent.data.tags["svae_lab.sweep_id"]
+        assert {"confusion.json", "timeline.png", "latent_grid.png"} <= artifact_names(
+            client, run.info.run_id
+        )
