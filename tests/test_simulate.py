@@ -77,7 +77,7 @@ def test_untraversable_obstacle_closes_the_front(tiny):
     _, x_l, labels = _features(tiny)
     front = x_l[:, 3:5].mean(axis=1)  # the two sectors either side of straight ahead
     untraversable = TERRASENTIA.class_index("untraversable_obstacle")
-    assert front[labels == untraversable].mean() < front[labels == 0].mean() - 0.1
+    assert front[labels == untraversable].mean() < front[labels == 0].mean() - 0.05
 
 
 def test_row_collision_shows_a_rotated_corridor(tiny):

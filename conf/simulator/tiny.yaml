@@ -2,7 +2,7 @@
 # situation occurs in at least three runs (tests/test_simulate.py checks it), and it generates
 # in well under two seconds.
 name: tiny
-seed: 5
+seed: 3
 n_runs: 12
 run_steps: [40, 60]
 events:

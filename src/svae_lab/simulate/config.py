@@ -33,12 +33,12 @@ class FieldConfig:
     row_scatter_m: float = 0.03  # stems stand this far (std) off the row line
     stem_radius_m: list[float] = field(default_factory=lambda: [0.01, 0.025])
     # Leaves along the row make it a nearly opaque wall; each crosses the scan plane or not.
-    row_leaves_per_plant: list[int] = field(default_factory=lambda: [2, 5])
-    row_leaf_length_m: list[float] = field(default_factory=lambda: [0.08, 0.3])
-    in_plane_prob: float = 0.7
+    row_leaves_per_plant: list[int] = field(default_factory=lambda: [3, 6])
+    row_leaf_length_m: list[float] = field(default_factory=lambda: [0.1, 0.35])
+    in_plane_prob: float = 0.8
     # Leaves hanging into the lane: they close the lane ahead at a metre or two.
-    lane_leaf_prob: float = 0.5
-    lane_leaf_length_m: list[float] = field(default_factory=lambda: [0.1, 0.55])
+    lane_leaf_prob: float = 0.7
+    lane_leaf_length_m: list[float] = field(default_factory=lambda: [0.08, 0.45])
     weeds_per_m: float = 0.8  # small clutter in the lane close to the ground
     leaf_curtains_per_m: float = 0.03  # dense hanging-leaf curtains the robot pushes through
     view_radius_m: float = 3.5  # primitives farther than this are not cast (beams then miss)
@@ -66,7 +66,7 @@ class MotionConfig:
 class EventConfig:
     """How often each situation happens and how the robot and the operator behave."""
 
-    anomalies_per_minute: float = 1.6
+    anomalies_per_minute: float = 1.8
     weights: dict[str, float] = field(
         default_factory=lambda: {
             "row_collision": 0.34,

@@ -33,7 +33,7 @@ from svae_lab.simulate.field import Field, Primitives
 from svae_lab.simulate.motion import Command, Robot
 from svae_lab.simulate.raycast import BeamGeometry, cast_scan
 
-PUSH_AHEAD_M = 0.12  # leaves this far ahead of the robot's front are already bent aside
+PUSH_AHEAD_M = 0.25  # leaves this far ahead of the robot's front are already bent aside
 
 
 def _start_episode(
