@@ -6,7 +6,8 @@ Generates (or reuses) the benchmark, splits it with `split_runs(..., seed=0)` an
 test runs, the average per-class accuracy (mean recall over classes) and Cohen's kappa of
 (a) multinomial logistic regression on the standardised x_l only and
 (b) PCA(30) of x_h, with x_l, then logistic regression,
-both with class_weight="balanced" and trained on the train runs. The simulator is calibrated so
+both trained on the train runs with the class weights of the paper's balancing (the robot
+config's `balance`: keep × copies, e.g. normal 1/7, untraversable 3×), as the methods see them. The simulator is calibrated so
 that neither exceeds 90 % (DESIGN.md §3); calibrate with these two models only.
 """
 
@@ -59,8 +60,13 @@ def main(argv: list[str]) -> None:
     print(f"{root.name}: train {len(train_y)} steps, test {len(test_y)} steps")
     print(f"test class counts: {np.bincount(test_y, minlength=robot.n_classes).tolist()}")
 
+    weights = {
+        label: robot.balance[name].keep * robot.balance[name].copies if name in robot.balance else 1
+        for label, name in enumerate(robot.class_names)
+    }
+
     def logistic():
-        return LogisticRegression(class_weight="balanced", max_iter=2000)
+        return LogisticRegression(class_weight=weights, max_iter=2000)
 
     report(
         "(a) LR on x_l",
