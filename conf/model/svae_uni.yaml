@@ -9,3 +9,6 @@ optimizer:
   _target_: torch.optim.Adam
   _partial_: true
   lr: 5.0e-4
+  # One fused pass over the parameters per step instead of a dozen: the same Adam update, but
+  # for svae_uni (35 M parameters) the default update costs as much memory traffic as the matmuls.
+  fused: true

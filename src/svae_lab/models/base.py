@@ -142,6 +142,7 @@ class FailureIdentifier(LightningModule, ABC):
             {stage: MulticlassConfusionMatrix(self.task.n_classes) for stage in ("val", "test")}
         )
         self.test_confusion: np.ndarray | None = None
+        self._epoch_sums: dict[str, dict[str, tuple[Tensor, int]]] = {}  # stage → term → sum, n
 
     @abstractmethod
     def loss_terms(self, batch: Batch) -> tuple[dict[str, Tensor], Tensor]:
@@ -160,9 +161,24 @@ class FailureIdentifier(LightningModule, ABC):
         return self.optimizer_factory(self.parameters())
 
     def log_terms(self, stage: str, terms: Mapping[str, Tensor], batch_size: int) -> None:
-        """Log `<stage>/<term>` as epoch means weighted by batch size."""
+        """Add `<stage>/<term>` to the epoch means weighted by batch size (logged at epoch end).
+
+        Summed here rather than passed to `self.log` every step: Lightning's per-call bookkeeping
+        costs about as much as a whole training step of the small methods.
+        """
+        sums = self._epoch_sums.setdefault(stage, {})
         for name, value in terms.items():
-            self.log(f"{stage}/{name}", value, on_step=False, on_epoch=True, batch_size=batch_size)
+            total, count = sums.get(name, (0.0, 0))
+            sums[name] = (total + value.detach() * batch_size, count + batch_size)
+
+    def _log_epoch_means(self, stage: str) -> None:
+        sums = self._epoch_sums.pop(stage, {})
+        means = {f"{stage}/{name}": total / count for name, (total, count) in sums.items()}
+        if means:
+            self.log_dict(means, on_step=False, on_epoch=True)
+
+    def on_train_epoch_end(self) -> None:
+        self._log_epoch_means("train")
 
     def training_step(self, batch: Batch, batch_idx: int) -> Tensor:
         terms, _ = self.loss_terms(batch)
@@ -181,6 +197,7 @@ class FailureIdentifier(LightningModule, ABC):
         self.confusion[stage].update(logits.argmax(dim=1), batch["y"])
 
     def on_validation_epoch_end(self) -> None:
+        self._log_epoch_means("val")
         result = scores(self.confusion["val"].compute())
         self.confusion["val"].reset()
         self.log_dict(
@@ -190,6 +207,7 @@ class FailureIdentifier(LightningModule, ABC):
         )
 
     def on_test_epoch_end(self) -> None:
+        self._log_epoch_means("test")
         confusion = self.confusion["test"].compute()  # (C, C), rows = actual class
         self.confusion["test"].reset()
         self.test_confusion = confusion.cpu().numpy()

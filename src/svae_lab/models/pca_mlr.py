@@ -77,6 +77,7 @@ class PCAMLR(FailureIdentifier):
 
     def on_train_epoch_end(self) -> None:
         self.fit_collected()
+        super().on_train_epoch_end()
 
     def fit_collected(self) -> None:
         """Fit on the batches collected this epoch, if any, and log the training scores."""
