@@ -1,0 +1,76 @@
+"""Mean ± std over seeds, and the confusion matrices of appendix A.
+
+Confusion matrices are in the paper's layout: column j is actual class j, row i predicted
+class i, in percent of the actual class. The simplified matrix (both obstacle classes merged,
+appendix A) is computed from each seed's counts, normalised per actual class, and only then
+averaged, so a merged column is the share of all obstacle samples, not a mean of two shares.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+OBSTACLE_CLASSES = ("untraversable_obstacle", "traversable_obstacle")
+MERGED_OBSTACLE = "obstacle"
+
+
+def mean_std(values: np.ndarray, ddof: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and std over axis 0 (the seeds); std is NaN where fewer than ddof + 1 seeds.
+
+    Args:
+        values: (S, ...) one entry per seed.
+        ddof: 1 for the sample standard deviation, 0 for the population one.
+
+    Returns:
+        (mean, std), each shaped like one entry; both NaN when S = 0.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    shape = values.shape[1:]
+    if values.shape[0] == 0:
+        return np.full(shape, np.nan), np.full(shape, np.nan)
+    if values.shape[0] <= ddof:
+        return values.mean(axis=0), np.full(shape, np.nan)
+    return values.mean(axis=0), values.std(axis=0, ddof=ddof)
+
+
+def percent_predicted_by_actual(counts: np.ndarray) -> np.ndarray:
+    """(C, C) counts with rows = actual → percent with columns = actual, rows = predicted."""
+    counts = np.asarray(counts, dtype=np.float64)
+    totals = counts.sum(axis=1, keepdims=True)
+    return (100.0 * counts / np.maximum(totals, 1.0)).T
+
+
+def simplified_classes(class_names: list[str]) -> list[str] | None:
+    """The class list with both obstacle classes merged, or None if it lacks one of them."""
+    if not all(name in class_names for name in OBSTACLE_CLASSES):
+        return None
+    first = min(class_names.index(name) for name in OBSTACLE_CLASSES)
+    merged = [name for name in class_names if name not in OBSTACLE_CLASSES]
+    merged.insert(first, MERGED_OBSTACLE)
+    return merged
+
+
+def merge_obstacles(counts: np.ndarray, class_names: list[str]) -> np.ndarray:
+    """(C, C) counts (rows actual) → (C - 1, C - 1) counts with the obstacle classes summed.
+
+    Raises:
+        ValueError: if the class list lacks one of the two obstacle classes.
+    """
+    merged_names = simplified_classes(class_names)
+    if merged_names is None:
+        raise ValueError(
+            f"merge_obstacles: classes {class_names} do not contain both {list(OBSTACLE_CLASSES)}"
+        )
+    counts = np.asarray(counts, dtype=np.float64)
+    if counts.shape != (len(class_names), len(class_names)):
+        raise ValueError(
+            f"merge_obstacles: counts have shape {counts.shape}, expected "
+            f"({len(class_names)}, {len(class_names)}) for classes {class_names}"
+        )
+    target = [
+        merged_names.index(MERGED_OBSTACLE if name in OBSTACLE_CLASSES else name)
+        for name in class_names
+    ]
+    merge = np.zeros((len(merged_names), len(class_names)))  # (C - 1, C): old class → new class
+    merge[target, np.arange(len(class_names))] = 1.0
+    return merge @ counts @ merge.T
