@@ -6,7 +6,8 @@ STAMP := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
 .DEFAULT_GOAL := help
-.PHONY: help install test test-all lint format simulate clean
+.PHONY: help install test test-all lint format simulate reproduce reproduce-quick report ui benchmark clean
+UI_PORT ?= 5000
 
 help: ## List the targets and what they do
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  %-18s %s\n", $$1, $$2}'
@@ -35,6 +36,25 @@ format: $(STAMP) ## Apply ruff's fixes and formatting
 
 simulate: $(STAMP) ## Write the default simulated benchmark (cached) and its preview figure
 	$(BIN)/python -m svae_lab.simulate --preview
+
+reproduce: $(STAMP) ## The paper's protocol: 5 methods x 10 seeds on the simulated benchmark, then reports/paper/
+	$(BIN)/python -m svae_lab.simulate --preview
+	$(BIN)/python -m svae_lab.train -m experiment=paper
+	$(BIN)/python -m svae_lab.report --sweep paper --name paper
+
+reproduce-quick: $(STAMP) ## The same five methods on a small budget (3 seeds, svae_uni 5 epochs), then reports/quick/
+	$(BIN)/python -m svae_lab.simulate --preview
+	$(BIN)/python -m svae_lab.train -m experiment=quick
+	$(BIN)/python -m svae_lab.report --sweep quick --name quick
+
+ui: $(STAMP) ## The MLflow UI over the project's store, on 127.0.0.1 only (UI_PORT=5000)
+	@mkdir -p mlruns/artifacts
+	@echo "MLflow UI: http://127.0.0.1:$(UI_PORT)  (store: mlruns/mlflow.db; Ctrl-C stops it)"
+	$(BIN)/mlflow ui --backend-store-uri sqlite:///$(CURDIR)/mlruns/mlflow.db \
+		--default-artifact-root $(CURDIR)/mlruns/artifacts --host 127.0.0.1 --port $(UI_PORT)
+
+benchmark: $(STAMP) ## Training throughput of each method beside a bare PyTorch loop, and the matmul rate
+	$(BIN)/python benchmarks/throughput.py
 
 clean: ## Remove caches and outputs (keeps .venv and mlruns/)
 	rm -rf .pytest_cache .ruff_cache outputs multirun

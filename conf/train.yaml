@@ -14,6 +14,13 @@ defaults:
 seed: 0
 # Intra-op threads per job; null shares the machine's cores among the parallel jobs of a sweep.
 threads: null
+# Training budget per method, in epochs, overriding trainer.max_epochs (e.g. {svae_uni: 10}).
+epochs_by_method: {}
+# Reproduce profiles: a restarted sweep with the same key reuses its MLflow parent run, and with
+# skip_finished a run whose config (and data) already FINISHED there is not trained again.
+sweep_key: null
+skip_finished: false
+profile: null             # a note shown first in the sweep's report (e.g. what a quick profile cuts)
 # The validation metric whose best epoch is kept and tested (and returned to sweepers).
 select_metric: val/avg_acc
 # The SVAE loss (DESIGN.md §2): α = alpha_factor × basis, basis one of none | n_train | n_batches.
@@ -36,4 +43,4 @@ hydra:
     n_jobs: -1
   callbacks:
     mlflow_sweep:
-      _target_: svae_lab.tracking.SweepCallback
+      _target_: svae_lab.sweep.SweepCallback

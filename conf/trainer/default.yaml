@@ -4,7 +4,7 @@ accelerator: cpu          # auto: a GPU where there is one
 devices: 1
 precision: 32-true
 num_sanity_val_steps: 0
-log_every_n_steps: 10
+log_every_n_steps: 1    # the methods log epoch means only; nothing is logged per step
 enable_model_summary: false
 enable_progress_bar: true
 deterministic: false

@@ -2,14 +2,11 @@
 
 The default store is SQLite under the project's `mlruns/` (`sqlite:///…/mlruns/mlflow.db`,
 artefacts in `mlruns/artifacts`); `MLFLOW_TRACKING_URI` or `logger.tracking_uri` override it.
-A Hydra multirun becomes one parent run with its jobs nested under it: `SweepCallback` creates the
-experiment and the parent run once, before any job starts (so parallel jobs never race to create
-the SQLite schema), and writes the parent's id into the sweep directory for the jobs to find.
+Sweeps (one parent run, jobs nested under it) are in `svae_lab.sweep`.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import time
@@ -17,8 +14,7 @@ from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
-from hydra.experimental.callback import Callback
-from mlflow.entities import Metric, Param, RunTag
+from mlflow.entities import Metric, Param
 from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
@@ -26,7 +22,6 @@ from omegaconf import DictConfig, OmegaConf
 from svae_lab.robot import CONF_DIR
 
 PROJECT_DIR = CONF_DIR.parent
-SWEEP_FILE = "mlflow_sweep.json"
 T = TypeVar("T")
 
 
@@ -112,73 +107,3 @@ def git_commit() -> str:
         timeout=5,
     ).stdout.strip()
     return out.stdout.strip() + ("-dirty" if dirty else "")
-
-
-def sweep_parent(sweep_dir: str | Path) -> dict[str, str] | None:
-    """The parent run written by `SweepCallback` for this sweep directory, if any."""
-    path = Path(sweep_dir) / SWEEP_FILE
-    return json.loads(path.read_text()) if path.is_file() else None
-
-
-class SweepCallback(Callback):
-    """Hydra callback: one MLflow parent run per multirun, created before the jobs start."""
-
-    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
-        logger = config.logger
-        client = MlflowClient(tracking_uri(logger.tracking_uri))
-        experiment_id = get_experiment_id(client, logger.experiment_name, logger.artifact_location)
-        sweep_dir = Path(config.hydra.sweep.dir)
-        sweep_id = f"{Path(sweep_dir).name}-{os.getpid()}"
-        run = client.create_run(
-            experiment_id,
-            run_name=f"sweep-{config.get('experiment_name') or 'train'}-{sweep_dir.name}",
-            tags={
-                "svae_lab.sweep_id": sweep_id,
-                "svae_lab.role": "sweep",
-                "git_commit": git_commit(),
-            },
-        )
-        sweep_dir.mkdir(parents=True, exist_ok=True)
-        record = {
-            "run_id": run.info.run_id,
-            "experiment_id": experiment_id,
-            "sweep_id": sweep_id,
-            "tracking_uri": client.tracking_uri,
-        }
-        (sweep_dir / SWEEP_FILE).write_text(json.dumps(record))
-        retry(
-            lambda: client.log_batch(
-                run.info.run_id, tags=[RunTag("svae_lab.overrides", " ".join(_task_overrides()))]
-            )
-        )
-
-    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
-        record = sweep_parent(config.hydra.sweep.dir)
-        if record is None:
-            return
-        client = MlflowClient(record["tracking_uri"])
-        children = client.search_runs(
-            [record["experiment_id"]],
-            filter_string=f"tags.mlflow.parentRunId = '{record['run_id']}'",
-            max_results=5000,
-        )
-        failed = sum(run.info.status != "FINISHED" for run in children)
-        retry(
-            lambda: client.log_batch(
-                record["run_id"],
-                metrics=[
-                    Metric("sweep/n_runs", len(children), int(time.time() * 1000), 0),
-                    Metric("sweep/n_failed", failed, int(time.time() * 1000), 0),
-                ],
-            )
-        )
-        retry(lambda: client.set_terminated(record["run_id"], "FINISHED"))
-
-
-def _task_overrides() -> list[str]:
-    from hydra.core.hydra_config import HydraConfig
-
-    try:
-        return list(HydraConfig.get().overrides.task)
-    except ValueError:
-        return []

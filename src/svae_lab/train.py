@@ -11,6 +11,8 @@ wraps it and returns the selection metric for sweepers. The weights of the epoch
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import tempfile
 import time
@@ -28,6 +30,7 @@ from lightning.pytorch.loggers import MLFlowLogger
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
 
+from svae_lab import sweep as sweeps
 from svae_lab import tracking
 from svae_lab.artifacts import write_artifacts
 from svae_lab.data.datamodule import FieldDataModule
@@ -76,19 +79,38 @@ def method_name(cfg: DictConfig) -> str:
     return cfg.model._target_.split(".")[-2]  # svae_lab.models.<method>.<Class>
 
 
-def _start_run(cfg: DictConfig, method: str, robot: RobotConfig, dm: FieldDataModule):
-    client = MlflowClient(tracking.tracking_uri(cfg.logger.tracking_uri))
-    sweep = None
+# Keys that change how a run is watched or where it is stored, not what it computes.
+NOT_IN_CONFIG_HASH = ("logger", "threads", "skip_finished", "sweep_key", "profile")
+
+
+def config_hash(cfg: DictConfig, dataset_fingerprint: str) -> str:
+    """Identity of a run's computation: the resolved config (less `NOT_IN_CONFIG_HASH` and the
+    progress bar) and the data, so a restarted sweep recognises the runs it already finished."""
+    resolved = OmegaConf.to_container(cfg, resolve=True)
+    for key in NOT_IN_CONFIG_HASH:
+        resolved.pop(key, None)
+    resolved["trainer"].pop("enable_progress_bar", None)
+    text = json.dumps([resolved, dataset_fingerprint], sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _sweep() -> dict[str, Any] | None:
     hydra_cfg = _hydra_config()
     if hydra_cfg is not None and hydra_cfg.mode.name == "MULTIRUN":
-        sweep = tracking.sweep_parent(hydra_cfg.sweep.dir)
-    experiment_id = (
-        sweep["experiment_id"]
-        if sweep
-        else tracking.get_experiment_id(
-            client, cfg.logger.experiment_name, cfg.logger.artifact_location
-        )
-    )
+        return sweeps.sweep_record(hydra_cfg.sweep.dir)
+    return None
+
+
+def _finished_run(client: MlflowClient, experiment_id: str, sweep, identity: str):
+    """A FINISHED run with the same config hash (under the same parent in a sweep), if any."""
+    query = f"tags.`svae_lab.config_hash` = '{identity}' and attributes.status = 'FINISHED'"
+    if sweep:
+        query += f" and tags.`mlflow.parentRunId` = '{sweep['run_id']}'"
+    runs = client.search_runs([experiment_id], filter_string=query, max_results=1)
+    return runs[0] if runs else None
+
+
+def _start_run(cfg: DictConfig, client, experiment_id, sweep, method, robot, dm, identity):
     tags = {
         "method": method,
         "seed": str(cfg.seed),
@@ -96,13 +118,14 @@ def _start_run(cfg: DictConfig, method: str, robot: RobotConfig, dm: FieldDataMo
         "dataset_fingerprint": dm.fingerprint(),
         "git_commit": tracking.git_commit(),
         "svae_lab.sweep_id": sweep["sweep_id"] if sweep else "none",
+        "svae_lab.config_hash": identity,
     }
     if sweep:
         tags["mlflow.parentRunId"] = sweep["run_id"]
     run = tracking.retry(
         lambda: client.create_run(experiment_id, run_name=f"{method}-seed{cfg.seed}", tags=tags)
     )
-    return client, run.info.run_id
+    return run.info.run_id
 
 
 def train(cfg: DictConfig) -> dict[str, float]:
@@ -115,7 +138,21 @@ def train(cfg: DictConfig) -> dict[str, float]:
     datamodule.setup()
     model = instantiate(cfg.model, task=build_task(robot, datamodule), _convert_="object")
     method = method_name(cfg)
-    client, run_id = _start_run(cfg, method, robot, datamodule)
+    client = MlflowClient(tracking.tracking_uri(cfg.logger.tracking_uri))
+    sweep = _sweep()
+    experiment_id = (
+        sweep["experiment_id"]
+        if sweep
+        else tracking.get_experiment_id(
+            client, cfg.logger.experiment_name, cfg.logger.artifact_location
+        )
+    )
+    identity = config_hash(cfg, datamodule.fingerprint())
+    if cfg.skip_finished and (done := _finished_run(client, experiment_id, sweep, identity)):
+        _report(sweep, client, f"{method} seed={cfg.seed}: already finished in run "
+                f"{done.info.run_id}, skipped")  # fmt: skip
+        return dict(done.data.metrics)
+    run_id = _start_run(cfg, client, experiment_id, sweep, method, robot, datamodule, identity)
     try:
         tracking.log_params(client, run_id, cfg)
         tracking.log_metrics(
@@ -134,7 +171,8 @@ def train(cfg: DictConfig) -> dict[str, float]:
                 save_weights_only=True,
             )
             trainer_args = OmegaConf.to_container(cfg.trainer, resolve=True)
-            max_epochs = model.planned_epochs(trainer_args.pop("max_epochs"))
+            budget = cfg.epochs_by_method.get(method, trainer_args.pop("max_epochs"))
+            max_epochs = model.planned_epochs(budget)
             trainer = L.Trainer(
                 max_epochs=max_epochs,
                 logger=MLFlowLogger(run_id=run_id, tracking_uri=client.tracking_uri),
@@ -169,12 +207,20 @@ def train(cfg: DictConfig) -> dict[str, float]:
         tracking.retry(lambda: client.set_tag(run_id, "error", message))
         tracking.retry(lambda: client.set_terminated(run_id, "FAILED"))
         raise
-    print(
-        f"[svae_lab] {method} seed={cfg.seed}: test/avg_acc={metrics['test/avg_acc']:.4f} "
-        f"test/kappa={metrics['test/kappa']:.4f} ({metrics['time/train_s']:.0f} s, run {run_id})",
-        flush=True,
+    _report(
+        sweep,
+        client,
+        f"{method} seed={cfg.seed}: kappa {metrics['test/kappa']:.3f}, "
+        f"avg acc {metrics['test/avg_acc']:.3f}, {metrics['time/train_s']:.0f} s (run {run_id})",
     )
     return metrics
+
+
+def _report(sweep: dict[str, Any] | None, client: MlflowClient, line: str) -> None:
+    """One line per finished run; in a sweep with the count done and the time left."""
+    if sweep:
+        line = sweeps.progress_line(sweep, client, line)
+    print(f"[svae_lab] {line}", flush=True)
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="train")

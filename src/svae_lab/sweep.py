@@ -1,0 +1,179 @@
+"""Sweeps in MLflow: one parent run per Hydra multirun, its jobs nested under it, with progress.
+
+`SweepCallback` (registered in `conf/train.yaml`) runs in the launching process. Before any job
+starts it creates the experiment and the parent run (so parallel jobs never race to create the
+SQLite schema), counts the jobs of the sweep and writes all of it into the sweep directory
+(`mlflow_sweep.json`), where each job finds its parent. With `sweep_key` set (the reproduce
+profiles set it) a restarted sweep reuses the parent run of that key, so with `skip_finished`
+the runs that already finished are recognised and not redone. When the sweep ends the callback
+prints a summary per method and closes the parent run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.experimental.callback import Callback
+from mlflow.entities import Metric, RunTag
+from mlflow.tracking import MlflowClient
+from omegaconf import DictConfig, OmegaConf
+
+from svae_lab.tracking import get_experiment_id, git_commit, retry, tracking_uri
+
+SWEEP_FILE = "mlflow_sweep.json"
+
+
+def sweep_record(sweep_dir: str | Path) -> dict[str, Any] | None:
+    """What `SweepCallback` wrote for this sweep directory, if anything."""
+    path = Path(sweep_dir) / SWEEP_FILE
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def count_jobs(config: DictConfig) -> int:
+    """Jobs of the basic sweeper: the product of the sizes of the swept keys (the command line
+    overrides the experiment's `hydra.sweeper.params` key by key, as the sweeper does)."""
+    swept: dict[str, str] = {}
+    params = OmegaConf.select(config, "hydra.sweeper.params") or {}
+    for key, value in params.items():
+        swept[key] = f"{key}={value}"
+    for line in config.hydra.overrides.task:
+        key = line.split("=", 1)[0].lstrip("+~")
+        swept[key] = line
+    overrides = OverridesParser.create().parse_overrides(list(swept.values()))
+    sizes = [len(list(o.sweep_string_iterator())) for o in overrides if o.is_sweep_override()]
+    return math.prod(sizes)
+
+
+def children(client: MlflowClient, record: dict[str, Any]) -> list:
+    return client.search_runs(
+        [record["experiment_id"]],
+        filter_string=f"tags.mlflow.parentRunId = '{record['run_id']}'",
+        max_results=50000,
+    )
+
+
+def _find_parent(client: MlflowClient, experiment_id: str, sweep_key: str):
+    runs = client.search_runs(
+        [experiment_id],
+        filter_string=(
+            f"tags.`svae_lab.sweep_key` = '{sweep_key}' and tags.`svae_lab.role` = 'sweep'"
+        ),
+        order_by=["attributes.start_time DESC"],
+        max_results=1,
+    )
+    return runs[0] if runs else None
+
+
+class SweepCallback(Callback):
+    """Hydra callback: the MLflow parent run of a multirun, progress and the closing summary."""
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        logger = config.logger
+        client = MlflowClient(tracking_uri(logger.tracking_uri))
+        experiment_id = get_experiment_id(client, logger.experiment_name, logger.artifact_location)
+        sweep_dir = Path(config.hydra.sweep.dir)
+        key = config.get("sweep_key")
+        parent = _find_parent(client, experiment_id, key) if key else None
+        tags = {
+            "svae_lab.role": "sweep",
+            "git_commit": git_commit(),
+            "svae_lab.overrides": " ".join(config.hydra.overrides.task),
+            "svae_lab.profile": str(config.get("profile") or ""),
+        }
+        if parent is None:
+            sweep_id = key or f"{sweep_dir.name}-{os.getpid()}"
+            tags |= {"svae_lab.sweep_id": sweep_id, "svae_lab.sweep_key": key or ""}
+            parent = client.create_run(experiment_id, run_name=f"sweep-{sweep_id}", tags=tags)
+        else:  # a restart: the same parent, running again; jobs cut off last time are KILLED
+            client.update_run(parent.info.run_id, status="RUNNING")
+            record = {"run_id": parent.info.run_id, "experiment_id": experiment_id}
+            for run in children(client, record):
+                if run.info.status == "RUNNING":
+                    retry(lambda r=run: client.set_terminated(r.info.run_id, "KILLED"))
+            run_tags = [RunTag(name, value) for name, value in tags.items()]
+            retry(lambda: client.log_batch(parent.info.run_id, tags=run_tags))
+        record = {
+            "run_id": parent.info.run_id,
+            "experiment_id": experiment_id,
+            "sweep_id": parent.data.tags.get("svae_lab.sweep_id") or tags.get("svae_lab.sweep_id"),
+            "tracking_uri": client.tracking_uri,
+            "n_jobs": count_jobs(config),
+            "started": time.time(),
+        }
+        sweep_dir.mkdir(parents=True, exist_ok=True)
+        (sweep_dir / SWEEP_FILE).write_text(json.dumps(record))
+        print(
+            f"[svae_lab] sweep {record['sweep_id']}: {record['n_jobs']} runs, "
+            f"MLflow parent run {record['run_id']}",
+            flush=True,
+        )
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        record = sweep_record(config.hydra.sweep.dir)
+        if record is None:
+            return
+        client = MlflowClient(record["tracking_uri"])
+        runs = children(client, record)
+        finished = [run for run in runs if run.info.status == "FINISHED"]
+        now = int(time.time() * 1000)
+        metrics = [
+            Metric("sweep/n_runs", len(runs), now, 0),
+            Metric("sweep/n_finished", len(finished), now, 0),
+            Metric("sweep/n_failed", sum(run.info.status == "FAILED" for run in runs), now, 0),
+        ]
+        retry(lambda: client.log_batch(record["run_id"], metrics=metrics))
+        retry(lambda: client.set_terminated(record["run_id"], "FINISHED"))
+        print(summary(runs, time.time() - record["started"]), flush=True)
+
+
+def progress_line(record: dict[str, Any], client: MlflowClient, line: str) -> str:
+    """`line` with how many runs of the sweep are done and an estimate of the time left."""
+    runs = children(client, record)
+    done = sum(run.info.status == "FINISHED" for run in runs)
+    started_ms = record["started"] * 1000
+    done_now = sum(
+        run.info.status == "FINISHED" and run.info.start_time >= started_ms for run in runs
+    )
+    elapsed = time.time() - record["started"]
+    remaining = max(record["n_jobs"] - done, 0)
+    eta = elapsed / done_now * remaining if done_now else float("nan")
+    return f"[{done}/{record['n_jobs']}] {line} · elapsed {_clock(elapsed)} · left ≈ {_clock(eta)}"
+
+
+def _clock(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "?"
+    minutes, secs = divmod(int(seconds), 60)
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours}h{minutes:02d}m" if hours else f"{minutes}m{secs:02d}s"
+
+
+def summary(runs: list, wall_s: float) -> str:
+    """Per method: runs finished / failed, test kappa and average accuracy, time per run."""
+    lines = [f"[svae_lab] sweep finished in {_clock(wall_s)}", ""]
+    lines.append(f"{'method':10s} {'done':>5s} {'failed':>6s}  {'kappa':>13s}  {'avg acc':>13s}  "
+                 f"{'time/run':>8s}")  # fmt: skip
+    methods = sorted({run.data.tags.get("method", "?") for run in runs})
+    for method in methods:
+        mine = [run for run in runs if run.data.tags.get("method") == method]
+        ok = [run for run in mine if run.info.status == "FINISHED"]
+        failed = sum(run.info.status == "FAILED" for run in mine)
+
+        def stat(key: str, runs=ok) -> str:
+            values = [run.data.metrics[key] for run in runs if key in run.data.metrics]
+            return f"{np.mean(values):.3f} ± {np.std(values):.3f}" if values else "-"
+
+        times = [run.data.metrics.get("time/train_s", np.nan) for run in ok]
+        mean_time = f"{np.nanmean(times):.0f} s" if ok else "-"
+        lines.append(
+            f"{method:10s} {len(ok):5d} {failed:6d}  {stat('test/kappa'):>13s}  "
+            f"{stat('test/avg_acc'):>13s}  {mean_time:>8s}"
+        )
+    return "\n".join(lines)
