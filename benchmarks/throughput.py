@@ -158,7 +158,8 @@ def main() -> None:
                 flush=True,
             )
     print(
-        "\n| threads | method | platform (samples/s) | bare loop (samples/s) | ratio | matmul bound |"
+        "\n| threads | method | platform (samples/s) | bare loop (samples/s) | ratio "
+        "| matmul bound |"
     )
     print("|---|---|---|---|---|---|")
     for threads, method, platform, bare, limit in rows:
