@@ -1,5 +1,8 @@
 """Shared fixtures: small simulated datasets, built once per test session."""
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -21,3 +24,21 @@ def tiny_dataset_orchard(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The tiny benchmark for the orchard_scout robot (720 beams over 360°, 3 classes)."""
     cache = tmp_path_factory.mktemp("datasets_orchard")
     return ensure_benchmark(load_robot("orchard_scout"), load_simulator("tiny"), cache_dir=cache)
+
+
+@pytest.fixture(scope="session")
+def tiny_sweep(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """A real two-job multirun (svae, seeds 0 and 1, one short epoch) in a store of its own."""
+    root = tmp_path_factory.mktemp("sweep")
+    uri = f"sqlite:///{root / 'mlflow.db'}"
+    command = [
+        sys.executable, "-m", "svae_lab.train", "-m", "seed=0,1", "model=svae",
+        f"data.path={tiny_dataset}", f"logger.artifact_location={(root / 'artifacts').as_uri()}",
+        "trainer.max_epochs=1", "trainer.limit_train_batches=2",
+        "trainer.enable_progress_bar=false", "hydra.launcher.n_jobs=2",
+        f"hydra.sweep.dir={root / 'multirun'}",
+    ]  # fmt: skip
+    env = dict(os.environ, MLFLOW_TRACKING_URI=uri)
+    done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return {"uri": uri, "root": root, "stdout": done.stdout}

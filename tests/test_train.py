@@ -131,19 +131,8 @@ def test_bad_overrides_name_what_is_wrong(tiny_dataset, store):
         train(cfg)
 
 
-def test_two_job_multirun_lands_in_one_store_under_one_parent(tiny_dataset, tmp_path):
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    env = dict(os.environ, MLFLOW_TRACKING_URI=uri)
-    command = [
-        sys.executable, "-m", "svae_lab.train", "-m", "seed=0,1", "model=svae",
-        f"data.path={tiny_dataset}", f"logger.artifact_location={(tmp_path / 'a').as_uri()}",
-        "trainer.max_epochs=1", "trainer.limit_train_batches=2",
-        "trainer.enable_progress_bar=false", "hydra.launcher.n_jobs=2",
-        f"hydra.sweep.dir={tmp_path / 'sweep'}",
-    ]  # fmt: skip
-    done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr[-3000:]
-    client = MlflowClient(uri)
+def test_two_job_multirun_lands_in_one_store_under_one_parent(tiny_sweep):
+    client = MlflowClient(tiny_sweep["uri"])
     experiment = client.get_experiment_by_name("svae_lab")
     runs = client.search_runs([experiment.experiment_id])
     (parent,) = [run for run in runs if run.data.tags.get("svae_lab.role") == "sweep"]
@@ -158,3 +147,34 @@ def test_two_job_multirun_lands_in_one_store_under_one_parent(tiny_dataset, tmp_
         assert {"confusion.json", "timeline.png", "latent_grid.png"} <= artifact_names(
             client, run.info.run_id
         )
+    # one progress line per run with the count done, and the closing summary
+    assert "[2/2] svae seed=" in tiny_sweep["stdout"]
+    assert "sweep finished" in tiny_sweep["stdout"]
+
+
+def test_a_restarted_sweep_skips_finished_runs(tiny_dataset, tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    command = [
+        sys.executable, "-m", "svae_lab.train", "-m", "seed=0,1", "model=mlp",
+        f"data.path={tiny_dataset}", f"logger.artifact_location={(tmp_path / 'a').as_uri()}",
+        "trainer.max_epochs=1", "trainer.limit_train_batches=2", "logger.log_artifacts=false",
+        "trainer.enable_progress_bar=false", "hydra.launcher.n_jobs=1",
+        "sweep_key=restart_test", "skip_finished=true",
+    ]  # fmt: skip
+    env = dict(os.environ, MLFLOW_TRACKING_URI=uri)
+    first = subprocess.run(
+        [*command, f"hydra.sweep.dir={tmp_path / 's1'}"], env=env, capture_output=True, text=True
+    )
+    assert first.returncode == 0, first.stderr[-3000:]
+    again = subprocess.run(
+        [*command, "seed=0,1,2", f"hydra.sweep.dir={tmp_path / 's2'}"],
+        env=env, capture_output=True, text=True,
+    )  # fmt: skip
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert again.stdout.count("skipped") == 2 and "mlp seed=2: kappa" in again.stdout
+    client = MlflowClient(uri)
+    runs = client.search_runs([client.get_experiment_by_name("svae_lab").experiment_id])
+    parents = [run for run in runs if run.data.tags.get("svae_lab.role") == "sweep"]
+    assert len(parents) == 1 and parents[0].data.tags["svae_lab.sweep_id"] == "restart_test"
+    children = [run for run in runs if run.data.tags.get("mlflow.parentRunId")]
+    assert sorted(run.info.run_name for run in children) == ["mlp-seed0", "mlp-seed1", "mlp-seed2"]
