@@ -1,5 +1,7 @@
 # python -m svae_lab.train [group=option …] [key=value …]; see README.md.
+# _self_ first: the groups below, and experiment=… last of all, override this file's values.
 defaults:
+  - _self_
   - robot: terrasentia
   - data: default
   - model: svae
@@ -7,7 +9,6 @@ defaults:
   - logger: mlflow
   - experiment: null
   - override hydra/launcher: joblib
-  - _self_
 
 # Seeds the weights, the batch order and the augmentation noise; the run split and the
 # under-sampling use data.split_seed, fixed by default, so seeds vary only the weights (paper §4.3).
