@@ -6,8 +6,9 @@ Generates (or reuses) the benchmark, splits it with `split_runs(..., seed=0)` an
 test runs, the average per-class accuracy (mean recall over classes) and Cohen's kappa of
 (a) multinomial logistic regression on the standardised x_l only and
 (b) PCA(30) of x_h, with x_l, then logistic regression,
-both trained on the train runs with the class weights of the paper's balancing (the robot
-config's `balance`: keep × copies, e.g. normal 1/7, untraversable 3×), as the methods see them. The simulator is calibrated so
+both trained on the train runs with the class weights of the paper's balancing (the
+robot config's `balance`: keep × copies, e.g. normal 1/7, untraversable 3×), as the methods
+see them. The simulator is calibrated so
 that neither exceeds 90 % (DESIGN.md §3); calibrate with these two models only.
 """
 

@@ -125,7 +125,8 @@ class FieldDataModule(L.LightningDataModule):
         super().__init__()
         if augmentation not in AUGMENTATION_MODES:
             raise ConfigError(
-                f"data.augmentation: must be one of {list(AUGMENTATION_MODES)}, got {augmentation!r}"
+                f"data.augmentation: must be one of {list(AUGMENTATION_MODES)}, "
+                f"got {augmentation!r}"
             )
         if batch_size <= 0:
             raise ConfigError(f"data.batch_size: must be a positive integer, got {batch_size}")

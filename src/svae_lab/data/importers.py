@@ -2,8 +2,8 @@
 
     python -m svae_lab.data.importers authors SRC DEST [--robot terrasentia]
 
-The authors' published layout (Multimodal-SVAE): `SRC/<lidar_dir>/*.csv` and `SRC/<system_dir>/*.csv`,
-one file per run, paired by sorted file name.
+The authors' published layout (Multimodal-SVAE): `SRC/<lidar_dir>/*.csv` and
+`SRC/<system_dir>/*.csv`, one file per run, paired by sorted file name.
 - LiDAR line: `timestamp, r_0, …, r_1080` in millimetres at 40 Hz; the first `n_beams` ranges are
   used (the authors use r_0 … r_1079). A range of 0 is the scanner's "no return" and becomes +inf.
 - System line (5 Hz): wheel velocities left/right in columns 40 and 41 (0-based, m/s), the label in
@@ -100,11 +100,15 @@ def _import_run(lidar_path: Path, system_path: Path, robot: RobotConfig) -> RunL
         ranges[i] = np.where(millimetres == 0, np.inf, millimetres / 1000.0)
         if len(system_row) <= SYSTEM_RIGHT_COLUMN + 1:
             raise RunLogError(
-                f"{system_path}: line {i + 1}: {len(system_row)} columns, expected wheel "
-                f"velocities in columns {SYSTEM_LEFT_COLUMN}, {SYSTEM_RIGHT_COLUMN} and a label last"
+                f"{system_path}: line {i + 1}: {len(system_row)} columns, expected wheel velocities "
+                f"in columns {SYSTEM_LEFT_COLUMN}, {SYSTEM_RIGHT_COLUMN} and a label last"
             )
-        v_left[i] = _to_float(system_path, i, SYSTEM_LEFT_COLUMN, system_row[40], "v_left")
-        v_right[i] = _to_float(system_path, i, SYSTEM_RIGHT_COLUMN, system_row[41], "v_right")
+        v_left[i] = _to_float(
+            system_path, i, SYSTEM_LEFT_COLUMN, system_row[SYSTEM_LEFT_COLUMN], "v_left"
+        )
+        v_right[i] = _to_float(
+            system_path, i, SYSTEM_RIGHT_COLUMN, system_row[SYSTEM_RIGHT_COLUMN], "v_right"
+        )
         raw = _to_float(system_path, i, len(system_row) - 1, system_row[-1], "label")
         if raw not in AUTHORS_TO_PAPER_LABEL:
             raise RunLogError(
