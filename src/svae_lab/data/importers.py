@@ -101,7 +101,7 @@ def _import_run(lidar_path: Path, system_path: Path, robot: RobotConfig) -> RunL
         if len(system_row) <= SYSTEM_RIGHT_COLUMN + 1:
             raise RunLogError(
                 f"{system_path}: line {i + 1}: {len(system_row)} columns, expected wheel "
-                f"velocities in columns {SYSTEM_LEFT_COLUMN}, {SYSTEM_RIGHT_COLUMN} and a label last"
+                f"velocities in columns {SYSTEM_LEFT_COLUMN}, {SYSTEM_RIGHT_COLUMN}, label last"
             )
         v_left[i] = _to_float(
             system_path, i, SYSTEM_LEFT_COLUMN, system_row[SYSTEM_LEFT_COLUMN], "v_left"
