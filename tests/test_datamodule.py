@@ -94,3 +94,15 @@ def test_bad_data_config_names_the_key(tmp_path):
         FieldDataModule(robot, path=tmp_path, balance={"normal": {"keep": 1.0, "copies": 0}})
     with pytest.raises(ConfigError, match=r"data.batch_size"):
         FieldDataModule(robot, path=tmp_path, batch_size=0)
+
+
+def test_without_a_path_the_simulated_benchmark_is_generated_and_reused(tmp_path):
+    robot = load_robot("terrasentia")
+    dm = FieldDataModule(robot, simulator="tiny", cache_dir=tmp_path)
+    dm.setup()
+    (generated,) = tmp_path.iterdir()
+    assert dm.dataset.root == generated and dm.dataset.info.source
+    again = FieldDataModule(robot, simulator="tiny", cache_dir=tmp_path)
+    again.setup()
+    assert list(tmp_path.iterdir()) == [generated]
+    assert again.fingerprint() == dm.fingerprint()

@@ -73,6 +73,7 @@ def test_every_method_trains_tests_and_is_tracked(method, tiny_dataset, store):
     assert run.data.tags["method"] == method and run.data.tags["seed"] == "3"
     assert run.data.tags["robot"] == "terrasentia" and run.data.tags["dataset_fingerprint"]
     assert run.data.params["model._target_"] == cfg.model._target_
+    assert run.data.params["method"] == method and run.data.params["seed"] == "3"
     curves = {"train/loss", "val/avg_acc", "val/kappa"}
     if method in GENERATIVE - {"vae_mlp"}:
         curves |= {"train/recon", "train/kl", "train/ce", "val/recon", "val/kl", "val/ce"}

@@ -72,9 +72,11 @@ def flatten(config: Mapping[str, Any], prefix: str = "") -> Iterator[tuple[str, 
             yield name, str(value)[:6000]
 
 
-def log_params(client: MlflowClient, run_id: str, config: DictConfig) -> None:
+def log_params(client: MlflowClient, run_id: str, config: DictConfig, **extra: str) -> None:
+    """The resolved config, flattened (`model.latent_dim`, …), plus `extra` params."""
     container = OmegaConf.to_container(config, resolve=True)
     params = [Param(key, value) for key, value in flatten(container)]
+    params += [Param(key, str(value)) for key, value in extra.items()]
     for start in range(0, len(params), 100):  # MLflow takes at most 100 params per batch
         retry(lambda s=start: client.log_batch(run_id, params=params[s : s + 100]))
 

@@ -154,7 +154,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
         return dict(done.data.metrics)
     run_id = _start_run(cfg, client, experiment_id, sweep, method, robot, datamodule, identity)
     try:
-        tracking.log_params(client, run_id, cfg)
+        tracking.log_params(client, run_id, cfg, method=method)  # for the UI's compare view
         tracking.log_metrics(
             client,
             run_id,
