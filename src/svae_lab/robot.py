@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
@@ -23,6 +23,9 @@ CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 
 SIMULATOR_EVENTS = ("normal", "row_collision", "untraversable_obstacle", "traversable_obstacle")
 """The situations the field simulator can produce; a robot maps each to one of its classes."""
+
+
+T = TypeVar("T")
 
 
 class ConfigError(ValueError):
@@ -222,34 +225,37 @@ def check_balance(rule: ClassBalance, key: str) -> None:
         raise ConfigError(f"{key}.copies: must be >= 1, got {rule.copies}")
 
 
-def load_robot(source: str | Path | dict[str, Any] | DictConfig | RobotConfig) -> RobotConfig:
-    """Build a validated `RobotConfig` from a config name, a YAML path, a dict or a Hydra node.
+def load_config(schema: type[T], source: Any, group: str) -> T:
+    """Build a validated dataclass `schema` from a config name in `conf/<group>/`, a YAML path,
+    a dict or a Hydra node (an instance of `schema` passes through).
 
     Raises:
-        ConfigError: naming the file and the offending key.
+        ConfigError: naming the file and the offending key, e.g. `robot.lidar.n_beams`.
     """
-    if isinstance(source, RobotConfig):
+    if isinstance(source, schema):
         return source
     origin = "<config>"
     if isinstance(source, str | Path):
         path = Path(source)
         if not path.suffix:
-            path = CONF_DIR / "robot" / f"{source}.yaml"
+            path = CONF_DIR / group / f"{source}.yaml"
         if not path.is_file():
-            known = sorted(p.stem for p in (CONF_DIR / "robot").glob("*.yaml"))
-            raise ConfigError(f"{path}: no such robot config (known robots: {known})")
+            known = sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
+            raise ConfigError(f"{path}: no such {group} config (known: {known})")
         origin = str(path)
-        node: Any = OmegaConf.load(path)
-    else:
-        node = source
+        source = OmegaConf.load(path)
     try:
-        merged = OmegaConf.merge(OmegaConf.structured(RobotConfig), node)
-        robot = OmegaConf.to_object(merged)
+        config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(schema), source))
     except OmegaConfBaseException as error:
         key = getattr(error, "full_key", None) or "?"
         reason = str(error.msg).splitlines()[0]
-        raise ConfigError(f"{origin}: robot.{key}: {reason}") from None
+        raise ConfigError(f"{origin}: {group}.{key}: {reason}") from None
     except ConfigError as error:
         raise ConfigError(f"{origin}: {error}") from None
-    assert isinstance(robot, RobotConfig)
-    return robot
+    assert isinstance(config, schema)
+    return config
+
+
+def load_robot(source: str | Path | dict[str, Any] | DictConfig | RobotConfig) -> RobotConfig:
+    """A validated `RobotConfig` from a name (`conf/robot/<name>.yaml`), a path, a dict, a node."""
+    return load_config(RobotConfig, source, "robot")

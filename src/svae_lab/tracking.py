@@ -88,24 +88,19 @@ def log_metrics(client: MlflowClient, run_id: str, metrics: Mapping[str, float],
         retry(lambda s=start: client.log_batch(run_id, metrics=entries[s : s + 500]))
 
 
-def git_commit() -> str:
+def _git(*args: str) -> str | None:
     try:
         out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=PROJECT_DIR,
-            capture_output=True,
-            text=True,
-            timeout=5,
+            ["git", *args], cwd=PROJECT_DIR, capture_output=True, text=True, timeout=5
         )
     except (OSError, subprocess.TimeoutExpired):
+        return None
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
+def git_commit() -> str:
+    """The checkout's short commit, `-dirty` when tracked files changed; `unknown` outside git."""
+    commit = _git("rev-parse", "--short", "HEAD")
+    if commit is None:
         return "unknown"
-    if out.returncode != 0:
-        return "unknown"
-    dirty = subprocess.run(
-        ["git", "status", "--porcelain", "--untracked-files=no"],
-        cwd=PROJECT_DIR,
-        capture_output=True,
-        text=True,
-        timeout=5,
-    ).stdout.strip()
-    return out.stdout.strip() + ("-dirty" if dirty else "")
+    return commit + ("-dirty" if _git("status", "--porcelain", "--untracked-files=no") else "")

@@ -13,10 +13,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import OmegaConfBaseException
+from omegaconf import DictConfig
 
-from svae_lab.robot import CONF_DIR, SIMULATOR_EVENTS, ConfigError
+from svae_lab.robot import SIMULATOR_EVENTS, ConfigError, load_config
 
 ANOMALIES = SIMULATOR_EVENTS[1:]
 
@@ -142,33 +141,6 @@ def _check(cfg: SimulatorConfig) -> None:
 def load_simulator(
     source: str | Path | dict[str, Any] | DictConfig | SimulatorConfig,
 ) -> SimulatorConfig:
-    """Build a validated `SimulatorConfig` from a config name, a YAML path, a dict or a node.
-
-    Raises:
-        ConfigError: naming the file and the offending key.
-    """
-    if isinstance(source, SimulatorConfig):
-        return source
-    origin = "<config>"
-    if isinstance(source, str | Path):
-        path = Path(source)
-        if not path.suffix:
-            path = CONF_DIR / "simulator" / f"{source}.yaml"
-        if not path.is_file():
-            known = sorted(p.stem for p in (CONF_DIR / "simulator").glob("*.yaml"))
-            raise ConfigError(f"{path}: no such simulator config (known: {known})")
-        origin = str(path)
-        node: Any = OmegaConf.load(path)
-    else:
-        node = source
-    try:
-        merged = OmegaConf.merge(OmegaConf.structured(SimulatorConfig), node)
-        cfg = OmegaConf.to_object(merged)
-    except OmegaConfBaseException as error:
-        key = getattr(error, "full_key", None) or "?"
-        reason = str(error.msg).splitlines()[0]
-        raise ConfigError(f"{origin}: simulator.{key}: {reason}") from None
-    except ConfigError as error:
-        raise ConfigError(f"{origin}: {error}") from None
-    assert isinstance(cfg, SimulatorConfig)
-    return cfg
+    """A validated `SimulatorConfig` from a name (`conf/simulator/<name>.yaml`), a YAML path,
+    a dict or a node; errors name the file and the key."""
+    return load_config(SimulatorConfig, source, "simulator")
