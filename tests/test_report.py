@@ -99,7 +99,8 @@ def _run(client, experiment_id, parent, method, seed, start, *, status="FINISHED
 def _metrics(method, seed):
     accuracy, kappa = SCORES[(method, seed)]
     metrics = {f"test/acc/{name}": value for name, value in zip(CLASSES, accuracy)}
-    return {**metrics, "test/avg_acc": float(np.mean(accuracy)), "test/kappa": kappa}
+    timing = {"time/train_s": 10.0 * (int(seed) + 1)}  # 10, 20, 30 s
+    return {**metrics, "test/avg_acc": float(np.mean(accuracy)), "test/kappa": kappa, **timing}
 
 
 @pytest.fixture(scope="module")
@@ -251,6 +252,16 @@ def test_table1_mean_std_bold_and_n_are_computed_over_finished_seeds(paper_repor
     latex = (paper_report / "tables" / "table1.tex").read_text()
     assert r"\toprule" in latex and r"\bottomrule" in latex
     assert r"$\mathbf{97.00 \pm 1.41}$" in latex
+
+
+def test_cost_table_has_time_per_run_and_recon_error_where_there_is_one(paper_report):
+    rows = _read_csv(paper_report / "tables" / "cost.csv")
+    seeds = {"mlp": [10.0, 20.0, 30.0], "svae": [10.0, 20.0]}
+    for method, times in seeds.items():
+        column = "training wall time per run (s)"
+        assert float(rows[method][f"{column} mean"]) == pytest.approx(np.mean(times))
+        assert float(rows[method][f"{column} std"]) == pytest.approx(np.std(times, ddof=1))
+    assert rows["mlp"]["recon MAE (m) mean"] in ("", "nan")
 
 
 def test_failed_running_and_missing_seeds_are_reported_not_averaged(paper_report):

@@ -30,7 +30,13 @@ from svae_lab.report.stats import (
     percent_predicted_by_actual,
     simplified_classes,
 )
-from svae_lab.report.tables import confusion_table, results_table, to_markdown, write_table
+from svae_lab.report.tables import (
+    confusion_table,
+    cost_table,
+    results_table,
+    to_markdown,
+    write_table,
+)
 
 STD_NOTE = {
     0: "the population standard deviation over seeds (ddof=0)",
@@ -220,7 +226,7 @@ def _figures(
 
 
 def _write_runs_csv(groups: list[Group], path: Path) -> None:
-    metrics = ("test/avg_acc", "test/kappa")
+    metrics = ("test/avg_acc", "test/kappa", "time/train_s")
     with path.open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["row", "seed", "status", "counted", "run_id", "run_name", *metrics])
@@ -230,7 +236,9 @@ def _write_runs_csv(groups: list[Group], path: Path) -> None:
                 counted = run is not None and run in group.counted
                 status = "FINISHED" if counted else group.seed_status(seed)
                 if run is None:
-                    writer.writerow([group.label, seed, status, False, "", "", "", ""])
+                    writer.writerow(
+                        [group.label, seed, status, False, "", "", *[""] * len(metrics)]
+                    )
                     continue
                 values = [run.metrics.get(key, "") for key in metrics]
                 writer.writerow([group.label, seed, status, counted, run.run_id, run.name, *values])
@@ -297,6 +305,9 @@ def write_report(
     doc.add("## Table 1: classification results", "", to_markdown(table))
     doc.files(write_table(table, report_dir / "tables", "table1"))
     doc.add("Seeds per row:", "", *(f"- {group.status_line()}" for group in groups))
+    cost = cost_table(groups, ddof, corner=group_by)
+    doc.add("## Training time and reconstruction error", "", to_markdown(cost))
+    doc.files(write_table(cost, report_dir / "tables", "cost"))
     average = table.mean[:, len(class_names)]
     best = groups[int(np.nanargmax(average))]
 

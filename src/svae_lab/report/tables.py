@@ -76,6 +76,35 @@ def results_table(
     )
 
 
+COST_METRICS = {
+    "time/train_s": "training wall time per run (s)",
+    "test/recon_mae_m": "recon MAE (m)",
+}
+
+
+def cost_table(groups: list[Group], ddof: int, corner: str = "method") -> Table:
+    """Training time per run and, for generative methods, the test reconstruction error per
+    LiDAR point in metres (paper §4.3: 0.388 m); "—" where a method has none."""
+    mean, std = [], []
+    for group in groups:
+        values = np.array(
+            [[run.metrics.get(key, np.nan) for key in COST_METRICS] for run in group.counted]
+        ).reshape(len(group.counted), len(COST_METRICS))
+        m, s = mean_std(values, ddof)
+        mean.append(m)
+        std.append(s)
+    return Table(
+        title="Cost and reconstruction",
+        corner=corner,
+        columns=list(COST_METRICS.values()),
+        rows=[group.label for group in groups],
+        mean=np.array(mean),
+        std=np.array(std),
+        digits=[0, 3],
+        n=[len(group.counted) for group in groups],
+    )
+
+
 def confusion_table(title: str, percent: np.ndarray, class_names: list[str], ddof: int) -> Table:
     """Mean ± std of (S, C, C) per-seed percentages (columns actual, rows predicted)."""
     mean, std = mean_std(percent, ddof)
