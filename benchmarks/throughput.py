@@ -105,7 +105,9 @@ def bare_rate(cfg, datamodule, task, n_batches: int) -> float:
 
 
 def pca_rates(cfg, datamodule, task) -> tuple[float, float]:
+    # float64, as the platform's pca_mlr fits (same computation, no Trainer around it).
     x_h, x_l, y = (t.numpy() for t in datamodule._train_epoch(0))
+    x_h, x_l = x_h.astype(np.float64), x_l.astype(np.float64)
     start = time.perf_counter()
     pca = PCA(30, svd_solver="full").fit(x_h)
     features = np.concatenate([pca.transform(x_h), x_l], axis=1)
