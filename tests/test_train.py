@@ -1,6 +1,7 @@
 """The training entry point end to end: every method, MLflow records, sweeps, failures."""
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -121,6 +122,21 @@ def test_a_failing_run_is_marked_failed_with_its_error(tiny_dataset, store):
     _, run = the_run(uri)
     assert run.info.status == "FAILED"
     assert "no_such_metric" in run.data.tags["error"]
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("data.batch_size=many", "data.batch_size"),
+        ("data.no_such_key=1", "no_such_key"),
+        ("robot.lidar.n_beams=lots", "robot.lidar.n_beams"),
+        ("logger.log_artifacts=perhaps", "logger.log_artifacts"),
+    ],
+)
+def test_schemas_reject_bad_keys_and_types_when_composing(override, message, tiny_dataset, store):
+    _, artifacts = store
+    with pytest.raises(Exception, match=re.escape(message)):
+        make_cfg(tiny_dataset, artifacts, override)
 
 
 def test_bad_overrides_name_what_is_wrong(tiny_dataset, store):

@@ -1,6 +1,10 @@
 # The data module (svae_lab.data.datamodule.FieldDataModule).
 # A run-log directory (DESIGN.md §3); null uses the simulated default benchmark, generated and
 # cached on first use.
+defaults:
+  - base_data   # the schema (svae_lab.config): keys and types checked when composed
+  - _self_
+
 path: null
 simulator: default        # conf/simulator/<name>.yaml, used when path is null
 cache_dir: null           # null: $SVAE_LAB_CACHE or .cache/datasets in the project

@@ -1,4 +1,8 @@
 # MLflow tracking (DESIGN.md §5).
+defaults:
+  - base_logger   # the schema (svae_lab.config): keys and types checked when composed
+  - _self_
+
 tracking_uri: null        # null: $MLFLOW_TRACKING_URI, else sqlite:///<project>/mlruns/mlflow.db
 experiment_name: svae_lab
 artifact_location: null   # null: <project>/mlruns/artifacts for the default store

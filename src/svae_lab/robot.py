@@ -244,6 +244,7 @@ def load_config(schema: type[T], source: Any, group: str) -> T:
             raise ConfigError(f"{path}: no such {group} config (known: {known})")
         origin = str(path)
         source = OmegaConf.load(path)
+        source.pop("defaults", None)  # the Hydra schema line; the schema is applied here
     try:
         config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(schema), source))
     except OmegaConfBaseException as error:

@@ -33,6 +33,7 @@ from omegaconf import DictConfig, OmegaConf
 from svae_lab import sweep as sweeps
 from svae_lab import tracking
 from svae_lab.artifacts import write_artifacts
+from svae_lab.config import register_schemas
 from svae_lab.data.datamodule import FieldDataModule
 from svae_lab.models.base import TaskSpec
 from svae_lab.robot import CONF_DIR, RobotConfig, load_robot
@@ -221,6 +222,9 @@ def _report(sweep: dict[str, Any] | None, client: MlflowClient, line: str) -> No
     if sweep:
         line = sweeps.progress_line(sweep, client, line)
     print(f"[svae_lab] {line}", flush=True)
+
+
+register_schemas()
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="train")
