@@ -195,3 +195,13 @@ def test_a_restarted_sweep_skips_finished_runs(tiny_dataset, tmp_path):
     assert len(parents) == 1 and parents[0].data.tags["svae_lab.sweep_id"] == "restart_test"
     children = [run for run in runs if run.data.tags.get("mlflow.parentRunId")]
     assert sorted(run.info.run_name for run in children) == ["mlp-seed0", "mlp-seed1", "mlp-seed2"]
+
+
+def test_the_sweep_counts_its_jobs_per_method():
+    from svae_lab.sweep import count_jobs
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        quick = compose("train", overrides=["experiment=quick"], return_hydra_config=True)
+        single = compose("train", overrides=["model=mlp"], return_hydra_config=True)
+    assert count_jobs(quick) == {m: 3 for m in ("svae_uni", "mlp", "vae_mlp", "svae", "pca_mlr")}
+    assert count_jobs(single) == {"mlp": 1}

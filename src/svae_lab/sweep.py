@@ -36,9 +36,10 @@ def sweep_record(sweep_dir: str | Path) -> dict[str, Any] | None:
     return json.loads(path.read_text()) if path.is_file() else None
 
 
-def count_jobs(config: DictConfig) -> int:
-    """Jobs of the basic sweeper: the product of the sizes of the swept keys (the command line
-    overrides the experiment's `hydra.sweeper.params` key by key, as the sweeper does)."""
+def count_jobs(config: DictConfig) -> dict[str, int]:
+    """Jobs of the basic sweeper per model config: the product of the sizes of the swept keys
+    (the command line overrides the experiment's `hydra.sweeper.params` key by key, as the
+    sweeper does), split over the swept (or the one chosen) model."""
     swept: dict[str, str] = {}
     params = OmegaConf.select(config, "hydra.sweeper.params") or {}
     for key, value in params.items():
@@ -47,8 +48,24 @@ def count_jobs(config: DictConfig) -> int:
         key = line.split("=", 1)[0].lstrip("+~")
         swept[key] = line
     overrides = OverridesParser.create().parse_overrides(list(swept.values()))
-    sizes = [len(list(o.sweep_string_iterator())) for o in overrides if o.is_sweep_override()]
-    return math.prod(sizes)
+    models = [str(config.hydra.runtime.choices.get("model", "model"))]
+    total = 1
+    for override in overrides:
+        if override.is_sweep_override():
+            values = list(override.sweep_string_iterator())
+            if override.key_or_group == "model":
+                models = values
+            else:
+                total *= len(values)
+        elif override.key_or_group == "model":
+            models = [override.value()]
+    return {model: total for model in models}
+
+
+def parallel_jobs(config: DictConfig) -> int:
+    n_jobs = int(OmegaConf.select(config, "hydra.launcher.n_jobs", default=1) or 1)
+    cores = os.cpu_count() or 1
+    return cores if n_jobs < 0 else min(n_jobs, cores)
 
 
 def children(client: MlflowClient, record: dict[str, Any]) -> list:
@@ -104,13 +121,14 @@ class SweepCallback(Callback):
             "experiment_id": experiment_id,
             "sweep_id": parent.data.tags.get("svae_lab.sweep_id") or tags.get("svae_lab.sweep_id"),
             "tracking_uri": client.tracking_uri,
-            "n_jobs": count_jobs(config),
+            "jobs": count_jobs(config),
+            "parallel": parallel_jobs(config),
             "started": time.time(),
         }
         sweep_dir.mkdir(parents=True, exist_ok=True)
         (sweep_dir / SWEEP_FILE).write_text(json.dumps(record))
         print(
-            f"[svae_lab] sweep {record['sweep_id']}: {record['n_jobs']} runs, "
+            f"[svae_lab] sweep {record['sweep_id']}: {sum(record['jobs'].values())} runs, "
             f"MLflow parent run {record['run_id']}",
             flush=True,
         )
@@ -134,17 +152,24 @@ class SweepCallback(Callback):
 
 
 def progress_line(record: dict[str, Any], client: MlflowClient, line: str) -> str:
-    """`line` with how many runs of the sweep are done and an estimate of the time left."""
+    """`line` with how many runs of the sweep are done and an estimate of the time left: the
+    remaining runs of each method at the mean wall time of that method's finished runs (all
+    finished runs' mean while a method has none), shared among the parallel jobs."""
     runs = children(client, record)
-    done = sum(run.info.status == "FINISHED" for run in runs)
-    started_ms = record["started"] * 1000
-    done_now = sum(
-        run.info.status == "FINISHED" and run.info.start_time >= started_ms for run in runs
-    )
+    finished = [run for run in runs if run.info.status == "FINISHED" and run.info.end_time]
+    seconds: dict[str, list[float]] = {}
+    for run in finished:
+        duration = (run.info.end_time - run.info.start_time) / 1000
+        seconds.setdefault(run.data.tags.get("method", "?"), []).append(duration)
+    fallback = np.mean([t for times in seconds.values() for t in times]) if finished else np.nan
+    left = 0.0
+    for method, n_jobs in record["jobs"].items():
+        n_left = max(n_jobs - len(seconds.get(method, [])), 0)
+        left += n_left * (np.mean(seconds[method]) if method in seconds else fallback)
+    eta = left / record["parallel"]
     elapsed = time.time() - record["started"]
-    remaining = max(record["n_jobs"] - done, 0)
-    eta = elapsed / done_now * remaining if done_now else float("nan")
-    return f"[{done}/{record['n_jobs']}] {line} · elapsed {_clock(elapsed)} · left ≈ {_clock(eta)}"
+    total = sum(record["jobs"].values())
+    return f"[{len(finished)}/{total}] {line} · elapsed {_clock(elapsed)} · left ≈ {_clock(eta)}"
 
 
 def _clock(seconds: float) -> str:
