@@ -11,7 +11,8 @@ For each method and thread count it prints samples/s of
 and the machine's measured fp32 matmul rate, with the samples/s that rate would allow for the
 method's dense layers (6 FLOP per weight per sample for forward + backward), so the distance to
 the hardware limit is visible. pca_mlr has no gradient steps: its "throughput" is the fitting of
-PCA + logistic regression on the whole training set (platform vs scikit-learn alone).
+PCA + logistic regression on the whole training set (platform vs scikit-learn alone, with its
+default solvers). Each figure is the best of `--repeats` measurements.
 """
 
 from __future__ import annotations
@@ -109,7 +110,7 @@ def pca_rates(cfg, datamodule, task) -> tuple[float, float]:
     x_h, x_l, y = (t.numpy() for t in datamodule._train_epoch(0))
     x_h, x_l = x_h.astype(np.float64), x_l.astype(np.float64)
     start = time.perf_counter()
-    pca = PCA(30, svd_solver="full").fit(x_h)
+    pca = PCA(30).fit(x_h)  # scikit-learn's defaults, as a user of it would write
     features = np.concatenate([pca.transform(x_h), x_l], axis=1)
     LogisticRegression(max_iter=2000).fit(features, y)
     bare = len(y) / (time.perf_counter() - start)
@@ -127,7 +128,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--methods", default="mlp,pca_mlr,vae_mlp,svae_uni,svae")
     parser.add_argument("--threads", default="1,2")
-    parser.add_argument("--batches", type=int, default=30)
+    parser.add_argument("--batches", type=int, default=70, help="timed batches (an epoch: 77)")
+    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         base = compose("train")
@@ -146,11 +148,16 @@ def main() -> None:
                 cfg = compose("train", overrides=[f"model={method}"])
             torch.manual_seed(0)
             if method == "pca_mlr":
-                platform, bare = pca_rates(cfg, datamodule, task)
+                rates = [pca_rates(cfg, datamodule, task) for _ in range(args.repeats)]
+                platform, bare = max(r[0] for r in rates), max(r[1] for r in rates)
                 limit = float("nan")
             else:
-                platform = platform_rate(cfg, datamodule, task, args.batches)
-                bare = bare_rate(cfg, datamodule, task, args.batches)
+                platform = max(
+                    platform_rate(cfg, datamodule, task, args.batches) for _ in range(args.repeats)
+                )
+                bare = max(
+                    bare_rate(cfg, datamodule, task, args.batches) for _ in range(args.repeats)
+                )
                 weights = dense_weights(instantiate(cfg.model, task=task, _convert_="object"))
                 limit = gflops * 1e9 / (6 * weights)
             rows.append((threads, method, platform, bare, limit))

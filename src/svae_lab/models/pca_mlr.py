@@ -105,7 +105,9 @@ class PCAMLR(FailureIdentifier):
         if missing:
             names = [self.task.class_names[c] for c in missing]
             raise ValueError(f"pca_mlr: the training batches contain no example of {names}")
-        pca = PCA(n_components=self.n_components, svd_solver="full").fit(x_h)
+        # Exact and deterministic like the full SVD, ~5× faster for N ≫ H: the eigenvectors of
+        # the (H, H) covariance.
+        pca = PCA(n_components=self.n_components, svd_solver="covariance_eigh").fit(x_h)
         features = np.concatenate([pca.transform(x_h), x_l], axis=1)  # (N, K + L)
         regression = LogisticRegression(solver="lbfgs", max_iter=self.max_iter).fit(features, y)
         coef, intercept = regression.coef_, regression.intercept_
