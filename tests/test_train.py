@@ -205,3 +205,16 @@ def test_the_sweep_counts_its_jobs_per_method():
         single = compose("train", overrides=["model=mlp"], return_hydra_config=True)
     assert count_jobs(quick) == {m: 3 for m in ("svae_uni", "mlp", "vae_mlp", "svae", "pca_mlr")}
     assert count_jobs(single) == {"mlp": 1}
+
+
+@pytest.mark.parametrize(
+    "experiment", sorted(p.stem for p in (CONF_DIR / "experiment").glob("*.yaml"))
+)
+def test_every_experiment_config_composes_and_trains(experiment, tiny_dataset, store):
+    _, artifacts = store
+    cfg = make_cfg(
+        tiny_dataset, artifacts, f"experiment={experiment}", "logger.log_artifacts=false",
+        "trainer.limit_train_batches=1", "epochs_by_method={}",
+    )  # fmt: skip
+    assert cfg.sweep_key == experiment and cfg.skip_finished
+    assert "test/kappa" in train(cfg)
