@@ -18,26 +18,15 @@ from lightning.pytorch.utilities import rank_zero_warn
 from torch import Tensor
 from torch.nn import functional as F
 
-from svae_lab.models.base import (
-    Batch,
-    GenerativeFailureIdentifier,
-    LossConfig,
-    OptimizerFactory,
-    TaskSpec,
-)
-from svae_lab.models.components import (
-    GaussianDecoder,
-    GaussianEncoder,
-    build_mlp,
-    hidden_sizes,
-    positive_int,
-    reparameterise,
-)
+from svae_lab.models.base import Batch, LossConfig, OptimizerFactory, TaskSpec
+from svae_lab.models.components import positive_int, reparameterise
 from svae_lab.models.losses import elbo_terms
+from svae_lab.models.svae import SVAE
 
 
-class VAEMLP(GenerativeFailureIdentifier):
-    """A VAE of x_h, then a classifier on its frozen encoder.
+class VAEMLP(SVAE):
+    """A VAE of x_h, then a classifier on its frozen encoder: the SVAE's network (encoder,
+    decoder, classifier on [mu, log_var, x_l]) trained in two stages instead of one.
 
     Args:
         task: What the data decides (sizes, class names, dataset size).
@@ -64,9 +53,10 @@ class VAEMLP(GenerativeFailureIdentifier):
         vae_epochs: int | None = None,
         classifier_epochs: int | None = None,
     ) -> None:
-        super().__init__(task, optimizer)
-        self.sigma2 = LossConfig.from_mapping(loss).sigma2
-        self.latent_dim = positive_int(latent_dim, "model.latent_dim")
+        super().__init__(
+            task, optimizer, loss, latent_dim, encoder_hidden, decoder_hidden, classifier_hidden
+        )
+        self.sigma2 = self.loss_config.sigma2
         self.configured_stage_epochs = (
             None if vae_epochs is None else positive_int(vae_epochs, "model.vae_epochs"),
             None
@@ -75,17 +65,6 @@ class VAEMLP(GenerativeFailureIdentifier):
         )
         self.vae_epochs: int | None = None
         self.classifier_epochs: int | None = None
-        self.encoder = GaussianEncoder(
-            self.task.n_beams, hidden_sizes(encoder_hidden, "model.encoder_hidden"), self.latent_dim
-        )
-        self.decoder = GaussianDecoder(
-            self.latent_dim, hidden_sizes(decoder_hidden, "model.decoder_hidden"), self.task.n_beams
-        )
-        self.classifier = build_mlp(
-            2 * self.latent_dim + self.task.n_low_dim,
-            hidden_sizes(classifier_hidden, "model.classifier_hidden"),
-            self.task.n_classes,
-        )
 
     def planned_epochs(self, max_epochs: int) -> int:
         """Fix the stage lengths (None → `max_epochs`) and return their sum."""
@@ -114,17 +93,6 @@ class VAEMLP(GenerativeFailureIdentifier):
         self.decoder.requires_grad_(not stage_2)
         self.classifier.requires_grad_(stage_2)
         self.log("train/stage", 2.0 if stage_2 else 1.0, on_step=False, on_epoch=True)
-
-    def encode(self, x_h: Tensor, x_l: Tensor) -> tuple[Tensor, Tensor]:
-        return self.encoder(x_h)
-
-    def decode(self, z: Tensor) -> Tensor:
-        return self.decoder(z)
-
-    def forward(self, x_h: Tensor, x_l: Tensor) -> Tensor:
-        """(B, H), (B, L) → (B, C) logits."""
-        mu, log_var = self.encode(x_h, x_l)
-        return self.classifier(torch.cat([mu, log_var, x_l], dim=1))
 
     def loss_terms(self, batch: Batch) -> tuple[dict[str, Tensor], Tensor]:
         x_h, x_l = batch["x_h"], batch["x_l"]  # (B, H), (B, L)
