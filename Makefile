@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
 .DEFAULT_GOAL := help
-.PHONY: help install test test-all lint format simulate reproduce reproduce-quick report ui benchmark clean
+.PHONY: help install test lint format simulate reproduce reproduce-quick report ui benchmark clean
 UI_PORT ?= 5000
 
 help: ## List the targets and what they do
@@ -20,10 +20,7 @@ $(STAMP): pyproject.toml constraints.txt
 
 install: $(STAMP) ## Create .venv and install svae_lab with its dev tools (pinned by constraints.txt; no-op when done)
 
-test: $(STAMP) ## Install if needed, then run the test suite (without the slow tests)
-	$(BIN)/python -m pytest -m "not slow" -q
-
-test-all: $(STAMP) ## The whole test suite, slow tests included
+test: $(STAMP) ## Install if needed, then run the whole test suite (about 3 min on 2 cores)
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP) ## ruff check and format check
