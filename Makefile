@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
 .DEFAULT_GOAL := help
-.PHONY: help install test lint format simulate reproduce reproduce-quick report ui benchmark clean
+.PHONY: help install test lint format simulate reproduce reproduce-quick ui benchmark clean
 UI_PORT ?= 5000
 
 help: ## List the targets and what they do
