@@ -4,6 +4,7 @@ import torch
 
 from runlog_factory import make_dataset
 from svae_lab.data.datamodule import FieldDataModule
+from svae_lab.data.features import FeatureStats
 from svae_lab.robot import ConfigError, load_robot
 
 
@@ -106,3 +107,12 @@ def test_without_a_path_the_simulated_benchmark_is_generated_and_reused(tmp_path
     again.setup()
     assert list(tmp_path.iterdir()) == [generated]
     assert again.fingerprint() == dm.fingerprint()
+
+
+def test_feature_stats_saved_with_a_model_load_back_exactly(setup_module_for_robot, tmp_path):
+    _, _, dm = setup_module_for_robot
+    dm.stats.save(tmp_path / "feature_stats.json")
+    loaded = FeatureStats.load(tmp_path / "feature_stats.json")
+    np.testing.assert_array_equal(
+        loaded.apply(dm.test_split.x_l), dm.stats.apply(dm.test_split.x_l)
+    )

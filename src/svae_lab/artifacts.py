@@ -70,8 +70,7 @@ def _in_chunks(function, *arrays: np.ndarray, chunk: int = 2048) -> np.ndarray:
     outputs = []
     for start in range(0, len(arrays[0]), chunk):
         tensors = [torch.from_numpy(np.ascontiguousarray(a[start : start + chunk])) for a in arrays]
-        result = function(*tensors)
-        outputs.append(result.cpu().numpy() if isinstance(result, torch.Tensor) else result)
+        outputs.append(function(*tensors).cpu().numpy())
     return np.concatenate(outputs)
 
 

@@ -137,7 +137,6 @@ def train(cfg: DictConfig) -> dict[str, float]:
     L.seed_everything(cfg.seed, workers=False, verbose=False)
     datamodule = build_datamodule(cfg, robot)
     datamodule.setup()
-    model = instantiate(cfg.model, task=build_task(robot, datamodule), _convert_="object")
     method = method_name(cfg)
     client = MlflowClient(tracking.tracking_uri(cfg.logger.tracking_uri))
     sweep = _sweep()
@@ -153,6 +152,8 @@ def train(cfg: DictConfig) -> dict[str, float]:
         _report(sweep, client, f"{method} seed={cfg.seed}: already finished in run "
                 f"{done.info.run_id}, skipped")  # fmt: skip
         return dict(done.data.metrics)
+    # Built after the skip check: a restarted sweep need not allocate svae_uni's 35 M weights.
+    model = instantiate(cfg.model, task=build_task(robot, datamodule), _convert_="object")
     run_id = _start_run(cfg, client, experiment_id, sweep, method, robot, datamodule, identity)
     try:
         tracking.log_params(client, run_id, cfg, method=method)  # for the UI's compare view

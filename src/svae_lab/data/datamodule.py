@@ -48,17 +48,6 @@ class Split:
     def __len__(self) -> int:
         return len(self.y)
 
-    def select(self, rows: np.ndarray) -> Split:
-        return Split(
-            self.x_h[rows],
-            self.x_l[rows],
-            self.y[rows],
-            self.run_ids,
-            self.run_index[rows],
-            self.t[rows],
-            self.reset[rows],
-        )
-
 
 class InMemoryBatches:
     """Batches sliced from tensors held in memory (no per-sample `__getitem__` + collate).
