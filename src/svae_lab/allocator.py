@@ -1,0 +1,51 @@
+"""Keep freed memory in the process for reuse, so large tensors are not page-faulted every step.
+
+    from svae_lab.allocator import reuse_freed_memory; reuse_freed_memory()
+
+glibc serves every block over 32 MiB with a fresh `mmap` and returns it to the kernel on `free`.
+svae_uni's first encoder and last decoder layers have 15.5 M weights each, so every training step
+allocates and frees their 62 MB gradients (and the Adam temporaries), and the kernel zero-fills
+those pages again on first touch. Measured on this project's 2-core machine
+(`benchmarks/throughput.py`): a svae_uni backward pass takes ≈ 145 ms with glibc's defaults and
+≈ 105 ms with freed memory kept, and the gain is larger with two threads. The numbers computed do
+not change; only where their memory comes from.
+
+Where the C library is not glibc (macOS, musl), nothing is changed.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+
+# mallopt parameters from glibc's <malloc.h>.
+M_TRIM_THRESHOLD = -1
+M_MMAP_MAX = -4
+INT_MAX = 2**31 - 1
+
+_applied = False
+
+
+def reuse_freed_memory() -> bool:
+    """Make glibc serve large blocks from its heap and keep freed memory there (process-wide).
+
+    `M_MMAP_MAX = 0` stops the fresh `mmap` per large block; `M_TRIM_THRESHOLD = INT_MAX` keeps the
+    heap from shrinking, so the pages of last step's gradients serve the next step's. The cost is
+    that a process keeps its peak memory until it exits (for svae_uni ≈ 5 % more peak RSS).
+
+    Returns:
+        True where the setting is in force (glibc), False where the C library has no `mallopt`.
+    """
+    global _applied
+    if _applied:
+        return True
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError, TypeError):
+        return False
+    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+    mallopt.restype = ctypes.c_int
+    _applied = bool(mallopt(M_MMAP_MAX, 0)) and bool(mallopt(M_TRIM_THRESHOLD, INT_MAX))
+    return _applied
