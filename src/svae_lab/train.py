@@ -32,11 +32,18 @@ from omegaconf import DictConfig, OmegaConf
 
 from svae_lab import sweep as sweeps
 from svae_lab import tracking
+from svae_lab.allocator import reuse_freed_memory
 from svae_lab.artifacts import write_artifacts
 from svae_lab.config import register_schemas
 from svae_lab.data.datamodule import FieldDataModule
 from svae_lab.models.base import TaskSpec
+from svae_lab.progress_bar import ThrottledProgressBar
 from svae_lab.robot import CONF_DIR, RobotConfig, load_robot
+
+
+def progress_callbacks(trainer_args: dict[str, Any]) -> list[ThrottledProgressBar]:
+    """The progress bar, throttled, where the trainer config enables one (Lightning's default)."""
+    return [ThrottledProgressBar()] if trainer_args.get("enable_progress_bar", True) else []
 
 
 def _hydra_config() -> Any | None:
@@ -81,7 +88,14 @@ def method_name(cfg: DictConfig) -> str:
 
 
 # Keys that change how a run is watched or where it is stored, not what it computes.
-NOT_IN_CONFIG_HASH = ("logger", "threads", "skip_finished", "sweep_key", "profile")
+NOT_IN_CONFIG_HASH = (
+    "logger",
+    "threads",
+    "reuse_freed_memory",
+    "skip_finished",
+    "sweep_key",
+    "profile",
+)
 
 
 def config_hash(cfg: DictConfig, dataset_fingerprint: str) -> str:
@@ -133,6 +147,8 @@ def train(cfg: DictConfig) -> dict[str, float]:
     """Train one method as `cfg` says, select on validation, test once; return the metrics."""
     started = time.perf_counter()
     torch.set_num_threads(thread_count(cfg))
+    if cfg.reuse_freed_memory:
+        reuse_freed_memory()
     robot = load_robot(cfg.robot)
     L.seed_everything(cfg.seed, workers=False, verbose=False)
     datamodule = build_datamodule(cfg, robot)
@@ -178,7 +194,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
             trainer = L.Trainer(
                 max_epochs=max_epochs,
                 logger=MLFlowLogger(run_id=run_id, tracking_uri=client.tracking_uri),
-                callbacks=[checkpoint],
+                callbacks=[checkpoint, *progress_callbacks(trainer_args)],
                 default_root_dir=tmp,
                 **trainer_args,
             )
