@@ -70,13 +70,12 @@ class InMemoryBatches:
     def __iter__(self) -> Iterator[dict[str, torch.Tensor]]:
         x_h, x_l, y = self.make_epoch(self.epoch)
         self.epoch += 1
-        n = len(y)
-        order = torch.randperm(n, generator=self.generator) if self.shuffle else None
-        for start in range(0, n, self.batch_size):
-            if order is None:
-                rows = slice(start, start + self.batch_size)
-            else:
-                rows = order[start : start + self.batch_size]
+        if self.shuffle:
+            # One gather per epoch; each batch is then a view, not a copy of its rows.
+            order = torch.randperm(len(y), generator=self.generator)
+            x_h, x_l, y = x_h[order], x_l[order], y[order]
+        for start in range(0, len(y), self.batch_size):
+            rows = slice(start, start + self.batch_size)
             yield {"x_h": x_h[rows], "x_l": x_l[rows], "y": y[rows]}
 
 

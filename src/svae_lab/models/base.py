@@ -142,6 +142,11 @@ class FailureIdentifier(LightningModule, ABC):
             {stage: MulticlassConfusionMatrix(self.task.n_classes) for stage in ("val", "test")}
         )
         self.test_confusion: np.ndarray | None = None
+        # One optimiser step per batch, taken in `training_step`: Lightning's automatic
+        # optimisation wraps each step in a closure and hooks that cost ≈ 0.2 ms of a 3 ms svae
+        # step (benchmarks/throughput.py). Lightning then refuses `gradient_clip_val` and
+        # `accumulate_grad_batches`, which none of the paper's methods uses.
+        self.automatic_optimization = False
         self._epoch_sums: dict[str, dict[str, tuple[Tensor, int]]] = {}  # stage → term → sum, n
 
     @abstractmethod
@@ -183,6 +188,10 @@ class FailureIdentifier(LightningModule, ABC):
     def training_step(self, batch: Batch, batch_idx: int) -> Tensor:
         terms, _ = self.loss_terms(batch)
         self.log_terms("train", terms, len(batch["y"]))
+        optimizer = self.optimizers()  # Lightning's wrapper: precision plugins still apply
+        optimizer.zero_grad()
+        self.manual_backward(terms["loss"])
+        optimizer.step()
         return terms["loss"]
 
     def validation_step(self, batch: Batch, batch_idx: int) -> None:

@@ -36,7 +36,6 @@ class PCAMLR(FailureIdentifier):
         self, task: TaskSpec | Mapping, n_components: int = 30, max_iter: int = 2000
     ) -> None:
         super().__init__(task, optimizer=None)
-        self.automatic_optimization = False
         self.n_components = positive_int(n_components, "model.n_components")
         if self.n_components > self.task.n_beams:
             raise ValueError(
