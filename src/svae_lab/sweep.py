@@ -19,12 +19,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+from hydra.core.global_hydra import GlobalHydra
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.experimental.callback import Callback
+from hydra.utils import instantiate
 from mlflow.entities import Metric, RunTag
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
 
+from svae_lab.models.base import TaskSpec
+from svae_lab.robot import load_robot
 from svae_lab.tracking import get_experiment_id, git_commit, retry, tracking_uri
 
 SWEEP_FILE = "mlflow_sweep.json"
@@ -36,10 +41,9 @@ def sweep_record(sweep_dir: str | Path) -> dict[str, Any] | None:
     return json.loads(path.read_text()) if path.is_file() else None
 
 
-def count_jobs(config: DictConfig) -> dict[str, int]:
-    """Jobs of the basic sweeper per model config: the product of the sizes of the swept keys
-    (the command line overrides the experiment's `hydra.sweeper.params` key by key, as the
-    sweeper does), split over the swept (or the one chosen) model."""
+def _sweep_overrides(config: DictConfig) -> list:
+    """The sweep's overrides, parsed: the experiment's `hydra.sweeper.params`, overridden key by
+    key by the command line, as the basic sweeper merges them."""
     swept: dict[str, str] = {}
     params = OmegaConf.select(config, "hydra.sweeper.params") or {}
     for key, value in params.items():
@@ -47,10 +51,15 @@ def count_jobs(config: DictConfig) -> dict[str, int]:
     for line in config.hydra.overrides.task:
         key = line.split("=", 1)[0].lstrip("+~")
         swept[key] = line
-    overrides = OverridesParser.create().parse_overrides(list(swept.values()))
+    return OverridesParser.create().parse_overrides(list(swept.values()))
+
+
+def count_jobs(config: DictConfig) -> dict[str, int]:
+    """Jobs of the basic sweeper per model config: the product of the sizes of the swept keys,
+    split over the swept (or the one chosen) model."""
     models = [str(config.hydra.runtime.choices.get("model", "model"))]
     total = 1
-    for override in overrides:
+    for override in _sweep_overrides(config):
         if override.is_sweep_override():
             values = list(override.sweep_string_iterator())
             if override.key_or_group == "model":
@@ -60,6 +69,48 @@ def count_jobs(config: DictConfig) -> dict[str, int]:
         elif override.key_or_group == "model":
             models = [override.value()]
     return {model: total for model in models}
+
+
+def method_work(config: DictConfig) -> dict[str, float]:
+    """Relative training cost of each swept model, known before any job runs: planned epochs ×
+    dense weights of a job config of that model (every other swept key at its first value), the
+    network built on the meta device (no memory, no data). {} where that cannot be done."""
+    fixed, models = [], [str(config.hydra.runtime.choices.get("model", "model"))]
+    for override in _sweep_overrides(config):
+        values = list(override.sweep_string_iterator()) if override.is_sweep_override() else []
+        if override.key_or_group == "model":
+            models = values or [override.value()]
+        else:
+            fixed.append(
+                f"{override.get_key_element()}={values[0]}" if values else override.input_line
+            )
+    try:
+        loader = GlobalHydra.instance().config_loader()
+        work = {}
+        for model in models:
+            job = loader.load_sweep_config(config, [*fixed, f"model={model}"])
+            work[model] = _work(job, model)
+        return work
+    except Exception as error:  # the estimate of the time left must never stop a sweep
+        print(f"[svae_lab] no cost model for the time-left estimate: {error}", flush=True)
+        return {}
+
+
+def _work(job: DictConfig, model_name: str) -> float:
+    robot = load_robot(job.robot)
+    task = TaskSpec(
+        n_beams=robot.n_beams,
+        n_low_dim=robot.n_low_dim,
+        class_names=list(robot.class_names),
+        clip_m=robot.clip_m,
+        n_train=1,
+        n_train_batches=1,
+    )
+    with torch.device("meta"):
+        model = instantiate(job.model, task=task, _convert_="object")
+    epochs = model.planned_epochs(job.epochs_by_method.get(model_name, job.trainer.max_epochs))
+    weights = sum(p.numel() for name, p in model.named_parameters() if name.endswith("weight"))
+    return float(epochs * weights)
 
 
 def parallel_jobs(config: DictConfig) -> int:
@@ -122,6 +173,7 @@ class SweepCallback(Callback):
             "sweep_id": parent.data.tags.get("svae_lab.sweep_id") or tags.get("svae_lab.sweep_id"),
             "tracking_uri": client.tracking_uri,
             "jobs": count_jobs(config),
+            "work": method_work(config),
             "parallel": parallel_jobs(config),
             "started": time.time(),
         }
@@ -152,24 +204,64 @@ class SweepCallback(Callback):
 
 
 def progress_line(record: dict[str, Any], client: MlflowClient, line: str) -> str:
-    """`line` with how many runs of the sweep are done and an estimate of the time left: the
-    remaining runs of each method at the mean wall time of that method's finished runs (all
-    finished runs' mean while a method has none), shared among the parallel jobs."""
+    """`line` with how many runs of the sweep are done and an estimate of the time left."""
     runs = children(client, record)
     finished = [run for run in runs if run.info.status == "FINISHED" and run.info.end_time]
-    seconds: dict[str, list[float]] = {}
-    for run in finished:
-        duration = (run.info.end_time - run.info.start_time) / 1000
-        seconds.setdefault(run.data.tags.get("method", "?"), []).append(duration)
-    fallback = np.mean([t for times in seconds.values() for t in times]) if finished else np.nan
-    left = 0.0
-    for method, n_jobs in record["jobs"].items():
-        n_left = max(n_jobs - len(seconds.get(method, [])), 0)
-        left += n_left * (np.mean(seconds[method]) if method in seconds else fallback)
-    eta = left / record["parallel"]
+    eta = time_left(record, runs, time.time())
     elapsed = time.time() - record["started"]
     total = sum(record["jobs"].values())
     return f"[{len(finished)}/{total}] {line} · elapsed {_clock(elapsed)} · left ≈ {_clock(eta)}"
+
+
+def time_left(record: dict[str, Any], runs: list, now_s: float) -> float:
+    """Seconds until the sweep ends, shared among its parallel jobs.
+
+    A method's run takes the mean wall time of its finished runs; a method with none yet takes
+    a + b × work (`method_work`), with a and b fitted to the methods that have finished runs (a = 0
+    while only one has), so the first svae_uni runs do not make the small methods look long. A
+    running job counts only the part of its expected time still ahead of it.
+    """
+    durations: dict[str, list[float]] = {}
+    running: dict[str, list[float]] = {}
+    for run in runs:
+        method = run.data.tags.get("method", "?")
+        if run.info.status == "FINISHED" and run.info.end_time:
+            duration = (run.info.end_time - run.info.start_time) / 1000
+            durations.setdefault(method, []).append(duration)
+        elif run.info.status == "RUNNING":
+            running.setdefault(method, []).append(now_s - run.info.start_time / 1000)
+    means = {method: float(np.mean(times)) for method, times in durations.items()}
+    expected = _expected_times(means, record.get("work") or {}, record["jobs"])
+    left = 0.0
+    for method, n_jobs in record["jobs"].items():
+        active = running.get(method, [])
+        n_waiting = max(n_jobs - len(durations.get(method, [])) - len(active), 0)
+        left += n_waiting * expected[method]
+        left += sum(max(expected[method] - elapsed, 0.0) for elapsed in active)
+    return left / record["parallel"]
+
+
+def _expected_times(
+    means: dict[str, float], work: dict[str, float], jobs: dict[str, int]
+) -> dict[str, float]:
+    """Expected wall time of one run of each method (NaN while nothing is known)."""
+    seen = [(work[m], t) for m, t in means.items() if m in work]
+    a, b = 0.0, None
+    if len({w for w, _ in seen}) >= 2:
+        b, a = np.polyfit([w for w, _ in seen], [t for _, t in seen], 1)
+        a, b = max(float(a), 0.0), max(float(b), 0.0)
+    elif seen and seen[0][0] > 0:
+        b = seen[0][1] / seen[0][0]
+    fallback = float(np.mean(list(means.values()))) if means else float("nan")
+    expected = {}
+    for method in jobs:
+        if method in means:
+            expected[method] = means[method]
+        elif b is not None and method in work:
+            expected[method] = a + b * work[method]
+        else:
+            expected[method] = fallback
+    return expected
 
 
 def _clock(seconds: float) -> str:
