@@ -1,59 +1,42 @@
 """Steady-state training throughput of each method: the platform beside a bare PyTorch loop.
 
-    python benchmarks/throughput.py [--methods svae,svae_uni] [--threads 1,2] [--batches 30]
+    python benchmarks/throughput.py [--methods svae,svae_uni] [--threads 1,2] [--repeats 5]
 
 For each method and thread count it prints samples/s of
-- platform: `lightning.Trainer.fit` exactly as `svae_lab.train` builds it (the model config's
-  optimiser, the data module's in-memory batches, per-epoch logging), timed over `--batches`
-  training batches after a warm-up;
+- platform: `lightning.Trainer.fit` as `svae_lab.train` builds it (the model config's optimiser,
+  the data module's in-memory batches, the progress bar, epoch-mean logging, and the allocator
+  setting `reuse_freed_memory`), without the MLflow logger and checkpoint, which act only at
+  epoch ends;
 - bare: a loop in the authors' style over the same model and loss: default `torch.optim.Adam`
-  (lr 5e-4), a `DataLoader` over a `TensorDataset`, batch 64, the same balanced training data;
+  (lr 5e-4), a `DataLoader` over a `TensorDataset`, batch 64, the same balanced training data,
+  glibc's default allocator;
 and the machine's measured fp32 matmul rate, with the samples/s that rate would allow for the
 method's dense layers (6 FLOP per weight per sample for forward + backward), so the distance to
-the hardware limit is visible. pca_mlr has no gradient steps: its "throughput" is the fitting of
-PCA + logistic regression on the whole training set (platform vs scikit-learn alone, with its
-default solvers). Each figure is the best of `--repeats` measurements.
+the hardware limit is visible.
+
+How it measures: the two loops run in two worker processes (the allocator setting is
+process-wide), each with the data set up once, taking turns `--repeats` times per method. A step
+is the time from one batch's start to the next's (data, forward, backward, optimiser, hooks), and
+the figure is 64 / the median step over all turns, after `WARMUP` steps per turn; the median is
+robust to the scheduler hiccups that make a mean or a best-of vary by ±20 % on a small shared
+machine. The quartiles of the step time are printed beside it. pca_mlr has no gradient steps: its
+figure is the fitting of PCA + logistic regression on the whole training set (platform vs
+scikit-learn alone, with its default solvers), median over the turns.
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
+import statistics
 import time
-
-import lightning as L
-import numpy as np
-import torch
-from hydra import compose, initialize_config_dir
-from hydra.utils import instantiate
-from lightning.pytorch.callbacks import Callback
-from sklearn.decomposition import PCA
-from sklearn.linear_model import LogisticRegression
-from torch.utils.data import DataLoader, TensorDataset
-
-from svae_lab.robot import CONF_DIR, load_robot
-from svae_lab.train import build_datamodule, build_task
 
 WARMUP = 5
 
 
-class BatchTimer(Callback):
-    """Wall time of training batches WARMUP … WARMUP + n (forward, backward, step, data)."""
-
-    def __init__(self, n_batches: int):
-        self.n_batches = n_batches
-        self.start = self.stop = None
-
-    def on_train_batch_start(self, trainer, module, batch, batch_idx):
-        if batch_idx == WARMUP:
-            self.start = time.perf_counter()
-
-    def on_train_batch_end(self, trainer, module, outputs, batch, batch_idx):
-        if batch_idx == WARMUP + self.n_batches - 1:
-            self.stop = time.perf_counter()
-            trainer.should_stop = True
-
-
 def matmul_gflops(size: int = 2048, repeats: int = 6) -> float:
+    import torch
+
     a, b = torch.rand(size, size), torch.rand(size, size)
     a @ b
     start = time.perf_counter()
@@ -62,118 +45,216 @@ def matmul_gflops(size: int = 2048, repeats: int = 6) -> float:
     return 2 * size**3 * repeats / (time.perf_counter() - start) / 1e9
 
 
-def dense_weights(module: torch.nn.Module) -> int:
-    return sum(p.numel() for name, p in module.named_parameters() if name.endswith("weight"))
+class Worker:
+    """One process's side: the data once, then the loop it times (platform or bare) on request."""
 
+    def __init__(self, loop: str):
+        from hydra import compose, initialize_config_dir
 
-def platform_rate(cfg, datamodule, task, n_batches: int) -> float:
-    model = instantiate(cfg.model, task=task, _convert_="object")
-    timer = BatchTimer(n_batches)
-    trainer = L.Trainer(
-        max_epochs=1,
-        accelerator="cpu",
-        logger=False,
-        enable_checkpointing=False,
-        enable_progress_bar=True,
-        enable_model_summary=False,
-        num_sanity_val_steps=0,
-        limit_val_batches=0,
-        limit_train_batches=WARMUP + n_batches,
-        callbacks=[timer],
-    )
-    trainer.fit(model, datamodule=datamodule)
-    return n_batches * datamodule.batch_size / (timer.stop - timer.start)
+        from svae_lab.robot import CONF_DIR, load_robot
+        from svae_lab.train import build_datamodule, build_task
 
+        self.loop = loop
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            self.base = compose("train")
+        if loop == "platform" and self.base.reuse_freed_memory:
+            from svae_lab.allocator import reuse_freed_memory
 
-def bare_rate(cfg, datamodule, task, n_batches: int) -> float:
-    model = instantiate(cfg.model, task=task, _convert_="object")
-    x_h, x_l, y = datamodule._train_epoch(0)
-    loader = DataLoader(TensorDataset(x_h, x_l, y), batch_size=64, shuffle=True)
-    optimizer = torch.optim.Adam(model.parameters(), lr=5e-4)
-    model.train()
-    done, start = 0, None
-    for x_h_batch, x_l_batch, y_batch in loader:
-        if done == WARMUP:
+            reuse_freed_memory()
+        robot = load_robot(self.base.robot)
+        self.datamodule = build_datamodule(self.base, robot)
+        self.datamodule.setup()
+        self.task = build_task(robot, self.datamodule)
+
+    def config(self, method: str):
+        from hydra import compose, initialize_config_dir
+
+        from svae_lab.robot import CONF_DIR
+
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            return compose("train", overrides=[f"model={method}"])
+
+    def model(self, cfg):
+        from hydra.utils import instantiate
+
+        return instantiate(cfg.model, task=self.task, _convert_="object")
+
+    def steps(self, method: str, threads: int, n_batches: int) -> list[float]:
+        """Durations (s) of `n_batches` training steps after the warm-up."""
+        import torch
+
+        torch.set_num_threads(threads)
+        torch.manual_seed(0)
+        cfg = self.config(method)
+        starts = (self._platform if self.loop == "platform" else self._bare)(cfg, n_batches)
+        starts = starts[WARMUP : WARMUP + n_batches + 1]
+        return [b - a for a, b in zip(starts[:-1], starts[1:])]
+
+    def _platform(self, cfg, n_batches: int) -> list[float]:
+        import lightning as L
+        from lightning.pytorch.callbacks import Callback
+        from omegaconf import OmegaConf
+
+        from svae_lab.train import progress_callbacks
+
+        starts: list[float] = []
+
+        class BatchStarts(Callback):
+            def on_train_batch_start(self, trainer, module, batch, batch_idx):
+                starts.append(time.perf_counter())
+
+        trainer_args = OmegaConf.to_container(cfg.trainer, resolve=True)
+        trainer_args.update(
+            max_epochs=1,
+            logger=False,
+            enable_checkpointing=False,
+            limit_val_batches=0,
+            limit_train_batches=WARMUP + n_batches + 1,
+        )
+        callbacks = [BatchStarts(), *progress_callbacks(trainer_args)]
+        trainer = L.Trainer(callbacks=callbacks, **trainer_args)
+        trainer.fit(self.model(cfg), datamodule=self.datamodule)
+        return starts
+
+    def _bare(self, cfg, n_batches: int) -> list[float]:
+        import torch
+        from torch.utils.data import DataLoader, TensorDataset
+
+        model = self.model(cfg)
+        x_h, x_l, y = self.datamodule._train_epoch(0)
+        loader = DataLoader(TensorDataset(x_h, x_l, y), batch_size=64, shuffle=True)
+        optimizer = torch.optim.Adam(model.parameters(), lr=5e-4)
+        model.train()
+        starts = []
+        for x_h_batch, x_l_batch, y_batch in loader:
+            starts.append(time.perf_counter())
+            if len(starts) > WARMUP + n_batches:
+                break
+            terms, _ = model.loss_terms({"x_h": x_h_batch, "x_l": x_l_batch, "y": y_batch})
+            optimizer.zero_grad()
+            terms["loss"].backward()
+            optimizer.step()
+        return starts
+
+    def pca_fit_s(self, threads: int) -> float:
+        """Seconds to fit pca_mlr on the whole training set."""
+        import numpy as np
+        import torch
+
+        torch.set_num_threads(threads)
+        if self.loop == "bare":
+            from sklearn.decomposition import PCA
+            from sklearn.linear_model import LogisticRegression
+
+            # float64, as the platform's pca_mlr fits (same computation, no Trainer around it).
+            x_h, x_l, y = (t.numpy() for t in self.datamodule._train_epoch(0))
+            x_h, x_l = x_h.astype(np.float64), x_l.astype(np.float64)
             start = time.perf_counter()
-        terms, _ = model.loss_terms({"x_h": x_h_batch, "x_l": x_l_batch, "y": y_batch})
-        optimizer.zero_grad()
-        terms["loss"].backward()
-        optimizer.step()
-        done += 1
-        if done == WARMUP + n_batches:
-            break
-    return n_batches * 64 / (time.perf_counter() - start)
+            pca = PCA(30).fit(x_h)  # scikit-learn's defaults, as a user of it would write
+            features = np.concatenate([pca.transform(x_h), x_l], axis=1)
+            LogisticRegression(max_iter=2000).fit(features, y)
+            return time.perf_counter() - start
+        import lightning as L
+
+        cfg = self.config("pca_mlr")
+        trainer = L.Trainer(
+            max_epochs=1, accelerator="cpu", logger=False, enable_checkpointing=False,
+            enable_model_summary=False, num_sanity_val_steps=0, limit_val_batches=0,
+            enable_progress_bar=False,
+        )  # fmt: skip
+        model = self.model(cfg)
+        start = time.perf_counter()
+        trainer.fit(model, datamodule=self.datamodule)
+        return time.perf_counter() - start
+
+    def limit(self, method: str, threads: int) -> tuple[float, float]:
+        """(fp32 matmul GFLOP/s, samples/s that rate allows for the method's dense layers)."""
+        import torch
+
+        torch.set_num_threads(threads)
+        gflops = matmul_gflops()
+        if method == "pca_mlr":
+            return gflops, float("nan")
+        model = self.model(self.config(method))
+        weights = sum(p.numel() for name, p in model.named_parameters() if name.endswith("weight"))
+        return gflops, gflops * 1e9 / (6 * weights)
 
 
-def pca_rates(cfg, datamodule, task) -> tuple[float, float]:
-    # float64, as the platform's pca_mlr fits (same computation, no Trainer around it).
-    x_h, x_l, y = (t.numpy() for t in datamodule._train_epoch(0))
-    x_h, x_l = x_h.astype(np.float64), x_l.astype(np.float64)
-    start = time.perf_counter()
-    pca = PCA(30).fit(x_h)  # scikit-learn's defaults, as a user of it would write
-    features = np.concatenate([pca.transform(x_h), x_l], axis=1)
-    LogisticRegression(max_iter=2000).fit(features, y)
-    bare = len(y) / (time.perf_counter() - start)
-    model = instantiate(cfg.model, task=task, _convert_="object")
-    trainer = L.Trainer(
-        max_epochs=1, accelerator="cpu", logger=False, enable_checkpointing=False,
-        enable_model_summary=False, num_sanity_val_steps=0, limit_val_batches=0,
-    )  # fmt: skip
-    start = time.perf_counter()
-    trainer.fit(model, datamodule=datamodule)
-    return len(y) / (time.perf_counter() - start), bare
+def serve(loop: str, connection) -> None:
+    """Worker process: answer (command, args) requests until told to stop."""
+    import logging
+    import os
+    import sys
+
+    logging.getLogger("lightning.pytorch").setLevel(logging.ERROR)
+    sys.stdout = sys.stderr = open(os.devnull, "w")  # progress bars: drawn, not shown
+    worker = Worker(loop)
+    connection.send(worker.datamodule.n_train)
+    while (request := connection.recv()) is not None:
+        command, args = request
+        connection.send(getattr(worker, command)(*args))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--methods", default="mlp,pca_mlr,vae_mlp,svae_uni,svae")
     parser.add_argument("--threads", default="1,2")
-    parser.add_argument("--batches", type=int, default=70, help="timed batches (an epoch: 77)")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--batches", type=int, default=70, help="timed steps per turn (epoch: 77)")
+    parser.add_argument("--repeats", type=int, default=5, help="turns of each loop per method")
     args = parser.parse_args()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        base = compose("train")
-    robot = load_robot(base.robot)
-    datamodule = build_datamodule(base, robot)
-    datamodule.setup()
-    task = build_task(robot, datamodule)
-    print(f"data: {datamodule.n_train} balanced training samples, batch {datamodule.batch_size}")
+    context = multiprocessing.get_context("spawn")
+    workers = {}
+    for loop in ("platform", "bare"):
+        ours, theirs = context.Pipe()
+        context.Process(target=serve, args=(loop, theirs), daemon=True).start()
+        workers[loop] = ours
+    n_train = [connection.recv() for connection in workers.values()][0]
+    print(f"data: {n_train} balanced training samples, batch 64; figures are 64 / median step")
+
+    def ask(loop, command, *request_args):
+        workers[loop].send((command, request_args))
+        return workers[loop].recv()
+
     rows = []
     for threads in (int(t) for t in args.threads.split(",")):
-        torch.set_num_threads(threads)
-        gflops = matmul_gflops()
-        print(f"\n{threads} thread(s): fp32 matmul {gflops:.0f} GFLOP/s")
+        print(f"\n{threads} thread(s):")
         for method in args.methods.split(","):
-            with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-                cfg = compose("train", overrides=[f"model={method}"])
-            torch.manual_seed(0)
+            gflops, limit = ask("platform", "limit", method, threads)
             if method == "pca_mlr":
-                rates = [pca_rates(cfg, datamodule, task) for _ in range(args.repeats)]
-                platform, bare = max(r[0] for r in rates), max(r[1] for r in rates)
-                limit = float("nan")
+                times = {loop: [] for loop in workers}
+                for _ in range(args.repeats):
+                    for loop in workers:
+                        times[loop].append(ask(loop, "pca_fit_s", threads))
+                rate = {loop: n_train / statistics.median(t) for loop, t in times.items()}
+                spread = {loop: "" for loop in workers}
             else:
-                platform = max(
-                    platform_rate(cfg, datamodule, task, args.batches) for _ in range(args.repeats)
-                )
-                bare = max(
-                    bare_rate(cfg, datamodule, task, args.batches) for _ in range(args.repeats)
-                )
-                weights = dense_weights(instantiate(cfg.model, task=task, _convert_="object"))
-                limit = gflops * 1e9 / (6 * weights)
-            rows.append((threads, method, platform, bare, limit))
+                steps = {loop: [] for loop in workers}
+                for _ in range(args.repeats):
+                    for loop in workers:
+                        steps[loop] += ask(loop, "steps", method, threads, args.batches)
+                rate = {loop: 64 / statistics.median(s) for loop, s in steps.items()}
+                spread = {}
+                for loop, s in steps.items():
+                    q1, _, q3 = statistics.quantiles(s, n=4)
+                    spread[loop] = f" (step {q1 * 1e3:.1f}–{q3 * 1e3:.1f} ms)"
+            ratio = rate["platform"] / rate["bare"]
+            rows.append((threads, method, rate["platform"], rate["bare"], ratio, limit, gflops))
             print(
-                f"  {method:9s} platform {platform:9.0f} samples/s   bare loop {bare:9.0f} "
-                f"samples/s   ratio {platform / bare:5.2f}   matmul-bound {limit:9.0f} samples/s",
+                f"  {method:9s} platform {rate['platform']:7.0f}/s{spread['platform']:22s} "
+                f"bare {rate['bare']:7.0f}/s{spread['bare']:22s} ratio {ratio:4.2f}   "
+                f"matmul {gflops:4.0f} GFLOP/s → bound {limit:7.0f}/s",
                 flush=True,
             )
+    for connection in workers.values():
+        connection.send(None)
     print(
         "\n| threads | method | platform (samples/s) | bare loop (samples/s) | ratio "
-        "| matmul bound |"
+        "| matmul GFLOP/s | matmul bound (samples/s) |"
     )
-    print("|---|---|---|---|---|---|")
-    for threads, method, platform, bare, limit in rows:
-        print(f"| {threads} | {method} | {platform:.0f} | {bare:.0f} | {platform / bare:.2f} | "
-              f"{limit:.0f} |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|")
+    for threads, method, platform, bare, ratio, limit, gflops in rows:
+        print(f"| {threads} | {method} | {platform:.0f} | {bare:.0f} | {ratio:.2f} | {gflops:.0f} "
+              f"| {limit:.0f} |")  # fmt: skip
 
 
 if __name__ == "__main__":
