@@ -2,13 +2,14 @@
 
     from svae_lab.allocator import reuse_freed_memory; reuse_freed_memory()
 
-glibc serves every block over 32 MiB with a fresh `mmap` and returns it to the kernel on `free`.
+glibc always serves a block over 32 MiB with a fresh `mmap` and returns it to the kernel on `free`.
 svae_uni's first encoder and last decoder layers have 15.5 M weights each, so every training step
-allocates and frees their 62 MB gradients (and the Adam temporaries), and the kernel zero-fills
-those pages again on first touch. Measured on this project's 2-core machine
-(`benchmarks/throughput.py`): a svae_uni backward pass takes ≈ 145 ms with glibc's defaults and
-≈ 105 ms with freed memory kept, and the gain is larger with two threads. The numbers computed do
-not change; only where their memory comes from.
+allocates and frees their 62 MB gradients, and the kernel zero-fills
+those pages again on first touch. Measured on this project's 2-core machine over svae_uni's
+training steps: the backward pass took ≈ 145 ms with glibc's defaults and ≈ 100-113 ms with freed
+memory kept on one thread, ≈ 112 ms and ≈ 69 ms on two, and `zero_grad` (which frees the
+gradients) 8.6 ms and 0.2 ms. The numbers computed do not change; only where their memory comes
+from (a seeded run gives the same test metrics either way).
 
 Where the C library is not glibc (macOS, musl), nothing is changed.
 """
@@ -31,7 +32,7 @@ def reuse_freed_memory() -> bool:
 
     `M_MMAP_MAX = 0` stops the fresh `mmap` per large block; `M_TRIM_THRESHOLD = INT_MAX` keeps the
     heap from shrinking, so the pages of last step's gradients serve the next step's. The cost is
-    that a process keeps its peak memory until it exits (for svae_uni ≈ 5 % more peak RSS).
+    that a process keeps its peak memory until it exits (for svae_uni ≈ 3 % more peak RSS).
 
     Returns:
         True where the setting is in force (glibc), False where the C library has no `mallopt`.
