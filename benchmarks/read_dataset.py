@@ -4,7 +4,8 @@
 
 Prints steps per second of `read_dataset` (Parquet → validated arrays) and of the data module's
 `setup()` (features, split, balancing), the bytes held by the loaded arrays, and the process's
-peak resident memory after each stage.
+peak and current resident memory after each stage (Linux). The data module keeps the features
+only, so what it holds once set up is the imports plus the features.
 """
 
 from __future__ import annotations
@@ -21,6 +22,11 @@ from svae_lab.simulate.benchmark import ensure_benchmark
 
 def peak_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: KiB
+
+
+def resident_mib() -> float:
+    with open("/proc/self/statm") as statm:
+        return int(statm.read().split()[1]) * resource.getpagesize() / 2**20
 
 
 def main() -> None:
@@ -40,6 +46,9 @@ def main() -> None:
         f"({dataset.n_steps / seconds:,.0f} steps/s); arrays {arrays / 2**20:.0f} MiB; "
         f"peak RSS {peak_mib():.0f} MiB"
     )
+    n_steps = dataset.n_steps
+    del dataset
+    print(f"after dropping the read: RSS {resident_mib():.0f} MiB")
     start = time.perf_counter()
     datamodule = FieldDataModule(robot, path=path)
     datamodule.setup()
@@ -48,8 +57,8 @@ def main() -> None:
     features = sum(split.x_h.nbytes + split.x_l.nbytes for split in splits)
     print(
         f"FieldDataModule.setup (read + features + split + balance): {seconds:.2f} s "
-        f"({dataset.n_steps / seconds:,.0f} steps/s); features {features / 2**20:.0f} MiB; "
-        f"peak RSS {peak_mib():.0f} MiB"
+        f"({n_steps / seconds:,.0f} steps/s); features {features / 2**20:.0f} MiB; "
+        f"peak RSS {peak_mib():.0f} MiB, RSS now {resident_mib():.0f} MiB"
     )
 
 

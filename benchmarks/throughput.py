@@ -57,13 +57,13 @@ class Worker:
         self.loop = loop
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             self.base = compose("train")
-        if loop == "platform" and self.base.reuse_freed_memory:
-            from svae_lab.allocator import reuse_freed_memory
-
-            reuse_freed_memory()
         robot = load_robot(self.base.robot)
         self.datamodule = build_datamodule(self.base, robot)
         self.datamodule.setup()
+        if loop == "platform" and self.base.reuse_freed_memory:  # as train() does, after setup
+            from svae_lab.allocator import reuse_freed_memory
+
+            reuse_freed_memory()
         self.task = build_task(robot, self.datamodule)
 
     def config(self, method: str):

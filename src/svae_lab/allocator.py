@@ -28,11 +28,14 @@ _applied = False
 
 
 def reuse_freed_memory() -> bool:
-    """Make glibc serve large blocks from its heap and keep freed memory there (process-wide).
+    """Hand back what is free now, then make glibc serve large blocks from its heap and keep
+    freed memory there (process-wide).
 
-    `M_MMAP_MAX = 0` stops the fresh `mmap` per large block; `M_TRIM_THRESHOLD = INT_MAX` keeps the
-    heap from shrinking, so the pages of last step's gradients serve the next step's. The cost is
-    that a process keeps its peak memory until it exits (for svae_uni ≈ 3 % more peak RSS).
+    `malloc_trim(0)` first returns the heap's free pages to the system (the data module's raw
+    scans, dropped after setup: ≈ 110 MiB for the default benchmark). Then `M_MMAP_MAX = 0` stops
+    the fresh `mmap` per large block, and `M_TRIM_THRESHOLD = INT_MAX` keeps the heap from
+    shrinking, so the pages of last step's gradients serve the next step's. The cost is that a
+    process keeps its peak memory until it exits (for svae_uni ≈ 3 % more peak RSS).
 
     Returns:
         True where the setting is in force (glibc), False where the C library has no `mallopt`.
@@ -44,9 +47,11 @@ def reuse_freed_memory() -> bool:
     try:
         libc = ctypes.CDLL(name)
         mallopt = libc.mallopt
+        libc.malloc_trim.argtypes = [ctypes.c_size_t]
     except (OSError, AttributeError, TypeError):
         return False
     mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
     mallopt.restype = ctypes.c_int
+    libc.malloc_trim(0)
     _applied = bool(mallopt(M_MMAP_MAX, 0)) and bool(mallopt(M_TRIM_THRESHOLD, INT_MAX))
     return _applied

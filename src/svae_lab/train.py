@@ -147,8 +147,6 @@ def train(cfg: DictConfig) -> dict[str, float]:
     """Train one method as `cfg` says, select on validation, test once; return the metrics."""
     started = time.perf_counter()
     torch.set_num_threads(thread_count(cfg))
-    if cfg.reuse_freed_memory:
-        reuse_freed_memory()
     robot = load_robot(cfg.robot)
     L.seed_everything(cfg.seed, workers=False, verbose=False)
     datamodule = build_datamodule(cfg, robot)
@@ -168,6 +166,8 @@ def train(cfg: DictConfig) -> dict[str, float]:
         _report(sweep, client, f"{method} seed={cfg.seed}: already finished in run "
                 f"{done.info.run_id}, skipped")  # fmt: skip
         return dict(done.data.metrics)
+    if cfg.reuse_freed_memory:  # after the data's setup, whose raw scans go back to the system
+        reuse_freed_memory()
     # Built after the skip check: a restarted sweep need not allocate svae_uni's 35 M weights.
     model = instantiate(cfg.model, task=build_task(robot, datamodule), _convert_="object")
     run_id = _start_run(cfg, client, experiment_id, sweep, method, robot, datamodule, identity)
@@ -198,6 +198,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
                 default_root_dir=tmp,
                 **trainer_args,
             )
+            _report(sweep, client, f"{method} seed={cfg.seed}: training, {max_epochs} epochs")
             trainer.fit(model, datamodule=datamodule)
             best_path, best_score = checkpoint.best_model_path, checkpoint.best_model_score
             if not best_path:
@@ -235,7 +236,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
 
 
 def _report(sweep: dict[str, Any] | None, client: MlflowClient, line: str) -> None:
-    """One line per finished run; in a sweep with the count done and the time left."""
+    """One line per started and finished run; in a sweep with the count done and the time left."""
     if sweep:
         line = sweeps.progress_line(sweep, client, line)
     print(f"[svae_lab] {line}", flush=True)

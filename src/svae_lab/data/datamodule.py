@@ -91,6 +91,9 @@ class FieldDataModule(L.LightningDataModule):
             training seed varies only the weights, as in the paper.
         seed: seed of the shuffling and the augmentation noise.
         balance: per class name `{keep, copies}`; None uses the robot config's `balance`.
+
+    After `setup`, `dataset` keeps the data's root and manifest but not its raw runs: the
+    train/val/test splits hold the features, and the raw scans would double the memory.
     """
 
     def __init__(
@@ -170,6 +173,7 @@ class FieldDataModule(L.LightningDataModule):
         self.train_split = self._gather([by_id[i] for i in self.run_split.train])
         self.val_split = self._gather([by_id[i] for i in self.run_split.val])
         self.test_split = self._gather([by_id[i] for i in self.run_split.test])
+        self.dataset = Dataset(self.dataset.root, self.dataset.info, runs=[])  # see docstring
         self.stats = FeatureStats.fit(self.train_split.x_l)
         self._balanced_originals, self._copy_rows = self._balance_plan()
         self._fixed_copies = self._noisy_copies(np.random.default_rng(self.seed))
