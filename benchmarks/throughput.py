@@ -195,6 +195,10 @@ def serve(loop: str, connection) -> None:
         connection.send(getattr(worker, command)(*args))
 
 
+def _rate(samples_per_s: float) -> str:
+    return "—" if samples_per_s != samples_per_s else f"{samples_per_s:.0f}/s"  # NaN: no bound
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--methods", default="mlp,pca_mlr,vae_mlp,svae_uni,svae")
@@ -203,10 +207,11 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="turns of each loop per method")
     args = parser.parse_args()
     context = multiprocessing.get_context("spawn")
-    workers = {}
+    workers, processes = {}, []
     for loop in ("platform", "bare"):
         ours, theirs = context.Pipe()
-        context.Process(target=serve, args=(loop, theirs), daemon=True).start()
+        processes.append(context.Process(target=serve, args=(loop, theirs), daemon=True))
+        processes[-1].start()
         workers[loop] = ours
     n_train = [connection.recv() for connection in workers.values()][0]
     print(f"data: {n_train} balanced training samples, batch 64; figures are 64 / median step")
@@ -242,11 +247,13 @@ def main() -> None:
             print(
                 f"  {method:9s} platform {rate['platform']:7.0f}/s{spread['platform']:22s} "
                 f"bare {rate['bare']:7.0f}/s{spread['bare']:22s} ratio {ratio:4.2f}   "
-                f"matmul {gflops:4.0f} GFLOP/s → bound {limit:7.0f}/s",
+                f"matmul {gflops:4.0f} GFLOP/s → bound {_rate(limit)}",
                 flush=True,
             )
     for connection in workers.values():
         connection.send(None)
+    for process in processes:
+        process.join()
     print(
         "\n| threads | method | platform (samples/s) | bare loop (samples/s) | ratio "
         "| matmul GFLOP/s | matmul bound (samples/s) |"
@@ -254,7 +261,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|")
     for threads, method, platform, bare, ratio, limit, gflops in rows:
         print(f"| {threads} | {method} | {platform:.0f} | {bare:.0f} | {ratio:.2f} | {gflops:.0f} "
-              f"| {limit:.0f} |")  # fmt: skip
+              f"| {_rate(limit)} |")  # fmt: skip
 
 
 if __name__ == "__main__":
