@@ -124,6 +124,23 @@ def test_a_failing_run_is_marked_failed_with_its_error(tiny_dataset, store):
     assert "no_such_metric" in run.data.tags["error"]
 
 
+def test_a_run_is_not_finished_before_its_artefacts_are_written(tiny_dataset, store, monkeypatch):
+    import svae_lab.train as training
+
+    uri, artifacts = store
+    seen = []
+
+    def write_artifacts(model, datamodule, robot, checkpoint, out):
+        client, run = the_run(uri)
+        seen.append((run.info.status, "test/kappa" in run.data.metrics))
+        out.mkdir(parents=True)
+
+    monkeypatch.setattr(training, "write_artifacts", write_artifacts)
+    train(make_cfg(tiny_dataset, artifacts, "model=mlp"))
+    assert seen == [("RUNNING", True)]
+    assert the_run(uri)[1].info.status == "FINISHED"
+
+
 @pytest.mark.parametrize(
     ("override", "message"),
     [

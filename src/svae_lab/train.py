@@ -26,7 +26,6 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from lightning.pytorch.callbacks import ModelCheckpoint
-from lightning.pytorch.loggers import MLFlowLogger
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
 
@@ -193,7 +192,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
             max_epochs = model.planned_epochs(budget)
             trainer = L.Trainer(
                 max_epochs=max_epochs,
-                logger=MLFlowLogger(run_id=run_id, tracking_uri=client.tracking_uri),
+                logger=tracking.RunLogger(run_id=run_id, tracking_uri=client.tracking_uri),
                 callbacks=[checkpoint, *progress_callbacks(trainer_args)],
                 default_root_dir=tmp,
                 **trainer_args,
