@@ -16,7 +16,7 @@ seed: 0
 # Intra-op threads per job; null shares the machine's cores among the parallel jobs of a sweep.
 threads: null
 # Keep freed memory in the process (glibc) instead of page-faulting svae_uni's 62 MB gradients
-# afresh every step; same results, ≈ 15-35 % faster svae_uni steps (svae_lab/allocator.py).
+# afresh every step; same results, faster svae_uni steps, more peak memory (svae_lab/allocator.py).
 reuse_freed_memory: true
 # Training budget per method, in epochs, overriding trainer.max_epochs (e.g. {svae_uni: 10}).
 epochs_by_method: {}

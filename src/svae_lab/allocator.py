@@ -35,7 +35,8 @@ def reuse_freed_memory() -> bool:
     scans, dropped after setup: ≈ 110 MiB for the default benchmark). Then `M_MMAP_MAX = 0` stops
     the fresh `mmap` per large block, and `M_TRIM_THRESHOLD = INT_MAX` keeps the heap from
     shrinking, so the pages of last step's gradients serve the next step's. The cost is that a
-    process keeps its peak memory until it exits (for svae_uni ≈ 3 % more peak RSS).
+    process keeps its peak memory until it exits, and fragments it more: ≈ 3 % more peak RSS over
+    80 svae_uni steps, but 2.1 GB instead of 1.7 GB for the largest job process of the paper sweep.
 
     Returns:
         True where the setting is in force (glibc), False where the C library has no `mallopt`.
