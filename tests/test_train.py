@@ -235,3 +235,20 @@ def test_every_experiment_config_composes_and_trains(experiment, tiny_dataset, s
     )  # fmt: skip
     assert cfg.sweep_key == experiment and cfg.skip_finished
     assert "test/kappa" in train(cfg)
+
+
+def test_a_sweep_generates_the_simulated_benchmark_once_before_its_jobs(tmp_path, monkeypatch):
+    from svae_lab.sweep import SweepCallback, sweep_record
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    cache = tmp_path / "cache"
+    overrides = [
+        "data.simulator=tiny", f"data.cache_dir={cache}", "model=mlp",
+        f"hydra.sweep.dir={tmp_path / 'sweep'}", f"logger.artifact_location={tmp_path.as_uri()}",
+    ]  # fmt: skip
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("train", overrides=overrides, return_hydra_config=True)
+        SweepCallback().on_multirun_start(cfg)
+    (dataset,) = cache.iterdir()
+    assert (dataset / "dataset.json").is_file()
+    assert sweep_record(tmp_path / "sweep")["jobs"] == {"mlp": 1}

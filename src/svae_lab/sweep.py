@@ -1,8 +1,9 @@
 """Sweeps in MLflow: one parent run per Hydra multirun, its jobs nested under it, with progress.
 
 `SweepCallback` (registered in `conf/train.yaml`) runs in the launching process. Before any job
-starts it creates the experiment and the parent run (so parallel jobs never race to create the
-SQLite schema), counts the jobs of the sweep and writes all of it into the sweep directory
+starts it generates the simulated benchmark if the sweep uses it and it is not cached, creates
+the experiment and the parent run (so parallel jobs never race to create the SQLite schema),
+counts the jobs of the sweep and writes all of it into the sweep directory
 (`mlflow_sweep.json`), where each job finds its parent. With `sweep_key` set (the reproduce
 profiles set it) a restarted sweep reuses the parent run of that key, so with `skip_finished`
 the runs that already finished are recognised and not redone. When the sweep ends the callback
@@ -143,6 +144,12 @@ class SweepCallback(Callback):
     """Hydra callback: the MLflow parent run of a multirun, progress and the closing summary."""
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        if config.data.path is None:
+            # Once here, not once per parallel job racing to write the same cache entry.
+            from svae_lab.simulate.benchmark import ensure_benchmark
+
+            robot = load_robot(config.robot)
+            ensure_benchmark(robot, config.data.simulator, config.data.cache_dir, progress=True)
         logger = config.logger
         client = MlflowClient(tracking_uri(logger.tracking_uri))
         experiment_id = get_experiment_id(client, logger.experiment_name, logger.artifact_location)
