@@ -215,13 +215,16 @@ def test_a_restarted_sweep_skips_finished_runs(tiny_dataset, tmp_path):
 
 
 def test_the_sweep_counts_its_jobs_per_method():
-    from svae_lab.sweep import count_jobs
+    from svae_lab.sweep import count_jobs, swept_keys
 
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         quick = compose("train", overrides=["experiment=quick"], return_hydra_config=True)
         single = compose("train", overrides=["model=mlp"], return_hydra_config=True)
+        alpha = compose("train", overrides=["experiment=alpha_sweep"], return_hydra_config=True)
     assert count_jobs(quick) == {m: 3 for m in ("svae_uni", "mlp", "vae_mlp", "svae", "pca_mlr")}
     assert count_jobs(single) == {"mlp": 1}
+    assert count_jobs(alpha) == {"svae": 15}
+    assert swept_keys(quick) == [] and swept_keys(alpha) == ["loss.alpha_factor"]
 
 
 @pytest.mark.parametrize(

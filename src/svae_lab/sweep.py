@@ -72,6 +72,15 @@ def count_jobs(config: DictConfig) -> dict[str, int]:
     return {model: total for model in models}
 
 
+def swept_keys(config: DictConfig) -> list[str]:
+    """Keys the sweep varies other than the model and the seed (for the progress lines)."""
+    return [
+        override.key_or_group
+        for override in _sweep_overrides(config)
+        if override.is_sweep_override() and override.key_or_group not in ("model", "seed")
+    ]
+
+
 def method_work(config: DictConfig) -> dict[str, float]:
     """Relative training cost of each swept model, known before any job runs: planned epochs ×
     dense weights of a job config of that model (every other swept key at its first value), the
@@ -181,6 +190,7 @@ class SweepCallback(Callback):
             "tracking_uri": client.tracking_uri,
             "jobs": count_jobs(config),
             "work": method_work(config),
+            "swept": swept_keys(config),
             "parallel": parallel_jobs(config),
             "started": time.time(),
         }

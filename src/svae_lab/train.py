@@ -162,7 +162,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
     )
     identity = config_hash(cfg, datamodule.fingerprint())
     if cfg.skip_finished and (done := _finished_run(client, experiment_id, sweep, identity)):
-        _report(sweep, client, f"{method} seed={cfg.seed}: already finished in run "
+        _report(sweep, client, f"{run_label(method, cfg, sweep)}: already finished in run "
                 f"{done.info.run_id}, skipped")  # fmt: skip
         return dict(done.data.metrics)
     if cfg.reuse_freed_memory:  # after the data's setup, whose raw scans go back to the system
@@ -197,7 +197,9 @@ def train(cfg: DictConfig) -> dict[str, float]:
                 default_root_dir=tmp,
                 **trainer_args,
             )
-            _report(sweep, client, f"{method} seed={cfg.seed}: training, {max_epochs} epochs")
+            _report(
+                sweep, client, f"{run_label(method, cfg, sweep)}: training, {max_epochs} epochs"
+            )
             trainer.fit(model, datamodule=datamodule)
             best_path, best_score = checkpoint.best_model_path, checkpoint.best_model_score
             if not best_path:
@@ -228,10 +230,18 @@ def train(cfg: DictConfig) -> dict[str, float]:
     _report(
         sweep,
         client,
-        f"{method} seed={cfg.seed}: kappa {metrics['test/kappa']:.3f}, "
+        f"{run_label(method, cfg, sweep)}: kappa {metrics['test/kappa']:.3f}, "
         f"avg acc {metrics['test/avg_acc']:.3f}, {metrics['time/train_s']:.0f} s (run {run_id})",
     )
     return metrics
+
+
+def run_label(method: str, cfg: DictConfig, sweep: dict[str, Any] | None) -> str:
+    """`svae seed=3`, and the values of the other keys a sweep varies (`loss.alpha_factor=10`)."""
+    swept = (sweep or {}).get("swept", [])
+    return " ".join(
+        [method, f"seed={cfg.seed}", *(f"{k}={OmegaConf.select(cfg, k)}" for k in swept)]
+    )
 
 
 def _report(sweep: dict[str, Any] | None, client: MlflowClient, line: str) -> None:
