@@ -172,12 +172,14 @@ class Worker:
         import torch
 
         torch.set_num_threads(threads)
+        from svae_lab.models.components import dense_weights
+
         gflops = matmul_gflops()
         if method == "pca_mlr":
             return gflops, float("nan")
-        model = self.model(self.config(method))
-        weights = sum(p.numel() for name, p in model.named_parameters() if name.endswith("weight"))
-        return gflops, gflops * 1e9 / (6 * weights)
+        with torch.device("meta"):  # sizes only, no memory
+            model = self.model(self.config(method))
+        return gflops, gflops * 1e9 / (6 * dense_weights(model))
 
 
 def serve(loop: str, connection) -> None:
@@ -195,8 +197,8 @@ def serve(loop: str, connection) -> None:
         connection.send(getattr(worker, command)(*args))
 
 
-def _rate(samples_per_s: float) -> str:
-    return "—" if samples_per_s != samples_per_s else f"{samples_per_s:.0f}/s"  # NaN: no bound
+def _rate(samples_per_s: float, unit: str = "") -> str:
+    return "—" if samples_per_s != samples_per_s else f"{samples_per_s:.0f}{unit}"  # NaN: none
 
 
 def main() -> None:
@@ -247,7 +249,7 @@ def main() -> None:
             print(
                 f"  {method:9s} platform {rate['platform']:7.0f}/s{spread['platform']:22s} "
                 f"bare {rate['bare']:7.0f}/s{spread['bare']:22s} ratio {ratio:4.2f}   "
-                f"matmul {gflops:4.0f} GFLOP/s → bound {_rate(limit)}",
+                f"matmul {gflops:4.0f} GFLOP/s → bound {_rate(limit, '/s')}",
                 flush=True,
             )
     for connection in workers.values():

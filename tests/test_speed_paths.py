@@ -42,7 +42,7 @@ def page_faults(mode: str) -> int:
 def test_reused_memory_is_not_page_faulted_again():
     default, reused = page_faults("default"), page_faults("reuse")
     # 10 steps × 2 blocks × 64 MB in 4 KiB pages: ≈ 312 000 faults when each comes fresh. Kept
-    # memory still faults now and then while the heap settles (at most 31 000 seen here).
+    # memory still faults now and then while the heap settles (at most 31 250 seen here).
     assert default > 200_000
     assert reused < default / 4
 

@@ -30,6 +30,7 @@ from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
 
 from svae_lab.models.base import TaskSpec
+from svae_lab.models.components import dense_weights
 from svae_lab.robot import load_robot
 from svae_lab.tracking import get_experiment_id, git_commit, retry, tracking_uri
 
@@ -107,20 +108,11 @@ def method_work(config: DictConfig) -> dict[str, float]:
 
 
 def _work(job: DictConfig, model_name: str) -> float:
-    robot = load_robot(job.robot)
-    task = TaskSpec(
-        n_beams=robot.n_beams,
-        n_low_dim=robot.n_low_dim,
-        class_names=list(robot.class_names),
-        clip_m=robot.clip_m,
-        n_train=1,
-        n_train_batches=1,
-    )
+    task = TaskSpec.for_robot(load_robot(job.robot), n_train=1, n_train_batches=1)
     with torch.device("meta"):
         model = instantiate(job.model, task=task, _convert_="object")
     epochs = model.planned_epochs(job.epochs_by_method.get(model_name, job.trainer.max_epochs))
-    weights = sum(p.numel() for name, p in model.named_parameters() if name.endswith("weight"))
-    return float(epochs * weights)
+    return float(epochs * dense_weights(model))
 
 
 def parallel_jobs(config: DictConfig) -> int:
@@ -153,8 +145,10 @@ class SweepCallback(Callback):
     """Hydra callback: the MLflow parent run of a multirun, progress and the closing summary."""
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
-        if config.data.path is None:
-            # Once here, not once per parallel job racing to write the same cache entry.
+        data_keys = {"robot", "data", "data.path", "data.simulator", "data.cache_dir"}
+        if config.data.path is None and not data_keys & set(swept_keys(config)):
+            # Once here, not once per parallel job racing to write the same cache entry (a sweep
+            # over the robot or the data leaves it to its jobs: this config may not be one).
             from svae_lab.simulate.benchmark import ensure_benchmark
 
             robot = load_robot(config.robot)

@@ -68,14 +68,7 @@ def build_datamodule(cfg: DictConfig, robot: RobotConfig) -> FieldDataModule:
 
 
 def build_task(robot: RobotConfig, datamodule: FieldDataModule) -> TaskSpec:
-    return TaskSpec(
-        n_beams=robot.n_beams,
-        n_low_dim=robot.n_low_dim,
-        class_names=list(robot.class_names),
-        clip_m=robot.clip_m,
-        n_train=datamodule.n_train,
-        n_train_batches=datamodule.n_train_batches,
-    )
+    return TaskSpec.for_robot(robot, datamodule.n_train, datamodule.n_train_batches)
 
 
 def method_name(cfg: DictConfig) -> str:
@@ -161,8 +154,9 @@ def train(cfg: DictConfig) -> dict[str, float]:
         )
     )
     identity = config_hash(cfg, datamodule.fingerprint())
+    label = run_label(method, cfg, sweep)
     if cfg.skip_finished and (done := _finished_run(client, experiment_id, sweep, identity)):
-        _report(sweep, client, f"{run_label(method, cfg, sweep)}: already finished in run "
+        _report(sweep, client, f"{label}: already finished in run "
                 f"{done.info.run_id}, skipped")  # fmt: skip
         return dict(done.data.metrics)
     if cfg.reuse_freed_memory:  # after the data's setup, whose raw scans go back to the system
@@ -197,9 +191,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
                 default_root_dir=tmp,
                 **trainer_args,
             )
-            _report(
-                sweep, client, f"{run_label(method, cfg, sweep)}: training, {max_epochs} epochs"
-            )
+            _report(sweep, client, f"{label}: training, {max_epochs} epochs")
             trainer.fit(model, datamodule=datamodule)
             best_path, best_score = checkpoint.best_model_path, checkpoint.best_model_score
             if not best_path:
@@ -230,7 +222,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
     _report(
         sweep,
         client,
-        f"{run_label(method, cfg, sweep)}: kappa {metrics['test/kappa']:.3f}, "
+        f"{label}: kappa {metrics['test/kappa']:.3f}, "
         f"avg acc {metrics['test/avg_acc']:.3f}, {metrics['time/train_s']:.0f} s (run {run_id})",
     )
     return metrics

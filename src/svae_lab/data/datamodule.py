@@ -176,7 +176,8 @@ class FieldDataModule(L.LightningDataModule):
         self.dataset = Dataset(self.dataset.root, self.dataset.info, runs=[])  # see docstring
         self.stats = FeatureStats.fit(self.train_split.x_l)
         self._balanced_originals, self._copy_rows = self._balance_plan()
-        self._fixed_copies = self._noisy_copies(np.random.default_rng(self.seed))
+        if self.augmentation != "fresh":  # drawn once; "fresh" draws them each epoch instead
+            self._fixed_copies = self._noisy_copies(np.random.default_rng(self.seed))
 
     def _gather(self, runs: list) -> Split:
         parts = [run_features(run, self.robot) for run in runs]

@@ -10,6 +10,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -18,6 +19,9 @@ from torch import Tensor, nn
 from torchmetrics.classification import MulticlassConfusionMatrix
 
 from svae_lab.models.metrics import scores
+
+if TYPE_CHECKING:
+    from svae_lab.robot import RobotConfig
 
 Batch = Mapping[str, Tensor]
 OptimizerFactory = Callable[[Iterable[nn.Parameter]], torch.optim.Optimizer]
@@ -46,6 +50,18 @@ class TaskSpec:
     @property
     def n_classes(self) -> int:
         return len(self.class_names)
+
+    @classmethod
+    def for_robot(cls, robot: RobotConfig, n_train: int, n_train_batches: int) -> TaskSpec:
+        """The sizes and classes of a `RobotConfig`, with the training set's size."""
+        return cls(
+            n_beams=robot.n_beams,
+            n_low_dim=robot.n_low_dim,
+            class_names=list(robot.class_names),
+            clip_m=robot.clip_m,
+            n_train=n_train,
+            n_train_batches=n_train_batches,
+        )
 
     @classmethod
     def from_mapping(cls, task: TaskSpec | Mapping) -> TaskSpec:

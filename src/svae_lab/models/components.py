@@ -26,6 +26,11 @@ def hidden_sizes(value: object, key: str) -> list[int]:
     return [positive_int(size, f"{key}[{i}]") for i, size in enumerate(value)]
 
 
+def dense_weights(module: nn.Module) -> int:
+    """Number of weights (not biases) of the module's layers: what a step's matmuls scale with."""
+    return sum(p.numel() for name, p in module.named_parameters() if name.endswith("weight"))
+
+
 def build_mlp(in_features: int, hidden: Sequence[int], out_features: int) -> nn.Sequential:
     """Linear layers with ReLU between them and no activation on the output.
 
