@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
 .DEFAULT_GOAL := help
-.PHONY: help install test lint format simulate reproduce reproduce-quick ui benchmark clean
+.PHONY: help install system-packages test lint format simulate reproduce reproduce-quick ui benchmark clean
 UI_PORT ?= 5000
 
 help: ## List the targets and what they do
@@ -20,7 +20,10 @@ $(STAMP): pyproject.toml constraints.txt
 
 install: $(STAMP) ## Create .venv and install svae_lab with its dev tools (pinned by constraints.txt; no-op when done)
 
-test: $(STAMP) ## Install if needed, then run the whole test suite (about 3 min on 2 cores)
+system-packages: ## Install the Debian packages of scripts/system-packages.txt that are missing (root + apt-get)
+	bash scripts/install-system-packages.sh
+
+test: $(STAMP) system-packages ## Install if needed, then run the whole test suite (about 3 min on 2 cores)
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP) ## ruff check and format check
