@@ -1,0 +1,146 @@
+"""Calibration, the anomaly precision–recall curve and the sensor faults, on known answers."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+from sklearn.metrics import average_precision_score
+
+from svae_lab.data.runlog import RunLog
+from svae_lab.evaluation.calibration import (
+    brier_score,
+    expected_calibration_error,
+    fit_temperature,
+    reliability_bins,
+)
+from svae_lab.evaluation.corruptions import CORRUPTIONS, MUD_RANGE_M, corrupt
+from svae_lab.evaluation.curves import anomaly_pr_curve
+from svae_lab.robot import load_robot
+
+
+def test_ece_by_hand_and_from_the_bins():
+    # Four steps at confidence 0.9 of which 3 right, two at 0.6 of which 0 right:
+    # |0.75 - 0.9| * 4/6 + |0 - 0.6| * 2/6 = 0.1 + 0.2.
+    probs = np.array([[0.9, 0.1]] * 4 + [[0.6, 0.4]] * 2)
+    y = np.array([0, 0, 0, 1, 1, 1])
+    assert expected_calibration_error(probs, y) == pytest.approx(0.3)
+    bins = reliability_bins(probs, y)
+    assert bins.ece() == pytest.approx(0.3)
+    assert bins.count.sum() == 6 and np.nansum(bins.correct) == 3
+    full = bins.count > 0
+    np.testing.assert_allclose(bins.confidence[full], [0.6, 0.9])
+    np.testing.assert_allclose(bins.accuracy[full], [0.0, 0.75])
+    assert (bins + bins).ece() == pytest.approx(0.3)
+
+
+def test_ece_matches_the_bins_on_random_outputs():
+    rng = np.random.default_rng(0)
+    probs = torch.softmax(torch.from_numpy(rng.normal(size=(500, 4)) * 2), 1).numpy()
+    y = rng.integers(0, 4, 500)
+    assert reliability_bins(probs, y).ece() == pytest.approx(expected_calibration_error(probs, y))
+
+
+def test_brier_score_by_hand():
+    probs = np.array([[1.0, 0.0], [0.5, 0.5], [0.0, 1.0]])
+    y = np.array([0, 0, 0])
+    assert brier_score(probs, y) == pytest.approx((0 + 0.5 + 2) / 3)
+    with pytest.raises(ValueError, match="y_true must hold labels"):
+        brier_score(probs, np.array([0, 1, 2]))
+
+
+def test_temperature_recovers_the_temperature_that_made_the_labels():
+    # Labels drawn from softmax(z / 2): the NLL-optimal temperature of logits z is near 2.
+    rng = np.random.default_rng(1)
+    logits = rng.normal(size=(5000, 4)) * 3
+    probs = torch.softmax(torch.from_numpy(logits) / 2.0, 1).numpy()
+    y = (rng.random((len(probs), 1)) > probs.cumsum(axis=1)).sum(axis=1)
+    assert fit_temperature(logits, y) == pytest.approx(2.0, rel=0.1)
+
+
+def test_anomaly_curve_matches_scikit_learn_and_its_extremes():
+    probs = np.array([[0.9, 0.1], [0.2, 0.8], [0.6, 0.4], [0.1, 0.9], [0.7, 0.3]])
+    y = np.array([0, 1, 0, 2, 1])  # anomalies at steps 1, 3, 4
+    curve = anomaly_pr_curve(np.c_[probs, np.zeros(5)], y)
+    assert curve.average_precision == pytest.approx(
+        average_precision_score(y > 0, 1 - probs[:, 0])
+    )
+    # Ranked by 1 − p(normal): 3, 1, 2 (normal), 4 → AP = (1 + 1 + 3/4) / 3.
+    assert curve.average_precision == pytest.approx((1 + 1 + 0.75) / 3)
+    assert curve.prevalence == pytest.approx(0.6)
+    assert curve.recall[0] == 1.0 and curve.recall[-1] == 0.0
+    with pytest.raises(ValueError, match="both normal and anomalous"):
+        anomaly_pr_curve(probs[:1], y[:1])
+
+
+ROBOT = load_robot("terrasentia")
+
+
+def _run(n_steps=20) -> RunLog:
+    rng = np.random.default_rng(2)
+    ranges = rng.uniform(0.2, 3.0, (n_steps, ROBOT.n_beams)).astype(np.float32)
+    ranges[:, ::50] = np.inf
+    return RunLog(
+        run_id="run_a",
+        t=np.arange(n_steps) * 0.2,
+        ranges=ranges,
+        v_left=np.linspace(0.1, 0.5, n_steps).astype(np.float32),
+        v_right=np.full(n_steps, 0.3, np.float32),
+        label=np.zeros(n_steps, np.int8),
+        reset=np.zeros(n_steps, bool),
+    )
+
+
+@pytest.mark.parametrize("name", sorted(CORRUPTIONS))
+def test_severity_zero_changes_nothing_and_labels_never_change(name):
+    run = _run()
+    same = corrupt(run, name, 0.0, ROBOT)
+    for field in dataclasses.fields(RunLog):
+        np.testing.assert_array_equal(getattr(same, field.name), getattr(run, field.name))
+    faulty = corrupt(run, name, 1.0 if name != "range_noise" else 0.1, ROBOT)
+    np.testing.assert_array_equal(faulty.label, run.label)
+    np.testing.assert_array_equal(faulty.t, run.t)
+    assert run.ranges[0, 1] == _run().ranges[0, 1]  # the input is not modified
+
+
+def test_each_fault_does_what_it_says():
+    run = _run()
+    dropped = corrupt(run, "beam_dropout", 0.3, ROBOT)
+    newly_inf = np.isinf(dropped.ranges) & ~np.isinf(run.ranges)
+    assert newly_inf.sum() / np.isfinite(run.ranges).sum() == pytest.approx(0.3, abs=0.02)
+
+    blocked = corrupt(run, "blocked_sector", 0.1, ROBOT).ranges
+    angles = np.degrees(ROBOT.beam_angles_rad)
+    arc = np.abs(angles) < 0.1 * 270 / 2  # 27° centred straight ahead
+    assert (blocked[:, arc] == MUD_RANGE_M).all()
+    np.testing.assert_array_equal(blocked[:, ~arc], run.ranges[:, ~arc])
+
+    noisy = corrupt(run, "range_noise", 0.05, ROBOT).ranges
+    finite = np.isfinite(run.ranges)
+    assert np.std(noisy[finite] - run.ranges[finite]) == pytest.approx(0.05, rel=0.05)
+    assert np.isinf(noisy[~finite]).all() and (noisy >= 0).all()
+
+    biased = corrupt(run, "encoder_bias", 0.2, ROBOT)
+    np.testing.assert_allclose(biased.v_left, run.v_left + 0.2, rtol=1e-6)
+    np.testing.assert_array_equal(biased.v_right, run.v_right)
+
+    frozen = corrupt(run, "frozen_encoder", 0.25, ROBOT).v_left  # the last 5 of 20 steps
+    np.testing.assert_array_equal(frozen[:15], run.v_left[:15])
+    assert (frozen[15:] == run.v_left[14]).all()
+
+    delayed = corrupt(run, "scan_delay", 3, ROBOT).ranges
+    np.testing.assert_array_equal(delayed[3:], run.ranges[:-3])
+    np.testing.assert_array_equal(delayed[:3], run.ranges[[0, 0, 0]])
+
+
+def test_random_faults_are_seeded_and_bad_severities_named():
+    run = _run()
+    a = corrupt(run, "beam_dropout", 0.3, ROBOT, seed=4).ranges
+    np.testing.assert_array_equal(a, corrupt(run, "beam_dropout", 0.3, ROBOT, seed=4).ranges)
+    assert not np.array_equal(a, corrupt(run, "beam_dropout", 0.3, ROBOT, seed=5).ranges)
+    with pytest.raises(ValueError, match="whole number of steps"):
+        corrupt(run, "scan_delay", 1.5, ROBOT)
+    with pytest.raises(ValueError, match=r"share in \[0, 1\]"):
+        corrupt(run, "beam_dropout", 2.0, ROBOT)
+    with pytest.raises(ValueError, match="unknown corruption 'mud'; known: beam_dropout"):
+        corrupt(run, "mud", 0.1, ROBOT)
