@@ -123,3 +123,37 @@ def test_bad_inputs_are_named():
         event_metrics([0, 0, 0], [0, 0, 0], [0.0, 0.0, 1.0], [0, 1, 0], CLASSES)
     with pytest.raises(ValueError, match="tolerance_s"):
         event_metrics(Y_TRUE, Y_PRED, T, RUN, CLASSES, tolerance_s=-1)
+
+
+def test_held_decisions_debounce_a_one_step_false_alarm_run_by_run():
+    from types import SimpleNamespace
+
+    from svae_lab.evaluation.scoring import EvaluationSettings, score_outputs
+
+    # Two runs at 5 Hz. Run 0: a one-step false alarm at step 1, then a row collision at steps
+    # 4-7 predicted from step 4. Run 1: normal, with an operator reset at its step 2.
+    y = np.array([0, 0, 0, 0, 1, 1, 1, 1, 0, 0, 0, 0, 0])
+    raw = np.array([0, 1, 0, 0, 1, 1, 1, 1, 0, 0, 0, 0, 0])
+    split = SimpleNamespace(
+        y=y,
+        t=np.r_[np.arange(9) * 0.2, np.arange(4) * 0.2],
+        run_index=np.r_[np.zeros(9, int), np.ones(4, int)],
+        reset=np.isin(np.arange(13), [11]),
+    )
+    logits = np.eye(4)[raw] * 5.0
+    settings = EvaluationSettings(tolerance_s=1.0, decision={"debounce_k": 2, "debounce_n": 3})
+    scores = score_outputs(logits, split, CLASSES, settings)
+    # 2 of 3: the single step at 1 never switches; the collision switches one step late (0.2 s),
+    # and the decision goes back to normal one step after the collision ends.
+    np.testing.assert_array_equal(scores.held, [0, 0, 0, 0, 0, 1, 1, 1, 1, 0, 0, 0, 0])
+    m = scores.metrics
+    assert m["event/raw/false_alarms"] == 1 and m["event/held/false_alarms"] == 0
+    assert m["event/raw/delay_median_s/row_collision"] == 0.0
+    assert m["event/held/delay_median_s/row_collision"] == pytest.approx(0.2)
+    # The held alarm's step 8 is normal but in the collision's 1 s window: in alarm, not false.
+    assert m["event/held/alarm_share_normal"] == pytest.approx(1 / 9)
+    # Five steps tie at the top of 1 − p(normal), four of them anomalous: AP = 4/5.
+    assert m["anomaly/ap"] == pytest.approx(0.8)
+    # Every step has confidence e^5 / (e^5 + 3), and 12 of 13 are right.
+    confidence = np.exp(5) / (np.exp(5) + 3)
+    assert m["calibration/ece"] == pytest.approx(abs(confidence - 12 / 13), abs=1e-6)

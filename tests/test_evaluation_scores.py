@@ -62,9 +62,7 @@ def test_anomaly_curve_matches_scikit_learn_and_its_extremes():
     probs = np.array([[0.9, 0.1], [0.2, 0.8], [0.6, 0.4], [0.1, 0.9], [0.7, 0.3]])
     y = np.array([0, 1, 0, 2, 1])  # anomalies at steps 1, 3, 4
     curve = anomaly_pr_curve(np.c_[probs, np.zeros(5)], y)
-    assert curve.average_precision == pytest.approx(
-        average_precision_score(y > 0, 1 - probs[:, 0])
-    )
+    assert curve.average_precision == pytest.approx(average_precision_score(y > 0, 1 - probs[:, 0]))
     # Ranked by 1 − p(normal): 3, 1, 2 (normal), 4 → AP = (1 + 1 + 3/4) / 3.
     assert curve.average_precision == pytest.approx((1 + 1 + 0.75) / 3)
     assert curve.prevalence == pytest.approx(0.6)

@@ -8,12 +8,12 @@ The severity's unit depends on the fault:
 
 | name | fault | severity |
 |---|---|---|
-| `beam_dropout` | beams return nothing (+inf), independently per beam and scan | share of beams |
-| `blocked_sector` | mud on the window: an arc centred straight ahead reads 0.05 m | share of the field of view |
+| `beam_dropout` | beams return nothing (+inf), per beam and scan | share of beams |
+| `blocked_sector` | mud: an arc centred straight ahead reads 0.05 m | share of field of view |
 | `range_noise` | Gaussian noise on every return (clipped at 0) | std in m |
 | `encoder_bias` | the left wheel encoder reads too fast by a constant | m/s |
-| `frozen_encoder` | the left wheel encoder stops updating for the last part of each run | share of the run |
-| `scan_delay` | each scan arrives k steps late against the encoders (first scan repeated) | k steps |
+| `frozen_encoder` | the left wheel encoder stops updating at the end | share of each run |
+| `scan_delay` | each scan arrives k steps late against the encoders | k steps |
 
 Severity 0 leaves the run as it is for every fault.
 """
@@ -81,7 +81,9 @@ def frozen_encoder(run: RunLog, severity: float, robot: RobotConfig, rng) -> Run
 def scan_delay(run: RunLog, severity: float, robot: RobotConfig, rng) -> RunLog:
     k = int(severity)
     if k != severity or k < 0:
-        raise ValueError(f"corruption scan_delay: severity is a whole number of steps, got {severity}")
+        raise ValueError(
+            f"corruption scan_delay: severity is a whole number of steps, got {severity}"
+        )
     source = np.maximum(np.arange(run.n_steps) - k, 0)
     return dataclasses.replace(run, ranges=run.ranges[source])
 
