@@ -142,3 +142,49 @@ def test_random_faults_are_seeded_and_bad_severities_named():
         corrupt(run, "beam_dropout", 2.0, ROBOT)
     with pytest.raises(ValueError, match="unknown corruption 'mud'; known: beam_dropout"):
         corrupt(run, "mud", 0.1, ROBOT)
+
+
+def test_a_fault_reaches_the_detector_through_the_features(tiny_dataset):
+    from svae_lab.data.features import FeatureStats
+    from svae_lab.data.runlog import read_dataset
+    from svae_lab.evaluation.robustness import faulty_split, score_under_fault
+    from svae_lab.evaluation.scoring import EvaluationSettings
+
+    runs = read_dataset(tiny_dataset, ROBOT).runs[:4]
+    stats = FeatureStats(mean=[0.0] * ROBOT.n_low_dim, std=[1.0] * ROBOT.n_low_dim)
+    names = list(ROBOT.class_names)
+
+    def logits_of(x_h, x_l):  # "untraversable" whenever the front sectors are close
+        front = x_l[:, 2:].mean(axis=1)
+        return np.where(front[:, None] < 0.1, np.eye(4)[2], np.eye(4)[0]) * 4.0
+
+    clean = faulty_split(runs, ROBOT, stats, "blocked_sector", 0.0)
+    labelled = sum(int((run.label >= 0).sum()) for run in runs)
+    assert len(clean.y) == labelled and clean.x_h.shape == (labelled, ROBOT.n_beams)
+    settings = EvaluationSettings()
+    before = score_under_fault(logits_of, runs, ROBOT, stats, "blocked_sector", 0.0, names,
+                               settings)  # fmt: skip
+    # Mud over the whole window: every sector reads 0.05 m, so every step says "untraversable".
+    after = score_under_fault(logits_of, runs, ROBOT, stats, "blocked_sector", 1.0, names,
+                              settings)  # fmt: skip
+    assert after["acc/normal"] == 0.0 and after["acc/untraversable_obstacle"] == 1.0
+    assert after["event/raw/alarm_share_normal"] == 1.0
+    assert before["acc/normal"] > 0.5 and after["kappa"] == pytest.approx(0.0)
+
+
+def test_evaluation_figures_draw_one_line_per_method():
+    from svae_lab.figures.evaluation import plot_pr_curves, plot_reliability, plot_robustness
+
+    curve = (np.array([0.5, 1.0]), np.array([1.0, 0.0]), "AP 0.75")
+    figure = plot_pr_curves({"svae": curve, "mlp": curve}, prevalence=0.1)
+    assert len(figure.axes[0].get_lines()) == 3  # two methods and the guessing line
+    bins = reliability_bins(np.array([[0.9, 0.1], [0.6, 0.4]]), np.array([0, 1]))
+    figure = plot_reliability({m: (bins.confidence, bins.accuracy, bins.count) for m in "abcd"})
+    assert sum(ax.get_visible() for ax in figure.axes) == 4
+    assert "ECE 0.350" in figure.axes[0].get_title()
+    series = (np.array([0.0, 0.1]), np.array([0.5, 0.3]), np.array([0.01, 0.02]))
+    figure = plot_robustness(
+        {"kappa": {"svae": {"beam_dropout": series, "scan_delay": series}}},
+        {"beam_dropout": "share of beams"},
+    )
+    assert len(figure.axes) == 2 and "share of beams" in figure.axes[0].get_xlabel()
