@@ -1,5 +1,22 @@
-"""On the robot: held decisions (`decision`) from a detector's per-step classes."""
+"""On the robot: the streaming `Detector` over a bundle, and held decisions (`decision`).
+
+    from svae_lab.deploy import Detector
+    detector = Detector("bundles/svae")
+    out = detector.step(ranges, v_left, v_right, t=t, reset=False)
+
+`Detector` is imported on first use, so `svae_lab.deploy.decision` does not load ONNX Runtime.
+"""
+
+from typing import Any
 
 from svae_lab.deploy.decision import DecisionSettings, DecisionState, decide
 
-__all__ = ["DecisionSettings", "DecisionState", "decide"]
+__all__ = ["DecisionSettings", "DecisionState", "Detector", "decide"]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "Detector":
+        from svae_lab.deploy.detector import Detector
+
+        return Detector
+    raise AttributeError(f"module 'svae_lab.deploy' has no attribute {name!r}")

@@ -1,0 +1,196 @@
+"""The streaming detector: one scan and the wheel speeds in, probabilities and a decision out.
+
+    from svae_lab.deploy import Detector
+    detector = Detector("bundles/svae")                     # optional: robot="terrasentia"
+    out = detector.step(ranges, v_left, v_right, t=scan_time_s, reset=False)
+    out.probs, out.raw_class, out.decision, out.held         # (C,), int, int, bool
+
+`ranges` are the scan's H ranges in metres as the driver gives them (REP 117): +inf is no return,
+-inf closer than the scanner measures. NaN is an invalid reading, which the model never saw in
+training: by default (`inputs.nan_ranges = "reject"` in detector.json) such a scan raises
+`ScanError` and leaves the detector's state as it was, so the caller skips it; with `"no_return"`
+NaN reads as +inf. Negative finite ranges, a scan of the wrong length and non-finite wheel speeds
+always raise `ScanError`.
+
+The decision is `deploy.decision.DecisionState` with the bundle's settings: a `reset`, or a gap in
+`t` larger than `decision.max_gap_s`, holds the previous decision (paper appendix B); optionally a
+k-of-n debounce. Without `t`, steps are one system period (1 / robot.system_rate_hz) apart.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import onnxruntime as ort
+
+from svae_lab.deploy.bundle import (
+    METADATA_KEY,
+    SPEC_FILE,
+    BundleError,
+    DetectorSpec,
+    check_graph_file,
+    compare_with_graph,
+    read_spec,
+)
+from svae_lab.deploy.decision import DecisionState
+from svae_lab.robot import RobotConfig, load_robot
+
+
+class ScanError(ValueError):
+    """A scan or wheel speed the detector cannot score; the message says which value and why."""
+
+
+@dataclass(frozen=True)
+class StepOutput:
+    """What `Detector.step` returns for one scan."""
+
+    probs: np.ndarray  # (C,) class probabilities
+    raw_class: int  # the most probable class
+    decision: int  # the held (and debounced) decision
+    held: bool  # the decision is held from before a discontinuity
+    mu: np.ndarray | None = None  # (d,) mean of q(z | x) (generative methods)
+    log_var: np.ndarray | None = None  # (d,) log σ² of q(z | x)
+
+
+def check_scans(ranges: np.ndarray, n_beams: int, nan_ranges: str, where: str) -> np.ndarray:
+    """(N, H) or (H,) ranges → (N, H) float32 the graph accepts; ScanError names row and beam."""
+    scans = np.asarray(ranges, dtype=np.float32)
+    if scans.ndim == 1:
+        scans = scans[None]
+    if scans.ndim != 2 or scans.shape[1] != n_beams:
+        got = scans.shape[-1] if scans.ndim else 0
+        raise ScanError(f"{where}: {got} ranges per scan, the bundle's robot has {n_beams} beams")
+    if (scans >= 0).all():  # the common case in one pass: no NaN, no negative range
+        return scans
+    nan = np.isnan(scans)
+    if nan.any() and nan_ranges == "no_return":
+        scans = np.where(nan, np.float32(np.inf), scans)
+        nan = np.zeros_like(nan)
+    if nan.any():
+        row, beam = np.argwhere(nan)[0]
+        raise ScanError(
+            f"{where}: row {row}, beam {beam}: NaN range ({int(nan[row].sum())} in that scan). "
+            "REP 117 makes NaN an invalid reading and this bundle rejects it "
+            "(detector.json inputs.nan_ranges = 'reject'; 'no_return' reads it as +inf)"
+        )
+    negative = (scans < 0) & np.isfinite(scans)
+    if negative.any():
+        row, beam = np.argwhere(negative)[0]
+        raise ScanError(
+            f"{where}: row {row}, beam {beam}: negative range {scans[row, beam]} m "
+            "(ranges are metres >= 0; -inf means too close, +inf no return)"
+        )
+    return scans
+
+
+def open_session(bundle: str | Path, threads: int = 1) -> tuple[DetectorSpec, ort.InferenceSession]:
+    """Validate a bundle and open its graph under ONNX Runtime (CPU, `threads` intra-op)."""
+    bundle = Path(bundle)
+    spec = read_spec(bundle)
+    path = check_graph_file(bundle, spec)
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    options.log_severity_level = 3
+    try:
+        session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    except Exception as error:  # onnxruntime raises its own exception types
+        raise BundleError(f"{path}: ONNX Runtime cannot load it: {error}") from None
+    metadata = session.get_modelmeta().custom_metadata_map.get(METADATA_KEY)
+    compare_with_graph(bundle / SPEC_FILE, spec, metadata)
+    _check_io(path, spec, session)
+    return spec, session
+
+
+def _check_io(path: Path, spec: DetectorSpec, session: ort.InferenceSession) -> None:
+    declared = {"inputs": spec.model.inputs, "outputs": spec.model.outputs}
+    actual = {
+        "inputs": {arg.name: arg.shape for arg in session.get_inputs()},
+        "outputs": {arg.name: arg.shape for arg in session.get_outputs()},
+    }
+    expected = {
+        "inputs": {"ranges": [None, spec.robot.n_beams], "wheel_speeds": [None, 2]},
+        "outputs": {"probs": [None, spec.n_classes]},
+    }
+    if spec.generative:
+        expected["outputs"] |= {name: [None, spec.latent_dim] for name in ("mu", "log_var")}
+    for side in ("inputs", "outputs"):
+        shapes = {name: [d if isinstance(d, int) else None for d in shape]
+                  for name, shape in actual[side].items()}  # fmt: skip
+        if shapes != declared[side] or shapes != expected[side]:
+            raise BundleError(
+                f"{path}: graph {side} {shapes} do not match detector.json (key 'model.{side}' "
+                f"{declared[side]}; its robot and classes need {expected[side]})"
+            )
+
+
+class Detector:
+    """A bundle, stepped one scan at a time (see the module docstring).
+
+    Args:
+        bundle: the bundle folder (`model.onnx` + `detector.json`).
+        robot: if given (a name, path or `RobotConfig`), refuse a bundle made for another robot.
+        threads: ONNX Runtime intra-op threads (1 is fastest for one scan).
+    """
+
+    def __init__(
+        self, bundle: str | Path, robot: str | Path | RobotConfig | None = None, threads: int = 1
+    ) -> None:
+        self.bundle = Path(bundle)
+        self.spec, self.session = open_session(self.bundle, threads)
+        if robot is not None:
+            self.spec.check_robot(
+                load_robot(robot), where=f"robot '{getattr(robot, 'name', robot)}'"
+            )
+        self.class_names = list(self.spec.class_names)
+        self.n_beams = self.spec.robot.n_beams
+        self.state = DecisionState(
+            self.spec.decision, period_s=1.0 / self.spec.robot.system_rate_hz
+        )
+        self._outputs = ["probs", "mu", "log_var"] if self.spec.generative else ["probs"]
+        self._speeds = np.zeros((1, 2), np.float32)
+        self._where = f"scan for bundle {self.bundle}"
+
+    def clear(self) -> None:
+        """Forget the decision state: the next scan starts a new run."""
+        self.state.clear()
+
+    def step(
+        self,
+        ranges: np.ndarray,
+        v_left: float,
+        v_right: float,
+        t: float | None = None,
+        reset: bool = False,
+    ) -> StepOutput:
+        """Score one scan (H ranges in metres) with the wheel speeds (m/s) at time `t` (s).
+
+        Raises:
+            ScanError: for a scan or speed the model cannot score; the state is left unchanged.
+        """
+        scans = check_scans(ranges, self.n_beams, self.spec.inputs.nan_ranges, self._where)
+        if scans.shape[0] != 1:
+            raise ScanError(f"{self._where}: step takes one scan, got {scans.shape[0]}")
+        if not (math.isfinite(v_left) and math.isfinite(v_right)):
+            raise ScanError(f"{self._where}: wheel speeds must be finite, got {v_left}, {v_right}")
+        speeds = self._speeds
+        speeds[0, 0], speeds[0, 1] = v_left, v_right
+        outputs = self.session.run(self._outputs, {"ranges": scans, "wheel_speeds": speeds})
+        probs = outputs[0][0]  # (C,)
+        raw_class = int(probs.argmax())
+        decision = self.state.step(raw_class, t, reset)
+        latent = (outputs[1][0], outputs[2][0]) if self.spec.generative else (None, None)
+        return StepOutput(probs, raw_class, decision, self.state.holding, *latent)
+
+    def predict_proba(self, ranges: np.ndarray, wheel_speeds: np.ndarray) -> dict[str, np.ndarray]:
+        """A batch: (N, H) ranges and (N, 2) speeds → {"probs": (N, C), ["mu", "log_var"]}."""
+        scans = check_scans(ranges, self.n_beams, self.spec.inputs.nan_ranges, self._where)
+        speeds = np.asarray(wheel_speeds, dtype=np.float32)
+        if speeds.shape != (scans.shape[0], 2) or not np.isfinite(speeds).all():
+            raise ScanError(f"{self._where}: wheel speeds must be finite, shape ({len(scans)}, 2)")
+        outputs = self.session.run(self._outputs, {"ranges": scans, "wheel_speeds": speeds})
+        return dict(zip(self._outputs, outputs))

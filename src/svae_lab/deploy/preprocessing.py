@@ -1,0 +1,80 @@
+"""The platform's preprocessing (`data.features` + the data module's standardisation) as a torch
+module, so that an exported graph takes what the robot gives.
+
+    pre = Preprocessing.for_robot(robot, stats)             # stats: the run's FeatureStats
+    x_h, x_l = pre(ranges, wheel_speeds)                    # (B, H) metres, (B, 2) m/s
+
+- x_h: ranges clamped to [0, clip_m] and divided by clip_m. +inf (no return) becomes 1, as in
+  `data.features.scan_features`; -inf (REP 117: closer than the scanner can measure) becomes 0,
+  which run logs never contain (their reader refuses negative ranges). NaN stays NaN: the caller
+  decides what an invalid reading means (`svae_lab.deploy.bundle` refuses it by default).
+- x_l: [v_left, v_right, sector means of x_h], standardised with the training-set statistics.
+
+Each sector mean is one matrix product with a (H, S) averaging matrix: one operator in the ONNX
+graph instead of a slice, a reduction and a concat per sector. Its sums run in another order than
+numpy's, so x_l agrees with `data.features` to float32 rounding (tests/test_preprocessing.py).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import Tensor, nn
+
+from svae_lab.data.features import FeatureStats
+from svae_lab.robot import RobotConfig
+
+
+def sector_matrix(n_beams: int, sector_beams: Sequence[tuple[int, int]]) -> Tensor:
+    """(H, S) float32 matrix whose column s averages the beams [start_s, stop_s)."""
+    matrix = torch.zeros(n_beams, len(sector_beams), dtype=torch.float64)
+    for column, (start, stop) in enumerate(sector_beams):
+        if not 0 <= start < stop <= n_beams:
+            raise ValueError(f"sector {column}: beams [{start}, {stop}) outside 0..{n_beams}")
+        matrix[start:stop, column] = 1.0 / (stop - start)
+    return matrix.float()
+
+
+class Preprocessing(nn.Module):
+    """Raw ranges (B, H) in metres and wheel speeds (B, 2) → x_h (B, H), standardised x_l (B, L).
+
+    Args:
+        clip_m: clip distance of the ranges in metres.
+        sector_beams: [start, stop) beam indices of each sector, in x_l order.
+        mean, std: the standardisation of x_l (L = 2 + S values each).
+    """
+
+    def __init__(
+        self,
+        n_beams: int,
+        clip_m: float,
+        sector_beams: Sequence[tuple[int, int]],
+        mean: Sequence[float],
+        std: Sequence[float],
+    ) -> None:
+        super().__init__()
+        n_low_dim = 2 + len(sector_beams)
+        if len(mean) != n_low_dim or len(std) != n_low_dim:
+            raise ValueError(
+                f"feature statistics: expected {n_low_dim} values (2 speeds + "
+                f"{len(sector_beams)} sectors), got mean {len(mean)}, std {len(std)}"
+            )
+        if min(std) <= 0:
+            raise ValueError(f"feature statistics: std must be > 0, got {list(std)}")
+        self.n_beams = int(n_beams)
+        self.clip_m = float(clip_m)
+        self.register_buffer("sectors", sector_matrix(n_beams, sector_beams))  # (H, S)
+        self.register_buffer("mean", torch.tensor(mean, dtype=torch.float32))  # (L,)
+        self.register_buffer("std", torch.tensor(std, dtype=torch.float32))  # (L,)
+
+    @classmethod
+    def for_robot(cls, robot: RobotConfig, stats: FeatureStats) -> Preprocessing:
+        beams = [(part.start, part.stop) for part in robot.sector_beam_slices]
+        return cls(robot.n_beams, robot.clip_m, beams, stats.mean, stats.std)
+
+    def forward(self, ranges: Tensor, wheel_speeds: Tensor) -> tuple[Tensor, Tensor]:
+        clip = torch.tensor(self.clip_m, dtype=torch.float32)
+        x_h = torch.clamp(ranges, min=0.0, max=self.clip_m) / clip  # (B, H)
+        x_l = torch.cat([wheel_speeds, x_h @ self.sectors], dim=1)  # (B, L)
+        return x_h, (x_l - self.mean) / self.std

@@ -1,0 +1,114 @@
+"""Write a bundle: trace a detector graph to `model.onnx`, describe it in `detector.json`.
+
+    spec = write_bundle(graph, out, method="svae", robot=robot, stats=stats, source=source)
+
+`graph` maps (ranges (B, H) metres, wheel_speeds (B, 2) m/s) to class probabilities (B, C) and,
+for generative methods, (mu, log_var) (B, d) each (`deploy.graph.DetectorGraph`). The bundle is
+opened again under ONNX Runtime before this returns, so a bundle that is written also loads.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import warnings
+from pathlib import Path
+
+import onnx
+import torch
+from torch import nn
+
+from svae_lab.data.features import FeatureStats
+from svae_lab.deploy.bundle import (
+    METADATA_KEY,
+    ONNX_FILE,
+    DetectorSpec,
+    GraphInfo,
+    InputPolicy,
+    RobotGeometry,
+    Source,
+    file_sha256,
+    write_spec,
+)
+from svae_lab.deploy.decision import DecisionSettings
+from svae_lab.deploy.detector import open_session
+from svae_lab.robot import RobotConfig
+
+OPSET = 17
+INPUTS = ("ranges", "wheel_speeds")
+
+
+def x_l_names(robot: RobotConfig) -> list[str]:
+    """Names of the x_l features in order, e.g. `sector_mean[-30,-15]deg`."""
+    sectors = [f"sector_mean[{lo:g},{hi:g}]deg" for lo, hi in robot.sectors_deg]
+    return ["v_left", "v_right", *sectors]
+
+
+def export_onnx(graph: nn.Module, path: Path, n_beams: int, outputs: list[str]) -> None:
+    """Trace `graph` (eval mode) to ONNX with a dynamic batch dimension."""
+    graph = graph.eval()
+    example = (torch.full((2, n_beams), 1.0), torch.zeros(2, 2))
+    with warnings.catch_warnings():
+        # The TorchScript exporter: the graph is static (no data-dependent control flow), and it
+        # needs no onnxscript; torch 2.13 warns that it is the legacy path.
+        warnings.simplefilter("ignore")
+        torch.onnx.export(
+            graph,
+            example,
+            str(path),
+            dynamo=False,
+            input_names=list(INPUTS),
+            output_names=outputs,
+            dynamic_axes={name: {0: "batch"} for name in [*INPUTS, *outputs]},
+            opset_version=OPSET,
+        )
+
+
+def write_bundle(
+    graph: nn.Module,
+    out: str | Path,
+    *,
+    method: str,
+    generative: bool,
+    latent_dim: int | None,
+    robot: RobotConfig,
+    stats: FeatureStats,
+    source: Source,
+    decision: DecisionSettings | None = None,
+    inputs: InputPolicy | None = None,
+) -> DetectorSpec:
+    """Export `graph` and its description into the folder `out`; returns the written spec."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    outputs = ["probs", "mu", "log_var"] if generative else ["probs"]
+    spec = DetectorSpec(
+        method=method,
+        generative=generative,
+        latent_dim=latent_dim if generative else None,
+        robot=RobotGeometry.of(robot),
+        class_names=list(robot.class_names),
+        x_l=x_l_names(robot),
+        sector_features="mean",
+        feature_stats={"mean": list(stats.mean), "std": list(stats.std)},
+        source=source,
+        model=GraphInfo(file=ONNX_FILE, sha256="", opset=OPSET, inputs={}, outputs={}),
+        decision=decision or DecisionSettings(),
+        inputs=inputs or InputPolicy(),
+    )
+    partial = out / f".{ONNX_FILE}.partial"
+    export_onnx(graph, partial, robot.n_beams, outputs)
+    model = onnx.load(str(partial))
+    entry = model.metadata_props.add()
+    entry.key, entry.value = METADATA_KEY, json.dumps(spec.graph_fields(), sort_keys=True)
+    model.producer_name = "svae_lab"
+    onnx.checker.check_model(model)
+    onnx.save(model, str(partial))
+    os.replace(partial, out / ONNX_FILE)
+
+    spec.model.sha256 = file_sha256(out / ONNX_FILE)
+    spec.model.inputs = {"ranges": [None, robot.n_beams], "wheel_speeds": [None, 2]}
+    sizes = {"probs": robot.n_classes, "mu": latent_dim, "log_var": latent_dim}
+    spec.model.outputs = {name: [None, sizes[name]] for name in outputs}
+    write_spec(spec, out)
+    open_session(out)  # refuses what it would refuse on the robot
+    return spec

@@ -1,0 +1,176 @@
+"""Bundles: what a Detector loads, what it refuses and why (issue 12 item 7)."""
+
+import hashlib
+import json
+import pickle
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from bundle_factory import make_toy_bundle
+from svae_lab.deploy import Detector
+from svae_lab.deploy.bundle import BundleError, read_spec
+from svae_lab.deploy.decision import DecisionSettings
+from svae_lab.deploy.detector import ScanError
+from svae_lab.robot import load_robot
+
+ROBOT = load_robot("terrasentia")
+
+
+@pytest.fixture(scope="module")
+def toy(tmp_path_factory):
+    root = tmp_path_factory.mktemp("bundles")
+    graph = make_toy_bundle(root / "toy", ROBOT, seed=0)
+    make_toy_bundle(root / "other", ROBOT, seed=1, mean=0.3)
+    return {"root": root, "graph": graph}
+
+
+@pytest.fixture()
+def bundle(toy, tmp_path):
+    """A fresh copy of the toy bundle that a test may edit."""
+    return shutil.copytree(toy["root"] / "toy", tmp_path / "toy")
+
+
+def scan(seed=0):
+    rng = np.random.default_rng(seed)
+    ranges = rng.uniform(0.1, 3.0, ROBOT.n_beams).astype(np.float32)
+    ranges[rng.random(ROBOT.n_beams) < 0.05] = np.inf
+    return ranges
+
+
+def edit(bundle, change):
+    path = bundle / "detector.json"
+    data = json.loads(path.read_text())
+    change(data)
+    path.write_text(json.dumps(data))
+
+
+def test_step_matches_the_torch_graph(toy):
+    detector = Detector(toy["root"] / "toy", robot="terrasentia")
+    ranges = scan()
+    out = detector.step(ranges, 0.3, 0.31)
+    with torch.no_grad():
+        probs, mu, log_var = toy["graph"](
+            torch.from_numpy(ranges)[None], torch.tensor([[0.3, 0.31]])
+        )
+    np.testing.assert_allclose(out.probs, probs[0].numpy(), atol=1e-6)
+    np.testing.assert_allclose(out.mu, mu[0].numpy(), atol=1e-5)
+    np.testing.assert_allclose(out.log_var, log_var[0].numpy(), atol=1e-5)
+    assert out.raw_class == int(probs.argmax()) and out.decision == out.raw_class
+    assert not out.held and out.probs.sum() == pytest.approx(1.0, abs=1e-6)
+
+
+def test_wrong_scan_length(toy):
+    detector = Detector(toy["root"] / "toy")
+    with pytest.raises(ScanError, match="1079 ranges per scan.*1080 beams"):
+        detector.step(scan()[:-1], 0.3, 0.3)
+
+
+def test_nan_is_rejected_and_leaves_the_state(toy):
+    detector = Detector(toy["root"] / "toy")
+    first = detector.step(scan(), 0.3, 0.3, t=0.0)
+    bad = scan(1)
+    bad[[7, 9]] = np.nan
+    with pytest.raises(ScanError, match=r"beam 7: NaN range \(2 in that scan\).*REP 117"):
+        detector.step(bad, 0.3, 0.3, t=0.2)
+    # the rejected scan did not count: a reset at t=0.2 still holds the first decision
+    assert detector.step(scan(2), 0.3, 0.3, t=0.2, reset=True).decision == first.decision
+    with pytest.raises(ScanError, match="negative range"):
+        detector.step(np.where(np.arange(ROBOT.n_beams) == 3, -0.5, scan()), 0.3, 0.3)
+    with pytest.raises(ScanError, match="wheel speeds must be finite"):
+        detector.step(scan(), float("nan"), 0.3)
+
+
+def test_nan_as_no_return_when_the_bundle_says_so(bundle):
+    edit(bundle, lambda d: d["inputs"].update(nan_ranges="no_return"))
+    detector = Detector(bundle)
+    with_nan, with_inf = scan(), scan()
+    with_nan[:50], with_inf[:50] = np.nan, np.inf
+    np.testing.assert_array_equal(
+        detector.step(with_nan, 0.3, 0.3).probs, detector.step(with_inf, 0.3, 0.3).probs
+    )
+    too_close = scan()
+    too_close[:5] = -np.inf  # REP 117: closer than the scanner measures, read as 0 m
+    zero = scan()
+    zero[:5] = 0.0
+    np.testing.assert_array_equal(
+        detector.step(too_close, 0.3, 0.3).probs, detector.step(zero, 0.3, 0.3).probs
+    )
+
+
+def test_missing_or_broken_detector_json(bundle):
+    (bundle / "detector.json").rename(bundle / "moved.json")
+    with pytest.raises(BundleError, match="detector.json: missing"):
+        Detector(bundle)
+    (bundle / "detector.json").write_text('{"format_version": 1,\n  "method": }')
+    with pytest.raises(BundleError, match="detector.json: line 2: not valid JSON"):
+        Detector(bundle)
+    with pytest.raises(BundleError, match="no such bundle folder"):
+        Detector(bundle / "nowhere")
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        (
+            lambda d: d["feature_stats"]["mean"].__setitem__(2, 0.25),
+            r"'feature_stats.mean\[2\]'.*edited",
+        ),
+        (
+            lambda d: d.update(class_names=["a", "b", "c", "d"]),
+            r"'class_names\[0\]'.*does not match",
+        ),
+        (lambda d: d["robot"].update(clip_m=2.0), r"'robot.clip_m' = 2.0 does not match"),
+        (lambda d: d["robot"].update(n_beams="1080"), r"'robot.n_beams': must be an integer"),
+        (lambda d: d["decision"].update(hold_s=-1), r"'decision.hold_s': must be a finite"),
+        (lambda d: d["decision"].update(debounce_k=3), r"'decision.debounce_k': must be <="),
+        (lambda d: d["inputs"].update(nan_ranges="zero"), r"'inputs.nan_ranges': must be one of"),
+        (lambda d: d.update(colour="red"), r"'colour': unknown key"),
+        (lambda d: d.pop("x_l"), r"'x_l': missing"),
+        (lambda d: d.update(format_version=2), r"'format_version': this svae_lab reads format 1"),
+    ],
+)
+def test_edited_detector_json_names_the_key(bundle, change, match):
+    edit(bundle, change)
+    with pytest.raises(BundleError, match=match) as error:
+        Detector(bundle)
+    assert "detector.json" in str(error.value)
+
+
+def test_decision_settings_may_be_edited(bundle):
+    edit(bundle, lambda d: d["decision"].update(hold_s=1.5, debounce_k=2, debounce_n=3))
+    detector = Detector(bundle)
+    assert detector.spec.decision == DecisionSettings(hold_s=1.5, debounce_k=2, debounce_n=3)
+
+
+def test_graph_that_does_not_match_its_json(bundle, toy):
+    shutil.copy(toy["root"] / "other" / "model.onnx", bundle / "model.onnx")
+    with pytest.raises(BundleError, match="model.onnx: does not match.*'model.sha256'"):
+        Detector(bundle)
+    other = read_spec(toy["root"] / "other")
+    edit(bundle, lambda d: d["model"].update(sha256=other.model.sha256))
+    # the hash now matches, but the graph was exported with other statistics
+    with pytest.raises(BundleError, match=r"'feature_stats.mean\[0\]' = 0.2 does not match"):
+        Detector(bundle)
+    (bundle / "model.onnx").write_bytes(b"not a graph")
+    edit(bundle, lambda d: d["model"].update(sha256=hashlib.sha256(b"not a graph").hexdigest()))
+    with pytest.raises(BundleError, match="ONNX Runtime cannot load it"):
+        Detector(bundle)
+
+
+def test_bundle_for_another_robot(toy):
+    with pytest.raises(BundleError, match="for robot 'terrasentia' .*'orchard_scout'"):
+        Detector(toy["root"] / "toy", robot="orchard_scout")
+
+
+def test_loading_never_unpickles(toy, monkeypatch):
+    def refuse(*args, **kwargs):
+        raise AssertionError("a bundle load unpickled something")
+
+    for name in ("load", "loads", "Unpickler"):
+        monkeypatch.setattr(pickle, name, refuse)
+    monkeypatch.setattr(torch, "load", refuse)
+    detector = Detector(toy["root"] / "toy")
+    assert detector.step(scan(), 0.3, 0.3).probs.shape == (ROBOT.n_classes,)
