@@ -37,3 +37,12 @@ balance:
   normal: {keep: 0.2, copies: 1}
   collision: {keep: 1.0, copies: 2}
   obstacle: {keep: 1.0, copies: 2}
+ros:
+  scan_topic: /scan
+  wheel_topic: /wheel_speeds
+  wheel_type: std_msgs/msg/Float32MultiArray
+  wheel_left_field: data[0]
+  wheel_right_field: data[1]
+  wheel_units: m/s
+  wheel_alignment: interpolate
+  reset_gap_s: 0.75   # three system periods

@@ -40,3 +40,18 @@ balance:
   row_collision: {keep: 1.0, copies: 2}
   untraversable_obstacle: {keep: 1.0, copies: 3}
   traversable_obstacle: {keep: 1.0, copies: 2}
+# ROS topics of its bags and of the detector node (README "ROS"); the scan topic is the one the
+# authors' later detector (PAAD) subscribes to.
+ros:
+  scan_topic: /terrasentia/scan
+  scan_first_beam: null
+  wheel_topic: /terrasentia/wheel_states
+  wheel_type: sensor_msgs/msg/JointState
+  wheel_left_field: velocity[0]
+  wheel_right_field: velocity[1]
+  wheel_units: rad/s
+  wheel_alignment: latest
+  wheel_max_age_s: 0.5
+  label_topic: /svae_lab/label
+  reset_topic: /svae_lab/reset
+  reset_gap_s: 0.6   # three system periods, as for the authors' logs

@@ -66,6 +66,36 @@ class BodyConfig:
 
 
 @dataclass
+class RosConfig:
+    """How the robot's ROS bags and topics carry the detector's inputs (`ros.*`; see README).
+
+    Scans are `sensor_msgs/LaserScan` (REP 117). The wheel speeds come from `wheel_type` messages
+    on `wheel_topic`, the two speeds at the field paths `wheel_left_field`/`wheel_right_field`
+    (`velocity[0]`, `twist.linear.x`, `data[1]`, …), in `wheel_units` ("m/s", or "rad/s" times
+    `encoders.wheel_radius_m`). Labels (optional) are `std_msgs/String` class names, each holding
+    until the next; an operator's reset is a `std_msgs/Empty` on `reset_topic` or a gap in the scan
+    stream longer than `reset_gap_s`.
+    """
+
+    scan_topic: str = "/scan"
+    # None: a scan must have exactly lidar.n_beams beams; k: use beams k … k + n_beams - 1 of a
+    # longer scan (the authors keep the first 1080 of the Hokuyo's 1081).
+    scan_first_beam: int | None = None
+    wheel_topic: str = "/wheel_states"
+    wheel_type: str = "sensor_msgs/msg/JointState"
+    wheel_left_field: str = "velocity[0]"
+    wheel_right_field: str = "velocity[1]"
+    wheel_units: str = "rad/s"
+    # Which wheel message a step takes: "latest" at or before the scan (what the ROS node does
+    # online), "nearest" in time, or "interpolate" linearly between the two around the scan.
+    wheel_alignment: str = "latest"
+    wheel_max_age_s: float = 0.5  # a scan with no wheel message this close in time is an error
+    label_topic: str | None = "/svae_lab/label"
+    reset_topic: str | None = "/svae_lab/reset"
+    reset_gap_s: float = 0.6
+
+
+@dataclass
 class ClassBalance:
     """How the training set treats one class: keep a fraction, then add noisy copies.
 
@@ -103,6 +133,7 @@ class RobotConfig:
     )
     # Default training-set balancing per class name (data.balance overrides it).
     balance: dict[str, ClassBalance] = field(default_factory=dict)
+    ros: RosConfig = field(default_factory=RosConfig)
 
     def __post_init__(self) -> None:
         self.sectors_deg = [_as_sector(i, sector) for i, sector in enumerate(self.sectors_deg)]
@@ -212,10 +243,38 @@ def _check_robot(robot: RobotConfig) -> None:
             _fail(f"event_classes.{event}", f"{class_name!r} is not in class_names")
     if robot.event_classes.get("normal") != robot.class_names[0]:
         _fail("event_classes.normal", "must map to the first class (class 0 is normal operation)")
+    _check_ros(robot.ros)
     for class_name, rule in robot.balance.items():
         if class_name not in robot.class_names:
             _fail(f"balance.{class_name}", f"is not in class_names {list(robot.class_names)}")
         check_balance(rule, f"robot.balance.{class_name}")
+
+
+WHEEL_UNITS = ("m/s", "rad/s")
+WHEEL_ALIGNMENTS = ("latest", "nearest", "interpolate")
+
+
+def _check_ros(ros: RosConfig) -> None:
+    for key in ("scan_topic", "wheel_topic", "label_topic", "reset_topic"):
+        topic = getattr(ros, key)
+        if topic is not None and not topic.startswith("/"):
+            _fail(f"ros.{key}", f"must be an absolute topic name starting with '/', got {topic!r}")
+    if ros.scan_first_beam is not None and ros.scan_first_beam < 0:
+        _fail("ros.scan_first_beam", f"must be >= 0 or null, got {ros.scan_first_beam}")
+    if ros.wheel_type.count("/") not in (1, 2):
+        _fail(
+            "ros.wheel_type", f"must be a message type like 'pkg/msg/Name', got {ros.wheel_type!r}"
+        )
+    if ros.wheel_units not in WHEEL_UNITS:
+        _fail("ros.wheel_units", f"must be one of {list(WHEEL_UNITS)}, got {ros.wheel_units!r}")
+    if ros.wheel_alignment not in WHEEL_ALIGNMENTS:
+        _fail(
+            "ros.wheel_alignment",
+            f"must be one of {list(WHEEL_ALIGNMENTS)}, got {ros.wheel_alignment!r}",
+        )
+    for key in ("wheel_max_age_s", "reset_gap_s"):
+        if getattr(ros, key) <= 0:
+            _fail(f"ros.{key}", f"must be > 0, got {getattr(ros, key)}")
 
 
 def check_balance(rule: ClassBalance, key: str) -> None:
