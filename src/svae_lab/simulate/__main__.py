@@ -1,7 +1,7 @@
 """Write a simulated dataset (and optionally its preview figure).
 
     python -m svae_lab.simulate [robot=terrasentia] [simulator=default] [--out DIR] [--preview]
-                                [--force]
+                                [--force] [--bag OUT.bag [--run RUN_ID]]
 
 - `robot=` and `simulator=` name configs under `conf/robot/` and `conf/simulator/` (or YAML paths).
 - Without `--out` the dataset goes to the benchmark cache (`$SVAE_LAB_CACHE`, default
@@ -9,6 +9,8 @@
 - With `--out DIR` it is written to DIR (atomically, replacing what is there).
 - `--preview` also writes `preview.png` (example scans per class, one run's wheel speeds) into
   the dataset directory.
+- `--bag OUT.bag` also writes one run (`--run`, default the first) as a ROS 1 bag with the robot's
+  `ros.*` topics (`svae_lab.data.bag_writer`), for the bag importer and the ROS node.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from svae_lab.data.bag_writer import write_bag
 from svae_lab.data.runlog import read_dataset
 from svae_lab.robot import load_robot
 from svae_lab.simulate.benchmark import ensure_benchmark, write_benchmark
@@ -36,7 +39,11 @@ def parse(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--out", type=Path, help="write the dataset here instead of the cache")
     parser.add_argument("--preview", action="store_true", help="also write preview.png")
     parser.add_argument("--force", action="store_true", help="regenerate a cached dataset")
+    parser.add_argument("--bag", type=Path, help="also write one run as a ROS 1 bag here")
+    parser.add_argument("--run", help="the run --bag writes (default: the first)")
     args = parser.parse_args(argv)
+    if args.run is not None and args.bag is None:
+        parser.error("--run names the run that --bag writes; give --bag too")
     args.robot, args.simulator = "terrasentia", "default"
     for item in args.overrides:
         key, sep, value = item.partition("=")
@@ -65,6 +72,12 @@ def main(argv: list[str] | None = None) -> Path:
     print(f"{root}: {len(dataset.runs)} runs, {dataset.n_steps} steps ({counts})")
     if args.preview:
         print(f"preview: {write_preview(dataset, robot, root / 'preview.png')}")
+    if args.bag is not None:
+        runs = {run.run_id: run for run in dataset.runs}
+        run_id = args.run or dataset.runs[0].run_id
+        if run_id not in runs:
+            sys.exit(f"error: --run {run_id}: no such run in {root} (runs: {sorted(runs)})")
+        print(f"bag of {run_id}: {write_bag(runs[run_id], robot, args.bag)}")
     print(f"done in {time.perf_counter() - start:.1f} s")
     return root
 

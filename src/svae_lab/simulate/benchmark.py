@@ -42,7 +42,12 @@ def default_cache_dir() -> Path:
 def benchmark_key(robot: RobotConfig, sim: SimulatorConfig) -> str:
     """A short hash of everything that decides the generated data."""
     payload = json.dumps(
-        {"robot": asdict(robot), "simulator": asdict(sim), "version": SIMULATOR_VERSION},
+        {
+            # The robot's ROS topic names do not change what is simulated.
+            "robot": {key: value for key, value in asdict(robot).items() if key != "ros"},
+            "simulator": asdict(sim),
+            "version": SIMULATOR_VERSION,
+        },
         sort_keys=True,
         default=str,
     )

@@ -1,0 +1,348 @@
+"""ROS bags → run logs, with the `rosbags` package (no ROS install needed).
+
+    python -m svae_lab.data.importers rosbag BAG... DEST --robot terrasentia [--labels CSV]
+
+One bag is one run: a ROS 1 `.bag` file, or a ROS 2 bag folder (sqlite3 or mcap). The topics and
+fields come from the robot config's `ros.*` keys (`svae_lab.robot.RosConfig`):
+- Scans: `sensor_msgs/LaserScan` on `ros.scan_topic`, read per REP 117: +inf (or a finite value
+  above `range_max`) is no return and stays +inf; -inf (or a finite value below `range_min`) is
+  an object too close to measure and becomes `range_min`; NaN is an invalid measurement and is
+  read like the simulator's dropouts, as no return (+inf). `angle_min`, `angle_increment` and the
+  beam count are checked against the robot config (`check_scan_geometry`).
+- Steps are taken at the robot's system rate: the first scan, then each scan stamped at least one
+  system period (less half a scan period, for jitter) after the last step. A step's time is its
+  scan's `header.stamp`, counted from the bag's first step; the absolute start goes to
+  dataset.json's `source`.
+- Wheel speeds (`ros.wheel_topic`, two fields of `ros.wheel_type`) are aligned to each step by
+  `ros.wheel_alignment`: `latest` (default, the last message stamped at or before the scan, which
+  is what the ROS node sees online), `nearest`, or `interpolate` (linear between the messages on
+  either side). A message's time is its `header.stamp`, or the bag's log time for types without
+  a header. A step with no wheel message within `ros.wheel_max_age_s` is an error.
+- Labels: `std_msgs/String` class names on `ros.label_topic`, each holding from its log time until
+  the next ("unlabelled" for -1), or a CSV of time spans (`read_label_spans`). Without either the
+  steps are unlabelled (-1).
+- Resets: a `std_msgs/Empty` on `ros.reset_topic` marks the next step; so does a gap in the scan
+  stamps longer than `ros.reset_gap_s`.
+Errors name the bag, the topic, the message's index on its topic and the field.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from svae_lab.data.runlog import UNLABELLED, RunLog, RunLogError
+from svae_lab.robot import RobotConfig
+
+SCAN_TYPE = "sensor_msgs/msg/LaserScan"
+LABEL_TYPE = "std_msgs/msg/String"
+RESET_TYPE = "std_msgs/msg/Empty"
+UNLABELLED_NAME = "unlabelled"
+ANGLE_TOLERANCE_RAD = 1e-5  # LaserScan angles are float32: about 1e-7 rad of rounding at 2.4 rad
+_FIELD_PART = re.compile(r"^([A-Za-z_]\w*)(?:\[(\d+)\])?$")
+
+
+class BagError(RunLogError):
+    """A bag cannot be read as a run; the message names the bag, topic, message index and field."""
+
+
+def where(bag: str | Path, topic: str, index: int, field_name: str) -> str:
+    return f"{bag}: topic {topic}, message {index}, field '{field_name}'"
+
+
+def normalise_type(msgtype: str) -> str:
+    """`pkg/Name` (ROS 1 spelling) → `pkg/msg/Name` (rosbags' spelling)."""
+    parts = msgtype.split("/")
+    return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 else msgtype
+
+
+def read_field(message: Any, path: str, context: str) -> Any:
+    """The value at a field path like `velocity[0]` or `twist.linear.x` of a message."""
+    value = message
+    for part in path.split("."):
+        match = _FIELD_PART.match(part)
+        if match is None:
+            raise BagError(f"{context}: {path!r} is not a field path like 'velocity[0]'")
+        name, index = match.group(1), match.group(2)
+        if not hasattr(value, name):
+            known = sorted(k for k in getattr(value, "__dataclass_fields__", {}) if k[0] != "_")
+            raise BagError(f"{context}: the message has no field {name!r} (fields: {known})")
+        value = getattr(value, name)
+        if index is not None:
+            if int(index) >= len(value):
+                raise BagError(f"{context}: {name} has {len(value)} elements, no [{index}]")
+            value = value[int(index)]
+    return value
+
+
+def stamp_ns(message: Any) -> int:
+    stamp = message.header.stamp
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def check_scan_geometry(
+    n_ranges: int, angle_min: float, angle_increment: float, robot: RobotConfig, context: str
+) -> slice:
+    """The beams of a scan that are the robot's beams, or a `BagError` saying what differs and
+    which robot-config key to set."""
+    lidar, config = robot.lidar, f"robot '{robot.name}' (conf/robot/{robot.name}.yaml)"
+    first = robot.ros.scan_first_beam
+    if first is None and n_ranges != lidar.n_beams:
+        hint = (
+            f"set lidar.n_beams: {n_ranges} (and train for it), or keep {lidar.n_beams} of them "
+            f"with ros.scan_first_beam: 0 (the first {lidar.n_beams}, as the authors do with the "
+            f"1081-beam Hokuyo) or another first beam"
+        )
+        raise BagError(
+            f"{context}: the scan has {n_ranges} beams but {config} has lidar.n_beams: "
+            f"{lidar.n_beams}, {n_ranges - lidar.n_beams:+d} beams; {hint}"
+        )
+    first = first or 0
+    if first + lidar.n_beams > n_ranges:
+        raise BagError(
+            f"{context}: the scan has {n_ranges} beams, too few for ros.scan_first_beam: {first} "
+            f"plus lidar.n_beams: {lidar.n_beams} of {config}"
+        )
+    increment = np.deg2rad(lidar.angle_increment_deg)
+    if abs(angle_increment - increment) > ANGLE_TOLERANCE_RAD / max(lidar.n_beams, 1):
+        raise BagError(
+            f"{context}: angle_increment is {angle_increment:.7g} rad "
+            f"({np.rad2deg(angle_increment):.6g}°) but {config} has lidar.angle_increment_deg: "
+            f"{lidar.angle_increment_deg}; set it to {np.rad2deg(angle_increment):.6g}"
+        )
+    start = angle_min + first * angle_increment
+    if abs(start - np.deg2rad(lidar.angle_min_deg)) > ANGLE_TOLERANCE_RAD:
+        at = f"beam {first} is at" if first else "angle_min is"
+        degrees = float(np.rad2deg(start))
+        raise BagError(
+            f"{context}: {at} {start:.7g} rad ({degrees:.6g}°) but {config} has "
+            f"lidar.angle_min_deg: {lidar.angle_min_deg}, {degrees - lidar.angle_min_deg:+.6g}° "
+            f"apart; set lidar.angle_min_deg: {degrees:.6g}"
+            + ("" if first else " or pick the first beam with ros.scan_first_beam")
+        )
+    return slice(first, first + lidar.n_beams)
+
+
+def scan_ranges(ranges: np.ndarray, range_min: float, range_max: float) -> np.ndarray:
+    """REP 117 LaserScan ranges → run-log ranges (metres, +inf for no return, no NaN)."""
+    ranges = np.asarray(ranges, dtype=np.float32)
+    out = ranges.copy()
+    out[np.isnan(ranges) | (ranges > range_max)] = np.inf
+    out[ranges < range_min] = np.float32(range_min)  # -inf or below range_min: too close
+    return out
+
+
+@dataclass
+class _Stream:
+    """Messages of one topic in log order: log time (ns), time (ns), index, value."""
+
+    log_ns: list[int] = field(default_factory=list)
+    time_ns: list[int] = field(default_factory=list)
+    index: list[int] = field(default_factory=list)
+    values: list[Any] = field(default_factory=list)
+
+
+@dataclass
+class BagRun:
+    """One bag read as a run, with where each step came from."""
+
+    run: RunLog
+    start_ns: int  # the absolute header.stamp of the first step
+    scan_index: np.ndarray  # (T,) each step's message index on the scan topic
+
+
+def read_bag(path: str | Path, robot: RobotConfig, run_id: str | None = None) -> BagRun:
+    """Read one bag (a ROS 1 `.bag` file or a ROS 2 bag folder) as one run."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.typesys import Stores, get_typestore
+
+    path = Path(path)
+    ros = robot.ros
+    try:
+        reader = AnyReader([path], default_typestore=get_typestore(Stores.LATEST))
+        reader.open()
+    except (AnyReaderError, FileNotFoundError, OSError) as error:
+        raise BagError(f"{path}: not a readable ROS bag ({error})") from None
+    try:
+        topics = reader.topics
+        _check_topic(path, topics, ros.scan_topic, SCAN_TYPE, "ros.scan_topic")
+        _check_topic(
+            path, topics, ros.wheel_topic, normalise_type(ros.wheel_type), "ros.wheel_topic"
+        )
+        wanted = {ros.scan_topic, ros.wheel_topic}
+        for topic, msgtype, key in (
+            (ros.label_topic, LABEL_TYPE, "ros.label_topic"),
+            (ros.reset_topic, RESET_TYPE, "ros.reset_topic"),
+        ):
+            if topic is not None and topic in topics:
+                _check_topic(path, topics, topic, msgtype, key)
+                wanted.add(topic)
+        streams = _read_streams(path, reader, robot, wanted)
+    finally:
+        reader.close()
+    return _assemble(path, robot, streams, run_id or path.name.removesuffix(".bag"))
+
+
+def _check_topic(path: Path, topics: dict, topic: str, msgtype: str, key: str) -> None:
+    if topic not in topics:
+        listed = ", ".join(f"{name} ({info.msgtype})" for name, info in sorted(topics.items()))
+        raise BagError(
+            f"{path}: no topic {topic} (the robot config's {key}); the bag has: {listed or 'none'}"
+        )
+    if topics[topic].msgtype != msgtype:
+        raise BagError(
+            f"{path}: topic {topic} carries {topics[topic].msgtype}, the robot config's {key} "
+            f"expects {msgtype}"
+        )
+
+
+def _read_streams(path: Path, reader: Any, robot: RobotConfig, wanted: set[str]) -> dict:
+    ros = robot.ros
+    streams = {topic: _Stream() for topic in wanted}
+    counts = dict.fromkeys(wanted, 0)
+    period_ns = 1e9 / robot.system_rate_hz - 0.5e9 / robot.lidar.rate_hz
+    wheel_scale = robot.encoders.wheel_radius_m if ros.wheel_units == "rad/s" else 1.0
+    beams: slice | None = None
+    connections = [c for c in reader.connections if c.topic in wanted]
+    for connection, log_ns, raw in reader.messages(connections=connections):
+        topic = connection.topic
+        index = counts[topic]
+        counts[topic] += 1
+        try:
+            message = reader.deserialize(raw, connection.msgtype)
+        except Exception as error:  # noqa: BLE001 - any decoding failure names the message
+            raise BagError(
+                f"{path}: topic {topic}, message {index}: cannot decode ({error})"
+            ) from None
+        stream = streams[topic]
+        if topic == ros.scan_topic:
+            time_ns = stamp_ns(message)
+            if stream.time_ns and time_ns <= stream.time_ns[-1]:
+                raise BagError(
+                    f"{where(path, topic, index, 'header.stamp')}: {time_ns} ns does not come "
+                    f"after the previous step's {stream.time_ns[-1]} ns"
+                )
+            context = where(path, topic, index, "ranges")
+            beams = check_scan_geometry(
+                len(message.ranges), message.angle_min, message.angle_increment, robot, context
+            )
+            if stream.time_ns and time_ns - stream.time_ns[-1] < period_ns:
+                continue  # between two system steps
+            ranges = scan_ranges(message.ranges[beams], message.range_min, message.range_max)
+            value: Any = ranges
+        elif topic == ros.wheel_topic:
+            time_ns = stamp_ns(message) if hasattr(message, "header") else log_ns
+            speeds = []
+            for name in (ros.wheel_left_field, ros.wheel_right_field):
+                speed = read_field(message, name, where(path, topic, index, name))
+                if not np.isfinite(speed):
+                    raise BagError(f"{where(path, topic, index, name)}: {speed} is not finite")
+                speeds.append(float(speed) * wheel_scale)
+            if stream.time_ns and time_ns < stream.time_ns[-1]:
+                field_name = "header.stamp" if hasattr(message, "header") else "log time"
+                raise BagError(
+                    f"{where(path, topic, index, field_name)}: {time_ns} ns is before the "
+                    f"previous message's {stream.time_ns[-1]} ns"
+                )
+            value = speeds
+        elif topic == ros.label_topic:
+            time_ns, value = log_ns, _label(message.data, robot, where(path, topic, index, "data"))
+        else:
+            time_ns, value = log_ns, None
+        stream.log_ns.append(log_ns)
+        stream.time_ns.append(time_ns)
+        stream.index.append(index)
+        stream.values.append(value)
+    return streams
+
+
+def _label(name: str, robot: RobotConfig, context: str) -> int:
+    if name == UNLABELLED_NAME:
+        return UNLABELLED
+    if name not in robot.class_names:
+        raise BagError(
+            f"{context}: {name!r} is not a class of robot '{robot.name}' "
+            f"({list(robot.class_names)}, or {UNLABELLED_NAME!r})"
+        )
+    return robot.class_index(name)
+
+
+def _assemble(path: Path, robot: RobotConfig, streams: dict, run_id: str) -> BagRun:
+    ros = robot.ros
+    scans, wheels = streams[ros.scan_topic], streams[ros.wheel_topic]
+    if not scans.time_ns:
+        raise BagError(f"{path}: topic {ros.scan_topic} has no messages")
+    if not wheels.time_ns:
+        raise BagError(f"{path}: topic {ros.wheel_topic} has no messages")
+    scan_ns = np.array(scans.time_ns, dtype=np.int64)
+    scan_log = np.array(scans.log_ns, dtype=np.int64)
+    start = int(scan_ns[0])
+    speeds = _align_wheels(path, robot, scan_ns, scans.index, wheels)
+    label = np.full(len(scan_ns), UNLABELLED, dtype=np.int8)
+    if ros.label_topic in streams and streams[ros.label_topic].log_ns:
+        labels = streams[ros.label_topic]
+        # The label in force at each scan: the last label message logged at or before it.
+        last = np.searchsorted(np.array(labels.log_ns), scan_log, side="right") - 1
+        values = np.array(labels.values, dtype=np.int8)
+        label = np.where(last >= 0, values[np.maximum(last, 0)], UNLABELLED).astype(np.int8)
+    reset = np.zeros(len(scan_ns), dtype=bool)
+    reset[1:] = np.diff(scan_ns) > ros.reset_gap_s * 1e9
+    if ros.reset_topic in streams and streams[ros.reset_topic].log_ns:
+        # A reset message marks the first step logged after it (at or after, for ties).
+        marked = np.searchsorted(scan_log, np.array(streams[ros.reset_topic].log_ns), side="left")
+        reset[marked[marked < len(scan_ns)]] = True
+    run = RunLog(
+        run_id=run_id,
+        t=(scan_ns - start) / 1e9,
+        ranges=np.stack(scans.values).astype(np.float32, copy=False),
+        v_left=speeds[:, 0].astype(np.float32),
+        v_right=speeds[:, 1].astype(np.float32),
+        label=label,
+        reset=reset,
+    )
+    return BagRun(run, start, np.array(scans.index))
+
+
+def _align_wheels(
+    path: Path, robot: RobotConfig, scan_ns: np.ndarray, scan_index: list[int], wheels: _Stream
+) -> np.ndarray:
+    """(T, 2) wheel speeds at the scan times, by `ros.wheel_alignment`."""
+    ros = robot.ros
+    wheel_ns = np.array(wheels.time_ns, dtype=np.int64)
+    values = np.array(wheels.values, dtype=np.float64)  # (W, 2)
+    after = np.searchsorted(wheel_ns, scan_ns, side="right")  # first wheel message after the scan
+    before = after - 1  # the last at or before
+    max_age = ros.wheel_max_age_s * 1e9
+    has_before = before >= 0
+    age_before = np.where(has_before, scan_ns - wheel_ns[np.maximum(before, 0)], np.inf)
+    has_after = after < len(wheel_ns)
+    age_after = np.where(
+        has_after, wheel_ns[np.minimum(after, len(wheel_ns) - 1)] - scan_ns, np.inf
+    )
+    if ros.wheel_alignment == "latest":
+        ok, need = age_before <= max_age, "at or before"
+    elif ros.wheel_alignment == "nearest":
+        ok, need = np.minimum(age_before, age_after) <= max_age, "around"
+    else:
+        exact = age_before == 0
+        ok = exact | ((age_before <= max_age) & (age_after <= max_age))
+        need = "on both sides of"
+    if not ok.all():
+        step = int(np.flatnonzero(~ok)[0])
+        raise BagError(
+            f"{where(path, ros.scan_topic, scan_index[step], 'header.stamp')}: no message on "
+            f"{ros.wheel_topic} within ros.wheel_max_age_s: {ros.wheel_max_age_s} s {need} the "
+            f"scan (ros.wheel_alignment: {ros.wheel_alignment})"
+        )
+    b, a = np.maximum(before, 0), np.minimum(after, len(wheel_ns) - 1)
+    if ros.wheel_alignment == "latest":
+        return values[b]
+    if ros.wheel_alignment == "nearest":
+        return np.where((age_before <= age_after)[:, None], values[b], values[a])
+    span = np.where(age_before == 0, 1.0, (wheel_ns[a] - wheel_ns[b]).astype(np.float64))
+    weight = np.where(age_before == 0, 0.0, age_before / span)[:, None]
+    return np.where(weight == 0.0, values[b], values[b] + weight * (values[a] - values[b]))
