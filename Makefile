@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
 .DEFAULT_GOAL := help
-.PHONY: help install system-packages test lint format simulate reproduce reproduce-quick ui benchmark clean
+.PHONY: help install system-packages ros-bridge test lint format simulate reproduce reproduce-quick ui benchmark clean
 UI_PORT ?= 5000
 
 help: ## List the targets and what they do
@@ -23,7 +23,10 @@ install: $(STAMP) ## Create .venv and install svae_lab with its dev tools (pinne
 system-packages: ## Install the Debian packages of scripts/system-packages.txt that are missing (root + apt-get)
 	bash scripts/install-system-packages.sh
 
-test: $(STAMP) system-packages ## Install if needed, then run the whole test suite (about 3 min on 2 cores)
+ros-bridge: $(STAMP) system-packages ## Let .venv import the system's rospy and ROS message packages (svae_lab.ros.bridge)
+	$(BIN)/python -m svae_lab.ros.bridge
+
+test: $(STAMP) system-packages ros-bridge ## Install if needed, then run the whole test suite (about 3 min on 2 cores)
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP) ## ruff check and format check
