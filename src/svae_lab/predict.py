@@ -1,0 +1,182 @@
+"""Run a bundle over a run-log dataset: per-step probabilities, classes and held decisions.
+
+    python -m svae_lab.predict BUNDLE [DATA] --out preds.parquet [--threads 2]
+
+DATA is a run-log directory (DESIGN.md §3); without it, the default simulated benchmark of the
+bundle's robot. The Parquet file has one row per step: `run_id`, `step`, `t`, `probs` (C floats),
+`class` (the most probable), `decision` (held over resets and gaps, debounced, as the bundle's
+`decision` settings say: the same as `svae_lab.deploy.Detector` streaming the run), `reset`,
+`label` (-1: unlabelled). Where labels exist it prints, and writes beside the Parquet file as
+`<out>.metrics.json`, the report's scores of the raw classes (kappa, per-class accuracy,
+confusion normalised per actual class) and the same of the held decisions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import torch
+from tqdm import tqdm
+
+from svae_lab.artifacts import percent_per_actual
+from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, read_dataset, read_info
+from svae_lab.deploy.bundle import BundleError, DetectorSpec, read_spec
+from svae_lab.deploy.decision import decide
+from svae_lab.deploy.detector import Detector, ScanError
+from svae_lab.models.metrics import scores
+from svae_lab.robot import ConfigError, load_robot
+
+CHUNK = 4096  # scans per ONNX Runtime call: large enough to amortise the call, small in memory
+
+
+def check_dataset(spec: DetectorSpec, info: DatasetInfo, where: str) -> None:
+    """Raise BundleError unless the dataset was recorded by the bundle's robot."""
+    mine = {
+        "robot": spec.robot.name,
+        "n_beams": spec.robot.n_beams,
+        "angle_min_deg": spec.robot.angle_min_deg,
+        "angle_increment_deg": spec.robot.angle_increment_deg,
+        "class_names": spec.class_names,
+    }
+    for key, value in mine.items():
+        theirs = getattr(info, key)
+        same = np.isclose(theirs, value) if isinstance(value, float) else theirs == value
+        if not same:
+            raise BundleError(
+                f"{where}: field '{key}' is {theirs!r}, but the bundle is for robot "
+                f"'{spec.robot.name}' with {key} = {value!r}"
+            )
+
+
+def predict_run(detector: Detector, run: RunLog) -> dict[str, np.ndarray]:
+    """One run → probs (T, C), class (T,), decision (T,)."""
+    speeds = np.stack([run.v_left, run.v_right], axis=1)
+    chunks = [
+        detector.predict_proba(run.ranges[start : start + CHUNK], speeds[start : start + CHUNK])
+        for start in range(0, run.n_steps, CHUNK)
+    ]
+    probs = np.concatenate([chunk["probs"] for chunk in chunks])
+    raw = probs.argmax(axis=1)
+    period_s = 1.0 / detector.spec.robot.system_rate_hz
+    decision = decide(raw, run.t, run.reset, detector.spec.decision, period_s=period_s)
+    return {"probs": probs, "class": raw, "decision": decision}
+
+
+def metrics(label: np.ndarray, predicted: np.ndarray, class_names: list[str]) -> dict[str, Any]:
+    """The report's scores on the labelled steps: kappa, average and per-class accuracy."""
+    n_classes = len(class_names)
+    labelled = label >= 0
+    counts = np.zeros((n_classes, n_classes), np.int64)  # rows: actual class
+    np.add.at(counts, (label[labelled], predicted[labelled]), 1)
+    result = scores(torch.from_numpy(counts))
+    return {
+        "kappa": float(result["kappa"]),
+        "avg_acc": float(result["avg_acc"]),
+        "acc": dict(zip(class_names, map(float, result["recall"]))),
+        "counts_actual_by_predicted": counts.tolist(),
+        "percent_predicted_by_actual": percent_per_actual(counts).round(4).tolist(),
+        "n_steps": int(labelled.sum()),
+    }
+
+
+def predict(bundle: Path, data: Path, out: Path, threads: int = 2, progress: bool = True) -> dict:
+    """Write the predictions of `bundle` over the dataset `data` to `out`; return the metrics."""
+    detector = Detector(bundle, threads=threads)
+    spec = detector.spec
+    check_dataset(spec, read_info(data), str(data / "dataset.json"))
+    dataset = read_dataset(data)
+    n_classes = spec.n_classes
+    columns: dict[str, list] = {name: [] for name in ("run_id", "step", "t", "probs", "class",
+                                                      "decision", "reset", "label")}  # fmt: skip
+    bar = tqdm(total=dataset.n_steps, desc="predicting", unit="step", disable=not progress)
+    for run in dataset.runs:
+        try:
+            result = predict_run(detector, run)
+        except ScanError as error:
+            raise ScanError(f"{data / 'runs' / (run.run_id + '.parquet')}: {error}") from None
+        columns["run_id"].append(np.full(run.n_steps, run.run_id, dtype=object))
+        columns["step"].append(np.arange(run.n_steps, dtype=np.int32))
+        columns["t"].append(run.t)
+        columns["probs"].append(result["probs"].astype(np.float32))
+        columns["class"].append(result["class"].astype(np.int8))
+        columns["decision"].append(result["decision"].astype(np.int8))
+        columns["reset"].append(run.reset)
+        columns["label"].append(run.label.astype(np.int8))
+        bar.update(run.n_steps)
+    bar.close()
+    joined = {name: np.concatenate(parts) for name, parts in columns.items()}
+    probs = joined.pop("probs")
+    table = pa.table(
+        {
+            **{name: pa.array(values) for name, values in joined.items()},
+            "probs": pa.FixedSizeListArray.from_arrays(pa.array(probs.ravel()), n_classes),
+        }
+    )
+    table = table.replace_schema_metadata({"svae_lab.class_names": json.dumps(spec.class_names)})
+    out.parent.mkdir(parents=True, exist_ok=True)
+    pq.write_table(table, out, compression="zstd")
+
+    summary: dict[str, Any] = {"bundle": str(bundle), "data": str(data), "method": spec.method}
+    if (joined["label"] >= 0).any():
+        summary["raw"] = metrics(joined["label"], joined["class"], spec.class_names)
+        summary["held"] = metrics(joined["label"], joined["decision"], spec.class_names)
+        metrics_path = out.with_name(out.stem + ".metrics.json")
+        metrics_path.write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def format_metrics(summary: dict[str, Any]) -> str:
+    lines = []
+    for kind in ("raw", "held"):
+        if kind not in summary:
+            continue
+        result = summary[kind]
+        per_class = ", ".join(f"{name} {value:.3f}" for name, value in result["acc"].items())
+        lines.append(
+            f"{kind:>4}: kappa {result['kappa']:.3f}, avg acc {result['avg_acc']:.3f} "
+            f"({per_class}) over {result['n_steps']} labelled steps"
+        )
+    return "\n".join(lines) or "no labelled steps: no scores"
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="python -m svae_lab.predict", description=__doc__.split("\n")[0]
+    )
+    parser.add_argument("bundle", type=Path, help="bundle folder (model.onnx + detector.json)")
+    parser.add_argument(
+        "data", type=Path, nargs="?", help="run-log dataset (default: the simulated benchmark)"
+    )
+    parser.add_argument("--out", type=Path, default=Path("preds.parquet"))
+    parser.add_argument("--threads", type=int, default=2, help="ONNX Runtime threads")
+    parser.add_argument("--no-progress", action="store_true")
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        data = args.data
+        if data is None:
+            from svae_lab.simulate.benchmark import ensure_benchmark
+
+            robot = load_robot(read_spec(args.bundle).robot.name)
+            data = ensure_benchmark(robot, "default", progress=not args.no_progress)
+        summary = predict(args.bundle, data, args.out, args.threads, not args.no_progress)
+    except (BundleError, ConfigError, RunLogError, ScanError) as error:
+        print(f"svae_lab.predict: {error}", file=sys.stderr)
+        return 2
+    print(format_metrics(summary))
+    print(f"[svae_lab] predictions of {summary['method']} written to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,75 @@
+"""Batch prediction over a dataset, and the same decisions streamed scan by scan."""
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from sklearn.metrics import cohen_kappa_score
+
+from bundle_factory import make_toy_bundle
+from svae_lab.data.runlog import read_dataset
+from svae_lab.deploy import Detector
+from svae_lab.deploy.decision import DecisionSettings
+from svae_lab.predict import main, predict
+from svae_lab.robot import load_robot
+
+ROBOT = load_robot("terrasentia")
+# A hold, a gap rule and a debounce, so that streaming and batch must agree on all three.
+SETTINGS = DecisionSettings(hold_s=0.5, max_gap_s=0.3, debounce_k=2, debounce_n=3)
+
+
+@pytest.fixture(scope="module")
+def toy_bundle(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bundle") / "toy"
+    make_toy_bundle(path, ROBOT, seed=4, decision=SETTINGS)
+    return path
+
+
+def test_predict_writes_steps_and_the_report_metrics(toy_bundle, tiny_dataset, tmp_path):
+    out = tmp_path / "preds.parquet"
+    summary = predict(toy_bundle, tiny_dataset, out, threads=1, progress=False)
+    table = pq.read_table(out).to_pandas()
+    dataset = read_dataset(tiny_dataset)
+    assert len(table) == dataset.n_steps
+    assert list(table.run_id.unique()) == [run.run_id for run in dataset.runs]
+    probs = np.stack(table.probs.to_numpy())
+    np.testing.assert_allclose(probs.sum(axis=1), 1.0, atol=1e-5)
+    assert (table["class"].to_numpy() == probs.argmax(axis=1)).all()
+    labelled = table.label.to_numpy() >= 0
+    kappa = cohen_kappa_score(table.label[labelled], table["class"][labelled])
+    assert summary["raw"]["kappa"] == pytest.approx(kappa, abs=1e-9)
+    assert summary["held"]["n_steps"] == int(labelled.sum())
+    written = json.loads((tmp_path / "preds.metrics.json").read_text())
+    assert written["raw"]["acc"].keys() == set(ROBOT.class_names)
+
+
+def test_batch_and_streaming_give_identical_decisions(toy_bundle, tiny_dataset, tmp_path):
+    out = tmp_path / "preds.parquet"
+    predict(toy_bundle, tiny_dataset, out, threads=1, progress=False)
+    table = pq.read_table(out).to_pandas()
+    detector = Detector(toy_bundle)
+    held_somewhere = False
+    for run in read_dataset(tiny_dataset).runs:
+        detector.clear()
+        rows = table[table.run_id == run.run_id]
+        steps = [
+            detector.step(run.ranges[i], run.v_left[i], run.v_right[i], t=run.t[i],
+                          reset=bool(run.reset[i]))
+            for i in range(run.n_steps)
+        ]  # fmt: skip
+        assert [s.decision for s in steps] == rows.decision.tolist()
+        assert [s.raw_class for s in steps] == rows["class"].tolist()
+        np.testing.assert_allclose(
+            np.stack([s.probs for s in steps]), np.stack(rows.probs.to_numpy()), atol=1e-6
+        )
+        held_somewhere |= any(s.held for s in steps)
+    assert held_somewhere  # the runs have resets, so the hold was exercised
+
+
+def test_dataset_of_another_robot(toy_bundle, tiny_dataset_orchard, tmp_path, capsys):
+    code = main([str(toy_bundle), str(tiny_dataset_orchard), "--out", str(tmp_path / "p.parquet")])
+    assert code == 2
+    error = capsys.readouterr().err
+    assert "dataset.json: field 'robot' is 'orchard_scout'" in error
+    assert "bundle is for robot 'terrasentia'" in error
