@@ -135,6 +135,8 @@ class Detector:
         bundle: the bundle folder (`model.onnx` + `detector.json`).
         robot: if given (a name, path or `RobotConfig`), refuse a bundle made for another robot.
         threads: ONNX Runtime intra-op threads (1 is fastest for one scan).
+
+    Not thread-safe: one Detector holds one run's decision state and one set of I/O buffers.
     """
 
     def __init__(
@@ -152,8 +154,21 @@ class Detector:
             self.spec.decision, period_s=1.0 / self.spec.robot.system_rate_hz
         )
         self._outputs = ["probs", "mu", "log_var"] if self.spec.generative else ["probs"]
-        self._speeds = np.zeros((1, 2), np.float32)
         self._where = f"scan for bundle {self.bundle}"
+        # One scan at a time through buffers bound once (ONNX Runtime I/O binding): no input or
+        # output allocation per call, a few µs less than `session.run` (benchmarks/latency.py).
+        self._ranges = np.zeros((1, self.n_beams), np.float32)
+        self._speeds = np.zeros((1, 2), np.float32)
+        self._results = {name: np.zeros((1, self.spec.model.outputs[name][1]), np.float32)
+                         for name in self._outputs}  # fmt: skip
+        self._binding = self.session.io_binding()
+        self._bound = []  # the OrtValues share the arrays' memory and must outlive the binding
+        for name, array in [("ranges", self._ranges), ("wheel_speeds", self._speeds)]:
+            self._bound.append(ort.OrtValue.ortvalue_from_numpy(array))
+            self._binding.bind_ortvalue_input(name, self._bound[-1])
+        for name, array in self._results.items():
+            self._bound.append(ort.OrtValue.ortvalue_from_numpy(array))
+            self._binding.bind_ortvalue_output(name, self._bound[-1])
 
     def clear(self) -> None:
         """Forget the decision state: the next scan starts a new run."""
@@ -177,14 +192,16 @@ class Detector:
             raise ScanError(f"{self._where}: step takes one scan, got {scans.shape[0]}")
         if not (math.isfinite(v_left) and math.isfinite(v_right)):
             raise ScanError(f"{self._where}: wheel speeds must be finite, got {v_left}, {v_right}")
-        speeds = self._speeds
-        speeds[0, 0], speeds[0, 1] = v_left, v_right
-        outputs = self.session.run(self._outputs, {"ranges": scans, "wheel_speeds": speeds})
-        probs = outputs[0][0]  # (C,)
+        np.copyto(self._ranges, scans)
+        self._speeds[0, 0], self._speeds[0, 1] = v_left, v_right
+        self.session.run_with_iobinding(self._binding)
+        probs = self._results["probs"][0].copy()  # (C,); the buffer is reused next scan
         raw_class = int(probs.argmax())
         decision = self.state.step(raw_class, t, reset)
-        latent = (outputs[1][0], outputs[2][0]) if self.spec.generative else (None, None)
-        return StepOutput(probs, raw_class, decision, self.state.holding, *latent)
+        if self.spec.generative:
+            mu, log_var = self._results["mu"][0].copy(), self._results["log_var"][0].copy()
+            return StepOutput(probs, raw_class, decision, self.state.holding, mu, log_var)
+        return StepOutput(probs, raw_class, decision, self.state.holding)
 
     def predict_proba(self, ranges: np.ndarray, wheel_speeds: np.ndarray) -> dict[str, np.ndarray]:
         """A batch: (N, H) ranges and (N, 2) speeds → {"probs": (N, C), ["mu", "log_var"]}."""
