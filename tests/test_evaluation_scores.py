@@ -188,3 +188,33 @@ def test_evaluation_figures_draw_one_line_per_method():
         {"beam_dropout": "share of beams"},
     )
     assert len(figure.axes) == 2 and "share of beams" in figure.axes[0].get_xlabel()
+
+
+def test_a_runs_test_scores_and_temperature_files(tmp_path):
+    import json
+    from types import SimpleNamespace
+
+    from svae_lab.evaluation.calibration import ReliabilityBins
+    from svae_lab.evaluation.run_scores import test_scores
+    from svae_lab.evaluation.scoring import EvaluationSettings
+
+    rng = np.random.default_rng(3)
+    y = rng.choice(4, 400, p=[0.7, 0.1, 0.1, 0.1])
+    logits = np.eye(4)[y] * 6.0 + rng.normal(size=(400, 4)) * 3.0  # over-confident, often right
+    split = SimpleNamespace(y=y, t=np.arange(400) * 0.2, run_index=np.zeros(400, int),
+                            reset=np.zeros(400, bool))  # fmt: skip
+    names = ["normal", "row_collision", "untraversable_obstacle", "traversable_obstacle"]
+    metrics = test_scores(logits, split, names, EvaluationSettings(), tmp_path, "temperature",
+                          val_logits=logits, val_y=y)  # fmt: skip
+    assert metrics["test/calibrated/temperature"] > 1.0  # softens the over-confident logits
+    assert metrics["test/calibrated/ece"] < metrics["test/calibration/ece"]
+    assert metrics["test/calibrated/brier"] < metrics["test/calibration/brier"]
+    assert metrics["test/event/raw/episodes/all"] > 0 and 0 < metrics["test/anomaly/ap"] <= 1
+    saved = json.loads((tmp_path / "model" / "calibration.json").read_text())
+    assert saved["temperature"] == metrics["test/calibrated/temperature"]
+    bins = ReliabilityBins.from_dict(json.loads((tmp_path / "reliability.json").read_text()))
+    assert bins.ece() == pytest.approx(metrics["test/calibration/ece"], abs=1e-6)
+    with np.load(tmp_path / "pr_curve.npz") as npz:
+        assert float(npz["average_precision"]) == metrics["test/anomaly/ap"]
+    with pytest.raises(ValueError, match="model.calibrate: must be one of none, temperature"):
+        test_scores(logits, split, names, EvaluationSettings(), None, "platt")
