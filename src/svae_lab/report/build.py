@@ -4,8 +4,9 @@
     report_dir = write_report(experiment="svae_lab")        # the latest sweep → reports/<name>/
 
 Layout of `reports/<name>/`: `report.md`, `runs.csv` (every run and whether it counted),
-`tables/` (Table 1, each row's confusion matrix and the simplified matrix, as .md, .csv, .tex)
-and `figures/` (PNG). The same files go to the sweep's parent run under `report/`.
+`tables/` (Table 1, each row's confusion matrix and the simplified matrix, the event-level,
+calibration and robustness tables, as .md, .csv, .tex) and `figures/` (PNG). The same files go
+to the sweep's parent run under `report/`.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ from mlflow.tracking import MlflowClient
 
 from svae_lab import tracking
 from svae_lab.report import figures
+from svae_lab.report.evaluation import add_event_sections
+from svae_lab.report.robustness import add_robustness_section
 from svae_lab.report.runs import Group, Sweep, group_runs, load_sweep, sweep_class_names
 from svae_lab.report.stats import (
     OBSTACLE_CLASSES,
@@ -313,6 +316,8 @@ def write_report(
 
     with tempfile.TemporaryDirectory(prefix="svae_lab-report-") as scratch:
         artifacts = figures.Artifacts(client, Path(scratch))
+        add_event_sections(doc, groups, artifacts, class_names, ddof, corner=group_by)
+        add_robustness_section(doc, groups, sweep.evaluations, ddof)
         _appendix_a(doc, groups, best, artifacts, class_names, ddof)
         _figures(doc, groups, artifacts, class_names)
     _write_runs_csv(groups, report_dir / "runs.csv")

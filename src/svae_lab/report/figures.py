@@ -43,6 +43,10 @@ class Artifacts:
         target.mkdir(parents=True, exist_ok=True)
         return Path(self.client.download_artifacts(run.run_id, name, str(target)))
 
+    def json(self, run: RunRecord, name: str) -> dict:
+        """A JSON artefact of the run, parsed."""
+        return json.loads(self.fetch(run, name).read_text())
+
     def confusion(self, run: RunRecord, class_names: list[str]) -> dict:
         """The run's `confusion.json`, checked against the sweep's class list."""
         path = self.fetch(run, "confusion.json")

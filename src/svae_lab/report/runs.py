@@ -20,6 +20,9 @@ from mlflow.tracking import MlflowClient
 PAPER_ORDER = ("mlp", "pca_mlr", "vae_mlp", "svae_uni", "svae")
 """Table 1's row order; methods the paper does not have follow, by name."""
 
+EVALUATION_ROLE = "robustness"
+"""The `svae_lab.role` of the robustness runs nested under a sweep (not training jobs)."""
+
 MISSING = "missing"
 """The status of a seed that the sweep ran for other groups but not for this one."""
 
@@ -76,7 +79,8 @@ class Sweep:
     experiment: str
     experiment_id: str
     parent: RunRecord
-    runs: list[RunRecord]
+    runs: list[RunRecord]  # the training jobs
+    evaluations: list[RunRecord] = field(default_factory=list)  # robustness scores of them
 
     @property
     def sweep_id(self) -> str:
@@ -163,8 +167,11 @@ def load_sweep(client: MlflowClient, experiment: str, sweep_id: str | None = Non
     children = _search(
         client, found.experiment_id, f"tags.`mlflow.parentRunId` = '{parent.run_id}'"
     )
-    runs = sorted((RunRecord.from_mlflow(run) for run in children), key=lambda r: r.start_time)
-    return Sweep(experiment, found.experiment_id, parent, runs)
+    records = sorted((RunRecord.from_mlflow(run) for run in children), key=lambda r: r.start_time)
+    # `python -m svae_lab.evaluate` nests its scores of the trained runs here too.
+    evaluations = [run for run in records if run.tags.get("svae_lab.role") == EVALUATION_ROLE]
+    runs = [run for run in records if run.tags.get("svae_lab.role") != EVALUATION_ROLE]
+    return Sweep(experiment, found.experiment_id, parent, runs, evaluations)
 
 
 def sweep_class_names(runs: list[RunRecord]) -> list[str]:
