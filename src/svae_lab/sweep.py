@@ -122,11 +122,13 @@ def parallel_jobs(config: DictConfig) -> int:
 
 
 def children(client: MlflowClient, record: dict[str, Any]) -> list:
-    return client.search_runs(
+    """The sweep's training jobs (not the robustness runs `svae_lab.evaluate` nests there)."""
+    runs = client.search_runs(
         [record["experiment_id"]],
         filter_string=f"tags.mlflow.parentRunId = '{record['run_id']}'",
         max_results=50000,
     )
+    return [run for run in runs if run.data.tags.get("svae_lab.role") != "robustness"]
 
 
 def _find_parent(client: MlflowClient, experiment_id: str, sweep_key: str):
