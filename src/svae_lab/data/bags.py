@@ -69,7 +69,8 @@ def read_field(message: Any, path: str, context: str) -> Any:
             raise BagError(f"{context}: {path!r} is not a field path like 'velocity[0]'")
         name, index = match.group(1), match.group(2)
         if not hasattr(value, name):
-            known = sorted(k for k in getattr(value, "__dataclass_fields__", {}) if k[0] != "_")
+            fields = getattr(value, "__slots__", None) or getattr(value, "__dataclass_fields__", {})
+            known = sorted(k for k in fields if k[0] != "_")
             raise BagError(f"{context}: the message has no field {name!r} (fields: {known})")
         value = getattr(value, name)
         if index is not None:
@@ -127,11 +128,16 @@ def check_scan_geometry(
     return slice(first, first + lidar.n_beams)
 
 
-def scan_ranges(ranges: np.ndarray, range_min: float, range_max: float) -> np.ndarray:
-    """REP 117 LaserScan ranges → run-log ranges (metres, +inf for no return, no NaN)."""
+def scan_ranges(
+    ranges: np.ndarray, range_min: float, range_max: float, keep_nan: bool = False
+) -> np.ndarray:
+    """REP 117 LaserScan ranges → run-log ranges (metres, +inf for no return; NaN too, unless
+    `keep_nan`, which leaves NaN to the detector bundle's own policy)."""
     ranges = np.asarray(ranges, dtype=np.float32)
     out = ranges.copy()
-    out[np.isnan(ranges) | (ranges > range_max)] = np.inf
+    out[ranges > range_max] = np.inf
+    if not keep_nan:
+        out[np.isnan(ranges)] = np.inf
     out[ranges < range_min] = np.float32(range_min)  # -inf or below range_min: too close
     return out
 

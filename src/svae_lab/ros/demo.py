@@ -1,0 +1,256 @@
+"""A bag played to the detector node on a real ROS master, its answers compared with predict.
+
+    python -m svae_lab.ros.demo BUNDLE BAG [--work DIR] [--rate 1.0]      # make ros-demo
+
+Starts `roscore` on a free loopback port, then `rosbag record` of the node's three outputs and
+the node (`roslaunch svae_lab detector.launch`, with a per-scan latency log), waits until the
+node's outputs are connected to the recorder, plays BAG's scan, wheel and reset topics with
+`rosbag play --wait-for-subscribers`, waits for an answer to every scan and stops everything by
+its PID (also on failure). Then it imports BAG as a run (`svae_lab.data.bags`), runs
+`svae_lab.predict` on it, and compares: every scan answered, classes and held decisions
+identical, probabilities equal to 1e-5; it prints the per-scan latency (p50, p99, max) measured
+in the node, from the scan callback's start to its three outputs published.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import xmlrpc.client
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from svae_lab.data.bags import read_bag
+from svae_lab.data.runlog import DatasetInfo, RunLog, write_dataset
+from svae_lab.deploy.bundle import read_spec
+from svae_lab.predict import predict
+from svae_lab.robot import CONF_DIR, RobotConfig, load_robot
+from svae_lab.ros.node import NODE_NAME, OUTPUT_TOPICS
+
+PACKAGE_PATH = CONF_DIR.parent / "ros"  # the ROS package with the launch file (ros/svae_lab)
+OUTPUTS = tuple(OUTPUT_TOPICS.values())
+
+
+class DemoError(RuntimeError):
+    """A ROS process failed or did not answer in time; the message says which."""
+
+
+@dataclass
+class DemoResult:
+    run: RunLog
+    received: dict[str, list]  # topic → messages, in the order the node published them
+    predicted: dict[str, np.ndarray]  # predict's "class", "decision", "probs" of each step
+    latency_ms: np.ndarray  # (answered scans,) as the node measured them
+    logs: Path
+
+    def mismatches(self) -> list[str]:
+        """What differs between the node and predict (empty: nothing)."""
+        problems = []
+        n_steps = self.run.n_steps
+        for topic in OUTPUTS:
+            if len(self.received[topic]) != n_steps:
+                problems.append(
+                    f"{topic}: {len(self.received[topic])} messages for {n_steps} scans"
+                )
+        if problems:
+            return problems
+        for topic, key in ((OUTPUT_TOPICS["class_topic"], "class"),
+                           (OUTPUT_TOPICS["decision_topic"], "decision")):  # fmt: skip
+            node = np.array([message.data for message in self.received[topic]])
+            differ = np.flatnonzero(node != self.predicted[key])
+            if differ.size:
+                step = int(differ[0])
+                problems.append(
+                    f"{topic}: {differ.size} steps differ from predict's {key}, first step {step} "
+                    f"(node {node[step]}, predict {self.predicted[key][step]})"
+                )
+        probs = np.stack([m.data for m in self.received[OUTPUT_TOPICS["probabilities_topic"]]])
+        error = float(np.abs(probs - self.predicted["probs"]).max())
+        if error > 1e-5:
+            problems.append(f"probabilities differ from predict's by up to {error:.2g}")
+        return problems
+
+    def summary(self) -> str:
+        p50, p99, worst = np.percentile(self.latency_ms, [50, 99, 100])
+        return (
+            f"{len(self.latency_ms)} of {self.run.n_steps} scans of {self.run.run_id} answered; "
+            f"per-scan latency p50 {p50:.2f} ms, p99 {p99:.2f} ms, max {worst:.2f} ms"
+        )
+
+
+def ros_unavailable() -> str | None:
+    """Why the demo cannot run here (None: it can)."""
+    missing = [tool for tool in ("roscore", "rosbag", "roslaunch") if shutil.which(tool) is None]
+    if missing:
+        return f"ROS 1 tools {missing} are not installed (scripts/system-packages.txt)"
+    try:
+        import rospy  # noqa: F401
+    except ImportError:
+        return "rospy is not importable from this venv: run `make ros-bridge`"
+    return None
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def stop(process: subprocess.Popen, timeout: float = 10.0) -> None:
+    """SIGINT (ROS tools shut down cleanly on it), then SIGKILL, by the process's own PID."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(timeout)
+
+
+def wait_for(
+    condition: Callable[[], bool], timeout: float, what: str, watch: Sequence = ()
+) -> None:
+    """Poll `condition` until true; fail if it times out or a `watch`ed (name, process) exits."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for name, process in watch:
+            if process.poll() is not None:
+                raise DemoError(f"{name} exited ({process.returncode}) while {what}")
+        try:
+            if condition():
+                return
+        except (OSError, xmlrpc.client.Error):
+            pass  # the master or the node is not up yet
+        time.sleep(0.1)
+    raise DemoError(f"timed out after {timeout:.0f} s {what}")
+
+
+def play_to_node(
+    bundle: Path, bag: Path, robot: RobotConfig, work: Path, rate: float = 1.0
+) -> tuple[dict[str, list], np.ndarray]:
+    """Play `bag` to the node on a fresh master; return its outputs and per-scan latencies."""
+    from rosbags.highlevel import AnyReader
+
+    work.mkdir(parents=True, exist_ok=True)
+    port = free_port()
+    master = f"http://127.0.0.1:{port}"
+    env = dict(
+        os.environ,
+        ROS_MASTER_URI=master,
+        ROS_IP="127.0.0.1",
+        ROS_HOME=str(work / "ros_home"),
+        ROS_PACKAGE_PATH=str(PACKAGE_PATH),
+        SVAE_LAB_PYTHON=sys.executable,
+    )
+    latency_log, recorded = work / "latency.csv", work / "outputs.bag"
+    processes: list[tuple[str, subprocess.Popen]] = []
+
+    def start(name: str, command: list[str]) -> tuple[str, subprocess.Popen]:
+        with open(work / f"{name}.log", "w") as log:
+            process = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT)
+        processes.append((name, process))
+        return name, process
+
+    master_proxy = xmlrpc.client.ServerProxy(master)
+
+    def outputs_connected() -> bool:
+        code, _, uri = master_proxy.lookupNode("/demo", f"/{NODE_NAME}")
+        if code != 1:
+            return False
+        connections = xmlrpc.client.ServerProxy(uri).getBusInfo("/demo")[2]
+        return set(OUTPUTS) <= {c[4] for c in connections if c[2] == "o"}
+
+    def answered() -> int:
+        return len(latency_log.read_text().splitlines()) - 1 if latency_log.exists() else 0
+
+    try:
+        roscore = start("roscore", ["roscore", "-p", str(port)])
+        wait_for(lambda: master_proxy.getPid("/demo")[0] == 1, 30, "starting roscore", [roscore])
+        recorder = start("record", ["rosbag", "record", "-O", str(recorded), *OUTPUTS])
+        node = start(
+            "node",
+            ["roslaunch", "svae_lab", "detector.launch", f"bundle:={bundle.resolve()}",
+             f"robot:={robot.name}", f"latency_log:={latency_log}", "log_every:=20"],
+        )  # fmt: skip
+        wait_for(outputs_connected, 60, "connecting the node to the recorder", [node, recorder])
+        ros = robot.ros
+        topics = [t for t in (ros.scan_topic, ros.wheel_topic, ros.reset_topic) if t]
+        with open(work / "play.log", "w") as log:
+            played = subprocess.run(
+                ["rosbag", "play", "--wait-for-subscribers", "--delay", "0.5",
+                 "--rate", str(rate), "--topics", *topics, "--", str(bag)],
+                env=env, stdout=log, stderr=subprocess.STDOUT, timeout=600, check=False,
+            )  # fmt: skip
+        if played.returncode != 0:
+            raise DemoError(f"rosbag play exited {played.returncode} (see {work / 'play.log'})")
+        with AnyReader([bag]) as reader:
+            n_scans = sum(c.msgcount for c in reader.connections if c.topic == ros.scan_topic)
+        wait_for(lambda: answered() >= n_scans, 20, "waiting for the last answers", [node])
+        time.sleep(1.0)  # the recorder receives the last outputs
+        stop(recorder[1])
+    finally:
+        for _, process in reversed(processes):
+            stop(process)
+    received: dict[str, list] = {topic: [] for topic in OUTPUTS}
+    with AnyReader([recorded]) as reader:
+        for connection, _, raw in reader.messages():
+            received[connection.topic].append(reader.deserialize(raw, connection.msgtype))
+    latency = np.loadtxt(latency_log, delimiter=",", skiprows=1, ndmin=2)[:, 1]
+    return received, latency
+
+
+def run_demo(bundle: Path, bag: Path, work: Path, rate: float = 1.0) -> DemoResult:
+    """Play `bag` to the node and run `svae_lab.predict` on the same bag imported as a run."""
+    robot = load_robot(read_spec(bundle).robot.name)
+    run = read_bag(bag, robot).run
+    data = write_dataset(work / "imported", DatasetInfo.for_robot(robot), [run])
+    predict(bundle, data, work / "predicted.parquet", threads=1, progress=False)
+    table = pq.read_table(work / "predicted.parquet")
+    predicted = {
+        "class": table.column("class").to_numpy(),
+        "decision": table.column("decision").to_numpy(),
+        "probs": np.stack(table.column("probs").to_numpy(zero_copy_only=False)),
+    }
+    received, latency = play_to_node(bundle, bag, robot, work / "ros", rate)
+    return DemoResult(run, received, predicted, latency, work / "ros")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m svae_lab.ros.demo", description=__doc__)
+    parser.add_argument("bundle", type=Path)
+    parser.add_argument("bag", type=Path, help="a ROS 1 bag of the bundle's robot")
+    parser.add_argument("--work", type=Path, help="keep the logs and outputs here")
+    parser.add_argument("--rate", type=float, default=1.0, help="rosbag play's rate (1: real time)")
+    args = parser.parse_args(argv)
+    if reason := ros_unavailable():
+        print(f"error: {reason}", file=sys.stderr)
+        return 2
+    work = args.work or Path(tempfile.mkdtemp(prefix="svae_lab_ros_demo."))
+    try:
+        result = run_demo(args.bundle, args.bag, work, args.rate)
+    except DemoError as error:
+        print(f"error: {error} (logs: {work / 'ros'})", file=sys.stderr)
+        return 1
+    print(result.summary())
+    problems = result.mismatches()
+    for problem in problems:
+        print(f"MISMATCH: {problem}", file=sys.stderr)
+    if not problems:
+        print("every scan answered; classes, held decisions and probabilities equal predict's")
+    print(f"logs and outputs: {work}")
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

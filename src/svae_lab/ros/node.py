@@ -1,0 +1,210 @@
+"""The detector as a ROS 1 node (rospy): a bundle scoring each scan, outputs on three topics.
+
+    python -m svae_lab.ros _bundle:=bundles/svae [_latency_log:=latency.csv] [__name:=...]
+    roslaunch ros/svae_lab/launch/detector.launch bundle:=$PWD/bundles/svae
+
+Parameters (private, `~name`; every one but `bundle` has a default):
+- `bundle`: the bundle folder; `robot`: the robot config (default: the bundle's robot), whose
+  `ros.*` keys give the defaults of `scan_topic`, `wheel_topic`, `wheel_type`,
+  `wheel_left_field`, `wheel_right_field`, `wheel_units`, `reset_topic` and `reset_gap_s`.
+- `class_topic` (`std_msgs/Int8`, the most probable class), `probabilities_topic`
+  (`std_msgs/Float32MultiArray`, one per class in the bundle's order), `decision_topic`
+  (`std_msgs/Int8`, the held decision): default `/svae_lab/class`, `/svae_lab/probabilities`,
+  `/svae_lab/decision`.
+- `threads` (ONNX Runtime, 1), `latency_log` (a CSV of each scan's stamp and latency; empty:
+  none), `log_every` (a latency summary every this many scans, 100).
+The scan subscriber has `queue_size=1` (a late scan is dropped, never queued behind), the wheel
+and reset subscribers keep a few messages; what each scan is scored with is `stream.ScanStream`.
+A scan's latency is from its callback's start to its three outputs published.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from svae_lab.data.bags import BagError, normalise_type, read_field
+from svae_lab.deploy.detector import Detector, ScanError
+from svae_lab.robot import RobotConfig, load_robot
+from svae_lab.ros.stream import NoWheelSpeed, ScanStream
+
+NODE_NAME = "svae_lab_detector"
+OUTPUT_TOPICS = {
+    "class_topic": "/svae_lab/class",
+    "probabilities_topic": "/svae_lab/probabilities",
+    "decision_topic": "/svae_lab/decision",
+}
+ROBOT_KEYS = (
+    "scan_topic",
+    "wheel_topic",
+    "wheel_type",
+    "wheel_left_field",
+    "wheel_right_field",
+    "wheel_units",
+    "reset_topic",
+    "reset_gap_s",
+)
+
+
+def import_rospy():
+    try:
+        import rospy
+    except ImportError as error:
+        sys.exit(
+            f"svae_lab.ros: cannot import rospy ({error}). Install ROS 1 (the Debian packages of "
+            "scripts/system-packages.txt) and run `make ros-bridge`, which links the system's "
+            "rospy into this environment"
+        )
+    return rospy
+
+
+def robot_from_parameters(rospy, detector: Detector) -> RobotConfig:
+    """The robot config, with the `ros.*` keys the parameter server overrides."""
+    robot = load_robot(rospy.get_param("~robot", detector.spec.robot.name))
+    detector.spec.check_robot(robot, where=f"parameter ~robot '{robot.name}'")
+    overrides = {
+        key: rospy.get_param(f"~{key}") for key in ROBOT_KEYS if rospy.has_param(f"~{key}")
+    }
+    if overrides:
+        config = asdict(robot)
+        config["ros"].update(overrides)
+        robot = load_robot(config)
+    return robot
+
+
+class LatencyLog:
+    """Per-scan latency: a CSV line each (optional) and a summary every `every` scans."""
+
+    def __init__(self, rospy, path: str, every: int) -> None:
+        self.rospy, self.every = rospy, max(1, every)
+        self.file = open(path, "w", buffering=1) if path else None  # kept open: a line per scan
+        if self.file:
+            self.file.write("stamp_ns,latency_ms\n")
+        self.window: list[float] = []
+        self.count = 0
+
+    def add(self, stamp_ns: int, seconds: float) -> None:
+        self.count += 1
+        if self.file:
+            self.file.write(f"{stamp_ns},{seconds * 1e3:.4f}\n")
+        self.window.append(seconds)
+        if len(self.window) >= self.every:
+            self.summary()
+
+    def summary(self) -> None:
+        if not self.window:
+            return
+        p50, p99 = np.percentile(np.array(self.window) * 1e3, [50, 99])
+        self.rospy.loginfo(
+            f"{self.count} scans; latency of the last {len(self.window)}: "
+            f"p50 {p50:.2f} ms, p99 {p99:.2f} ms, max {max(self.window) * 1e3:.2f} ms"
+        )
+        self.window = []
+
+    def close(self) -> None:
+        self.summary()
+        if self.file:
+            self.file.close()
+
+
+def main() -> None:
+    rospy = import_rospy()
+    from roslib.message import get_message_class
+    from sensor_msgs.msg import LaserScan
+    from std_msgs.msg import Empty, Float32MultiArray, Int8, MultiArrayDimension, MultiArrayLayout
+
+    rospy.init_node(NODE_NAME)
+    bundle = rospy.get_param("~bundle", "")
+    if not bundle:
+        rospy.logfatal("parameter ~bundle is not set: give the bundle folder (_bundle:=PATH)")
+        sys.exit(2)
+    detector = Detector(Path(bundle), threads=int(rospy.get_param("~threads", 1)))
+    robot = robot_from_parameters(rospy, detector)
+    ros = robot.ros
+    stream = ScanStream(detector, robot)
+    wheel_type = normalise_type(ros.wheel_type).replace("/msg/", "/")
+    wheel_class = get_message_class(wheel_type)
+    if wheel_class is None:
+        rospy.logfatal(f"~wheel_type {wheel_type}: no such message type in this ROS install")
+        sys.exit(2)
+    outputs = {key: rospy.get_param(f"~{key}", default) for key, default in OUTPUT_TOPICS.items()}
+    # Outputs queue enough not to drop any when a subscriber is briefly slow.
+    publish_class = rospy.Publisher(outputs["class_topic"], Int8, queue_size=100)
+    publish_probs = rospy.Publisher(
+        outputs["probabilities_topic"], Float32MultiArray, queue_size=100
+    )
+    publish_decision = rospy.Publisher(outputs["decision_topic"], Int8, queue_size=100)
+    n_classes = detector.spec.n_classes
+    layout = MultiArrayLayout(
+        dim=[MultiArrayDimension(label="class", size=n_classes, stride=n_classes)], data_offset=0
+    )
+    latency = LatencyLog(
+        rospy, rospy.get_param("~latency_log", ""), int(rospy.get_param("~log_every", 100))
+    )
+    counts = {"scan": 0, "wheel": 0}
+    stop_reason: list[str] = []
+
+    def on_wheel(message) -> None:
+        index = counts["wheel"]
+        counts["wheel"] += 1
+        stamp = message.header.stamp.to_nsec() if hasattr(message, "header") else None
+        try:
+            left = read_field(message, ros.wheel_left_field, f"{ros.wheel_topic} message {index}")
+            right = read_field(message, ros.wheel_right_field, f"{ros.wheel_topic} message {index}")
+        except BagError as error:
+            rospy.logerr_throttle(10, str(error))
+            return
+        stream.on_wheel(stamp, float(left), float(right))
+
+    def on_reset(_message) -> None:
+        stream.on_reset()
+
+    def on_scan(message) -> None:
+        start = time.perf_counter()
+        index = counts["scan"]
+        counts["scan"] += 1
+        where = f"{ros.scan_topic} message {index}"
+        try:
+            result = stream.on_scan(
+                message.header.stamp.to_nsec(),
+                message.ranges,
+                message.angle_min,
+                message.angle_increment,
+                message.range_min,
+                message.range_max,
+                where,
+            )
+        except BagError as error:  # the scanner is not the bundle's: nothing can be scored
+            stop_reason.append(str(error))
+            rospy.signal_shutdown(str(error))
+            return
+        except (NoWheelSpeed, ScanError) as error:
+            rospy.logwarn_throttle(5, f"{where}: not scored: {error}")
+            return
+        out = result.output
+        publish_class.publish(Int8(data=out.raw_class))
+        publish_probs.publish(
+            Float32MultiArray(layout=layout, data=out.probs.astype(np.float32).tolist())
+        )
+        publish_decision.publish(Int8(data=out.decision))
+        latency.add(message.header.stamp.to_nsec(), time.perf_counter() - start)
+
+    rospy.Subscriber(ros.wheel_topic, wheel_class, on_wheel, queue_size=10)
+    if ros.reset_topic:
+        rospy.Subscriber(ros.reset_topic, Empty, on_reset, queue_size=10)
+    # A large buffer, so that queue_size=1 drops old scans instead of reading them late.
+    rospy.Subscriber(ros.scan_topic, LaserScan, on_scan, queue_size=1, buff_size=2**24)
+    rospy.loginfo(
+        f"bundle {bundle} ({detector.spec.method}, robot {robot.name}): scans on "
+        f"{ros.scan_topic}, wheels on {ros.wheel_topic} ({wheel_type}), resets on "
+        f"{ros.reset_topic}; publishing {', '.join(outputs.values())}"
+    )
+    rospy.on_shutdown(latency.close)
+    rospy.spin()
+    if stop_reason:
+        print(f"svae_lab.ros: stopped: {stop_reason[0]}", file=sys.stderr)
+        sys.exit(1)

@@ -1,0 +1,81 @@
+"""The detector node: its per-message logic on a bag's messages, and the node itself against a
+real ROS master (roscore), fed by `rosbag play`, compared with `svae_lab.predict`."""
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from rosbags.highlevel import AnyReader
+
+from bundle_factory import make_toy_bundle
+from svae_lab.data.bag_writer import write_bag
+from svae_lab.data.bags import stamp_ns
+from svae_lab.data.runlog import DatasetInfo, read_dataset, write_dataset
+from svae_lab.deploy import Detector
+from svae_lab.deploy.decision import DecisionSettings
+from svae_lab.predict import predict
+from svae_lab.robot import load_robot
+from svae_lab.ros.demo import ros_unavailable, run_demo
+from svae_lab.ros.stream import ScanStream
+
+ROBOT = load_robot("terrasentia")
+# A hold and a debounce, so that the resets must reach the node at the right scan.
+SETTINGS = DecisionSettings(hold_s=0.6, max_gap_s=None, debounce_k=2, debounce_n=3)
+
+
+@pytest.fixture(scope="module")
+def toy_bundle(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bundle") / "toy"
+    make_toy_bundle(path, ROBOT, seed=4, decision=SETTINGS)
+    return path
+
+
+@pytest.fixture(scope="module")
+def played_run(tiny_dataset, toy_bundle, tmp_path_factory):
+    """A simulated run with resets, its bag, and `svae_lab.predict` on it."""
+    root = tmp_path_factory.mktemp("played")
+    runs = read_dataset(tiny_dataset, ROBOT).runs
+    run = max(runs, key=lambda r: (int(r.reset.sum()), len(set(r.label.tolist()))))
+    data = write_dataset(root / "data", DatasetInfo.for_robot(ROBOT), [run])
+    predict(toy_bundle, data, root / "preds.parquet", threads=1, progress=False)
+    table = pq.read_table(root / "preds.parquet").to_pandas()
+    bag = write_bag(run, ROBOT, root / f"{run.run_id}.bag")
+    return {"run": run, "bag": bag, "predicted": table}
+
+
+def test_stream_of_bag_messages_decides_like_predict(played_run, toy_bundle):
+    """The node's logic, fed the bag's messages in log order, equals predict step for step."""
+    stream = ScanStream(Detector(toy_bundle), ROBOT)
+    ros = ROBOT.ros
+    outputs = []
+    with AnyReader([played_run["bag"]]) as reader:
+        for connection, _, raw in reader.messages():
+            message = reader.deserialize(raw, connection.msgtype)
+            if connection.topic == ros.wheel_topic:
+                stream.on_wheel(stamp_ns(message), *message.velocity[:2])
+            elif connection.topic == ros.reset_topic:
+                stream.on_reset()
+            elif connection.topic == ros.scan_topic:
+                result = stream.on_scan(
+                    stamp_ns(message), message.ranges, message.angle_min,
+                    message.angle_increment, message.range_min, message.range_max,
+                )  # fmt: skip
+                outputs.append(result)
+    predicted, run = played_run["predicted"], played_run["run"]
+    assert len(outputs) == run.n_steps
+    np.testing.assert_array_equal([o.t for o in outputs], run.t)
+    np.testing.assert_array_equal([o.reset for o in outputs][1:], run.reset[1:])
+    assert [o.output.raw_class for o in outputs] == predicted["class"].tolist()
+    assert [o.output.decision for o in outputs] == predicted.decision.tolist()
+    assert any(o.output.held for o in outputs)
+
+
+@pytest.mark.integration
+def test_node_against_a_real_master_answers_every_scan_like_predict(
+    played_run, toy_bundle, tmp_path
+):
+    if reason := ros_unavailable():
+        pytest.skip(reason)
+    result = run_demo(toy_bundle, played_run["bag"], tmp_path)
+    assert result.mismatches() == [], (result.logs / "node.log").read_text()[-3000:]
+    assert len(result.latency_ms) == played_run["run"].n_steps
+    print(f"\nROS node against roscore, the bag played in real time: {result.summary()}")
