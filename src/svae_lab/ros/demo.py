@@ -1,8 +1,12 @@
 """A bag played to the detector node on a real ROS master, its answers compared with predict.
 
-    python -m svae_lab.ros.demo BUNDLE BAG [--work DIR] [--rate 1.0]      # make ros-demo
+    python -m svae_lab.ros.demo BUNDLE [BAG] [--simulator default] [--work DIR] [--rate 1.0]
+    make ros-demo [BUNDLE=bundles/svae]
 
-Starts `roscore` on a free loopback port, then `rosbag record` of the node's three outputs and
+Without BAG it plays the first test run of the simulated benchmark of the bundle's robot (the
+run split of training's defaults), written with `python -m svae_lab.simulate ... --bag`.
+
+It starts `roscore` on a free loopback port, then `rosbag record` of the node's three outputs and
 the node (`roslaunch svae_lab detector.launch`, with a per-scan latency log), waits until the
 node's outputs are connected to the recorder, plays BAG's scan, wheel and reset topics with
 `rosbag play --wait-for-subscribers`, waits for an answer to every scan and stops everything by
@@ -32,11 +36,15 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from svae_lab.data.bags import read_bag
-from svae_lab.data.runlog import DatasetInfo, RunLog, write_dataset
-from svae_lab.deploy.bundle import read_spec
+from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, read_dataset, write_dataset
+from svae_lab.data.splits import split_runs
+from svae_lab.deploy.bundle import BundleError, read_spec
 from svae_lab.predict import predict
-from svae_lab.robot import CONF_DIR, RobotConfig, load_robot
+from svae_lab.robot import CONF_DIR, ConfigError, RobotConfig, load_robot
 from svae_lab.ros.node import NODE_NAME, OUTPUT_TOPICS
+from svae_lab.simulate import __main__ as simulate_cli
+from svae_lab.simulate.benchmark import ensure_benchmark
+from svae_lab.simulate.config import load_simulator
 
 PACKAGE_PATH = CONF_DIR.parent / "ros"  # the ROS package with the launch file (ros/svae_lab)
 OUTPUTS = tuple(OUTPUT_TOPICS.values())
@@ -226,10 +234,24 @@ def run_demo(bundle: Path, bag: Path, work: Path, rate: float = 1.0) -> DemoResu
     return DemoResult(run, received, predicted, latency, work / "ros")
 
 
+def simulated_test_bag(robot: RobotConfig, simulator: str, work: Path) -> Path:
+    """The bag of the first test run of a simulated benchmark (`simulate --bag`)."""
+    runs = read_dataset(ensure_benchmark(robot, load_simulator(simulator)), robot).runs
+    run_id = split_runs(runs, robot.n_classes).test[0]
+    bag = work / f"{run_id}.bag"
+    simulate_cli.main(
+        [f"robot={robot.name}", f"simulator={simulator}", "--bag", str(bag), "--run", run_id]
+    )
+    return bag
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m svae_lab.ros.demo", description=__doc__)
     parser.add_argument("bundle", type=Path)
-    parser.add_argument("bag", type=Path, help="a ROS 1 bag of the bundle's robot")
+    parser.add_argument(
+        "bag", nargs="?", type=Path, help="a ROS 1 bag of the bundle's robot (default: simulated)"
+    )
+    parser.add_argument("--simulator", default="default", help="the benchmark of the default bag")
     parser.add_argument("--work", type=Path, help="keep the logs and outputs here")
     parser.add_argument("--rate", type=float, default=1.0, help="rosbag play's rate (1: real time)")
     args = parser.parse_args(argv)
@@ -237,11 +259,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {reason}", file=sys.stderr)
         return 2
     work = args.work or Path(tempfile.mkdtemp(prefix="svae_lab_ros_demo."))
+    work.mkdir(parents=True, exist_ok=True)
     try:
-        result = run_demo(args.bundle, args.bag, work, args.rate)
+        robot = load_robot(read_spec(args.bundle).robot.name)
+        bag = args.bag or simulated_test_bag(robot, args.simulator, work)
+        result = run_demo(args.bundle, bag, work, args.rate)
     except DemoError as error:
         print(f"error: {error} (logs: {work / 'ros'})", file=sys.stderr)
         return 1
+    except (BundleError, RunLogError, ConfigError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     print(result.summary())
     problems = result.mismatches()
     for problem in problems:
