@@ -49,14 +49,12 @@ class Worker:
     """One process's side: the data once, then the loop it times (platform or bare) on request."""
 
     def __init__(self, loop: str):
-        from hydra import compose, initialize_config_dir
-
-        from svae_lab.robot import CONF_DIR, load_robot
-        from svae_lab.train import build_datamodule, build_task
+        from svae_lab.builders import build_datamodule, build_task
+        from svae_lab.config import compose_config
+        from svae_lab.robot import load_robot
 
         self.loop = loop
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            self.base = compose("train")
+        self.base = compose_config()
         robot = load_robot(self.base.robot)
         self.datamodule = build_datamodule(self.base, robot)
         self.datamodule.setup()
@@ -67,17 +65,14 @@ class Worker:
         self.task = build_task(robot, self.datamodule)
 
     def config(self, method: str):
-        from hydra import compose, initialize_config_dir
+        from svae_lab.config import compose_config
 
-        from svae_lab.robot import CONF_DIR
-
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            return compose("train", overrides=[f"model={method}"])
+        return compose_config([f"model={method}"])
 
     def model(self, cfg):
-        from hydra.utils import instantiate
+        from svae_lab.builders import build_model
 
-        return instantiate(cfg.model, task=self.task, _convert_="object")
+        return build_model(cfg, self.task)
 
     def steps(self, method: str, threads: int, n_batches: int) -> list[float]:
         """Durations (s) of `n_batches` training steps after the warm-up."""
@@ -95,7 +90,7 @@ class Worker:
         from lightning.pytorch.callbacks import Callback
         from omegaconf import OmegaConf
 
-        from svae_lab.train import progress_callbacks
+        from svae_lab.builders import progress_callbacks
 
         starts: list[float] = []
 

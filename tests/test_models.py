@@ -1,6 +1,7 @@
 """Every method in conf/model/ trains under a real Trainer on tiny synthetic data and reports the
 metrics of DESIGN.md §5; plus the behaviours particular to some methods, asserted on values."""
 
+import json
 from collections.abc import Callable
 from pathlib import Path
 
@@ -19,7 +20,8 @@ from sklearn.pipeline import make_pipeline
 from torch.utils.data import DataLoader
 
 from svae_lab.models.base import FailureIdentifier, TaskSpec
-from svae_lab.models.pca_mlr import PCAMLR
+from svae_lab.models.networks import load_network, network_spec
+from svae_lab.models.pca_mlr.lightning_model import PCAMLR
 
 MODEL_CONFIGS = sorted((Path(__file__).parents[1] / "conf" / "model").glob("*.yaml"))
 CLASS_NAMES = ["normal", "row_collision", "obstacle"]
@@ -149,7 +151,7 @@ def test_hyperparameters_are_constructor_args() -> None:
     model = build(config, latent_dim=8, encoder_hidden=[256, 32])
     mu, _ = model.encode(torch.rand(5, N_BEAMS), torch.randn(5, N_LOW_DIM))
     assert mu.shape == (5, 8)
-    assert model.encoder.trunk[0][0].out_features == 256
+    assert model.network.encoder.trunk[0][0].out_features == 256
 
 
 class WeightSnapshots(Callback):
@@ -188,11 +190,12 @@ def test_vae_mlp_trains_the_vae_then_only_the_classifier() -> None:
     assert snapshots.stages == [1.0, 1.0, 2.0]
     for epoch in (0, 1):
         start, end = snapshots.starts[epoch], snapshots.ends[epoch]
-        assert changed(start, end, "encoder.") and changed(start, end, "decoder.")
-        assert not changed(start, end, "classifier.")
+        assert changed(start, end, "network.encoder.") and changed(start, end, "network.decoder.")
+        assert not changed(start, end, "network.classifier.")
     start, end = snapshots.starts[2], snapshots.ends[2]
-    assert not changed(start, end, "encoder.") and not changed(start, end, "decoder.")
-    assert changed(start, end, "classifier.")
+    assert not changed(start, end, "network.encoder.")
+    assert not changed(start, end, "network.decoder.")
+    assert changed(start, end, "network.classifier.")
 
 
 def test_vae_mlp_stage_lengths_default_to_the_budget() -> None:
@@ -244,3 +247,34 @@ def test_pca_mlr_matches_the_scikit_learn_pipeline() -> None:
     restored = build(config, n_components=10)
     restored.load_state_dict(model.state_dict())
     assert torch.equal(restored.predict_proba(x_h, x_l), model.predict_proba(x_h, x_l))
+
+
+def test_the_network_alone_rebuilds_from_its_sizes_and_state_dict(
+    trained: tuple[FailureIdentifier, dict], tmp_path: Path
+) -> None:
+    """What is deployed: JSON of the sizes and a `state_dict` of tensors, loaded without pickle."""
+    model, _ = trained
+    spec = json.loads(json.dumps(network_spec(model.network)))  # through JSON and back
+    torch.save(model.network.state_dict(), tmp_path / "network.pt")
+    state_dict = torch.load(tmp_path / "network.pt", weights_only=True)
+    network = load_network(spec, state_dict)
+    assert type(network) is type(model.network)
+    assert not isinstance(network, lightning.LightningModule)
+    batch = synthetic_batches(3)[0]
+    with torch.no_grad():
+        expected = model.eval()(batch["x_h"], batch["x_l"])
+        assert torch.equal(network(batch["x_h"], batch["x_l"]), expected)
+
+
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [
+        ({"network": "resnet", "sizes": {}}, "unknown kind 'resnet'"),
+        ({"network": "svae", "sizes": {"n_beams": 8}}, "sizes: .*n_low_dim"),
+        ({"network": "mlp", "sizes": {"n_beams": 8, "n_low_dim": 2, "n_classes": 3, "hidden": []}},
+         "model.hidden"),
+    ],
+)  # fmt: skip
+def test_a_bad_network_spec_names_the_field(spec: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        load_network(spec, {})

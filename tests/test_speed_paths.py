@@ -8,13 +8,13 @@ from types import SimpleNamespace
 import lightning as L
 import pytest
 from hydra import compose, initialize_config_dir
-from hydra.utils import instantiate
 from lightning.pytorch.callbacks import TQDMProgressBar
 
+from svae_lab.builders import build_datamodule, build_model, build_task
+from svae_lab.config import compose_config
 from svae_lab.progress_bar import ThrottledProgressBar
 from svae_lab.robot import CONF_DIR, load_robot
 from svae_lab.sweep import method_work, time_left
-from svae_lab.train import build_datamodule, build_task
 
 PAGE_FAULTS = """
 import resource, sys, torch
@@ -54,12 +54,11 @@ def draws(tiny_dataset, interval_s: float, monkeypatch) -> tuple[int, int]:
     monkeypatch.setattr(
         TQDMProgressBar, "on_train_batch_end", lambda *a, **k: calls.append(1) or parent(*a, **k)
     )
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("train", overrides=[f"data.path={tiny_dataset}", "model=svae"])
+    cfg = compose_config([f"data.path={tiny_dataset}", "model=svae"])
     robot = load_robot(cfg.robot)
     datamodule = build_datamodule(cfg, robot)
     datamodule.setup()
-    model = instantiate(cfg.model, task=build_task(robot, datamodule), _convert_="object")
+    model = build_model(cfg, build_task(robot, datamodule))
     trainer = L.Trainer(
         max_epochs=2, limit_val_batches=0, logger=False,
         enable_checkpointing=False, callbacks=[ThrottledProgressBar(interval_s)],

@@ -1,5 +1,6 @@
 """The training entry point end to end: every method, MLflow records, sweeps, failures."""
 
+import json
 import os
 import re
 import subprocess
@@ -7,10 +8,12 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 from hydra import compose, initialize_config_dir
 from hydra.errors import InstantiationException, MissingConfigException
 from mlflow.tracking import MlflowClient
 
+from svae_lab.models.networks import read_network
 from svae_lab.robot import CONF_DIR
 from svae_lab.train import train
 
@@ -56,7 +59,7 @@ def artifact_names(client, run_id, path=None):
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_every_method_trains_tests_and_is_tracked(method, tiny_dataset, store):
+def test_every_method_trains_tests_and_is_tracked(method, tiny_dataset, store, tmp_path):
     uri, artifacts = store
     cfg = make_cfg(tiny_dataset, artifacts, f"model={method}", "seed=3")
     metrics = train(cfg)
@@ -87,7 +90,8 @@ def test_every_method_trains_tests_and_is_tracked(method, tiny_dataset, store):
         "confusion.png",
         "timeline.png",
         "timeline.npz",
-        "model/model.ckpt",
+        "model/network.json",
+        "model/network.pt",
         "model/feature_stats.json",
         "model/robot.yaml",
     }
@@ -96,6 +100,12 @@ def test_every_method_trains_tests_and_is_tracked(method, tiny_dataset, store):
     if cfg.model.get("latent_dim") == 2:
         wanted.add("latent_grid.png")
     assert wanted <= names
+    # What others load needs no unpickling: tensors and JSON rebuild the selected network.
+    model_dir = Path(client.download_artifacts(run.info.run_id, "model", str(tmp_path)))
+    state_dict = torch.load(model_dir / "network.pt", weights_only=True)
+    network = read_network(model_dir)
+    assert network.state_dict().keys() == state_dict.keys()
+    assert type(network).kind == json.loads((model_dir / "network.json").read_text())["network"]
 
 
 def test_second_robot_trains_without_code_change(tiny_dataset_orchard, store):
@@ -130,7 +140,7 @@ def test_a_run_is_not_finished_before_its_artefacts_are_written(tiny_dataset, st
     uri, artifacts = store
     seen = []
 
-    def write_artifacts(model, datamodule, robot, checkpoint, out):
+    def write_artifacts(model, datamodule, robot, out):
         client, run = the_run(uri)
         seen.append((run.info.status, "test/kappa" in run.data.metrics))
         out.mkdir(parents=True)

@@ -1,5 +1,5 @@
 # The MLP baseline on [x_h, x_l] (paper appendix C, DESIGN.md §2). The training code passes `task=`.
-_target_: svae_lab.models.mlp.MLP
+_target_: svae_lab.models.mlp.lightning_model.MLP
 hidden: [1024, 512, 512]
 optimizer:
   _target_: torch.optim.Adam

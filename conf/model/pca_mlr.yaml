@@ -1,5 +1,5 @@
 # The PCA+MLR baseline (paper appendix C, DESIGN.md §2): fitted once, in a single epoch, without an
 # optimiser. The training code passes `task=`.
-_target_: svae_lab.models.pca_mlr.PCAMLR
+_target_: svae_lab.models.pca_mlr.lightning_model.PCAMLR
 n_components: 30
 max_iter: 2000

@@ -1,5 +1,5 @@
 # The supervised VAE (paper §3, DESIGN.md §2). The training code passes `task=`.
-_target_: svae_lab.models.svae.SVAE
+_target_: svae_lab.models.svae.lightning_model.SVAE
 latent_dim: 2
 encoder_hidden: [128]
 decoder_hidden: [128]

@@ -1,5 +1,5 @@
 # The uni-modal SVAE baseline (paper appendix C, DESIGN.md §2). The training code passes `task=`.
-_target_: svae_lab.models.svae_uni.SVAEUni
+_target_: svae_lab.models.svae_uni.lightning_model.SVAEUni
 latent_dim: 128
 encoder_hidden: [2048, 1024]
 decoder_hidden: [1024, 2048]

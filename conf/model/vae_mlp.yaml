@@ -1,6 +1,6 @@
 # The two-stage VAE+MLP baseline (paper appendix C, DESIGN.md §2). The training code passes `task=`.
 # Stage lengths: null → the trainer's max_epochs each; the Trainer runs their sum.
-_target_: svae_lab.models.vae_mlp.VAEMLP
+_target_: svae_lab.models.vae_mlp.lightning_model.VAEMLP
 latent_dim: 2
 encoder_hidden: [128]
 decoder_hidden: [128]

@@ -6,14 +6,15 @@
   output held over operator resets (paper appendix B); the same run for every method;
 - generative methods: `reconstructions.png` (test scans per class, original vs reconstruction),
   `latent_space.png` (test-set latent means), `latent_grid.png` (2-D latents only, paper Fig. 5a);
-- `model/`: the selected weights, the x_l standardisation statistics and the robot config.
+- `model/`: the selected network as `network.json` (its sizes) and `network.pt` (its `state_dict`,
+  plain tensors: `svae_lab.models.networks.read_network` rebuilds it without unpickling), the x_l
+  standardisation statistics and the robot config.
 """
 
 from __future__ import annotations
 
 import csv
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,7 @@ from svae_lab.figures import (
     plot_timeline,
 )
 from svae_lab.models.base import FailureIdentifier
+from svae_lab.models.networks import save_network
 from svae_lab.robot import RobotConfig
 
 
@@ -78,7 +80,6 @@ def write_artifacts(
     model: FailureIdentifier,
     datamodule: FieldDataModule,
     robot: RobotConfig,
-    checkpoint: str | None,
     out: Path,
 ) -> None:
     """Write every artefact of a trained (selected) model into `out`."""
@@ -117,8 +118,6 @@ def write_artifacts(
             _save(plot_latent_grid(decode, angles, robot.clip_m), out / "latent_grid.png")
 
     model_dir = out / "model"
-    model_dir.mkdir(exist_ok=True)
-    if checkpoint:
-        shutil.copy(checkpoint, model_dir / "model.ckpt")
+    save_network(model.network, model_dir)
     datamodule.stats.save(model_dir / "feature_stats.json")
     OmegaConf.save(OmegaConf.structured(robot), model_dir / "robot.yaml")

@@ -9,12 +9,15 @@ trainer's arguments (any `lightning.Trainer` argument may be added) by Lightning
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from hydra import compose, initialize_config_dir
 from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig
 
-from svae_lab.robot import ClassBalance, RobotConfig
+from svae_lab.robot import CONF_DIR, ClassBalance, RobotConfig
 
 
 @dataclass
@@ -50,3 +53,15 @@ def register_schemas() -> None:
     store.store(group="robot", name="base_robot", node=RobotConfig)
     store.store(group="data", name="base_data", node=DataConfig)
     store.store(group="logger", name="base_logger", node=LoggerConfig)
+
+
+register_schemas()  # here, where they are defined: whoever composes a config imports this module
+
+
+def compose_config(
+    overrides: Sequence[str] = (), name: str = "train", return_hydra_config: bool = False
+) -> DictConfig:
+    """The config `conf/<name>.yaml` with `overrides`, as `python -m svae_lab.train` composes it
+    (outside a Hydra app: tests, benchmarks)."""
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(name, overrides=list(overrides), return_hydra_config=return_hydra_config)

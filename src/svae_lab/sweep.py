@@ -24,11 +24,11 @@ import torch
 from hydra.core.global_hydra import GlobalHydra
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.experimental.callback import Callback
-from hydra.utils import instantiate
 from mlflow.entities import Metric, RunTag
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
 
+from svae_lab.builders import build_model, parallel_jobs, planned_epochs
 from svae_lab.models.base import TaskSpec
 from svae_lab.models.components import dense_weights
 from svae_lab.robot import load_robot
@@ -110,15 +110,8 @@ def method_work(config: DictConfig) -> dict[str, float]:
 def _work(job: DictConfig, model_name: str) -> float:
     task = TaskSpec.for_robot(load_robot(job.robot), n_train=1, n_train_batches=1)
     with torch.device("meta"):
-        model = instantiate(job.model, task=task, _convert_="object")
-    epochs = model.planned_epochs(job.epochs_by_method.get(model_name, job.trainer.max_epochs))
-    return float(epochs * dense_weights(model))
-
-
-def parallel_jobs(config: DictConfig) -> int:
-    n_jobs = int(OmegaConf.select(config, "hydra.launcher.n_jobs", default=1) or 1)
-    cores = os.cpu_count() or 1
-    return cores if n_jobs < 0 else min(n_jobs, cores)
+        model = build_model(job, task)
+    return float(planned_epochs(job, model_name, model) * dense_weights(model))
 
 
 def children(client: MlflowClient, record: dict[str, Any]) -> list:
@@ -187,7 +180,9 @@ class SweepCallback(Callback):
             "jobs": count_jobs(config),
             "work": method_work(config),
             "swept": swept_keys(config),
-            "parallel": parallel_jobs(config),
+            "parallel": parallel_jobs(
+                OmegaConf.select(config, "hydra.launcher.n_jobs", default=1), os.cpu_count() or 1
+            ),
             "started": time.time(),
         }
         sweep_dir.mkdir(parents=True, exist_ok=True)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import tempfile
 import time
 import traceback
@@ -23,9 +22,6 @@ from typing import Any
 import hydra
 import lightning as L
 import torch
-from hydra.core.hydra_config import HydraConfig
-from hydra.utils import instantiate
-from lightning.pytorch.callbacks import ModelCheckpoint
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
 
@@ -33,51 +29,17 @@ from svae_lab import sweep as sweeps
 from svae_lab import tracking
 from svae_lab.allocator import reuse_freed_memory
 from svae_lab.artifacts import write_artifacts
-from svae_lab.config import register_schemas
-from svae_lab.data.datamodule import FieldDataModule
-from svae_lab.models.base import TaskSpec
-from svae_lab.progress_bar import ThrottledProgressBar
-from svae_lab.robot import CONF_DIR, RobotConfig, load_robot
-
-
-def progress_callbacks(trainer_args: dict[str, Any]) -> list[ThrottledProgressBar]:
-    """The progress bar, throttled, where the trainer config enables one (Lightning's default)."""
-    return [ThrottledProgressBar()] if trainer_args.get("enable_progress_bar", True) else []
-
-
-def _hydra_config() -> Any | None:
-    return HydraConfig.get() if HydraConfig.initialized() else None
-
-
-def thread_count(cfg: DictConfig) -> int:
-    """Intra-op threads for this job: `threads`, else the cores shared among parallel jobs."""
-    if cfg.get("threads"):
-        return int(cfg.threads)
-    cores = os.cpu_count() or 1
-    hydra_cfg = _hydra_config()
-    n_jobs = 1
-    if hydra_cfg is not None and hydra_cfg.mode.name == "MULTIRUN":
-        n_jobs = int(hydra_cfg.launcher.get("n_jobs", 1) or 1)
-        n_jobs = cores if n_jobs < 0 else n_jobs
-    return max(1, cores // n_jobs)
-
-
-def build_datamodule(cfg: DictConfig, robot: RobotConfig) -> FieldDataModule:
-    data = OmegaConf.to_container(cfg.data, resolve=True)
-    return FieldDataModule(robot, seed=cfg.seed, **data)
-
-
-def build_task(robot: RobotConfig, datamodule: FieldDataModule) -> TaskSpec:
-    return TaskSpec.for_robot(robot, datamodule.n_train, datamodule.n_train_batches)
-
-
-def method_name(cfg: DictConfig) -> str:
-    """The model config's name (`model=…`), or its module's name outside a Hydra app."""
-    hydra_cfg = _hydra_config()
-    if hydra_cfg is not None:
-        return hydra_cfg.runtime.choices.get("model", "model")
-    return cfg.model._target_.split(".")[-2]  # svae_lab.models.<method>.<Class>
-
+from svae_lab.builders import (
+    build_datamodule,
+    build_model,
+    build_task,
+    build_trainer,
+    hydra_config,
+    method_name,
+    thread_count,
+)
+from svae_lab.config import CONF_DIR
+from svae_lab.robot import load_robot
 
 # Keys that change how a run is watched or where it is stored, not what it computes.
 NOT_IN_CONFIG_HASH = (
@@ -102,7 +64,7 @@ def config_hash(cfg: DictConfig, dataset_fingerprint: str) -> str:
 
 
 def _sweep() -> dict[str, Any] | None:
-    hydra_cfg = _hydra_config()
+    hydra_cfg = hydra_config()
     if hydra_cfg is not None and hydra_cfg.mode.name == "MULTIRUN":
         return sweeps.sweep_record(hydra_cfg.sweep.dir)
     return None
@@ -162,7 +124,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
     if cfg.reuse_freed_memory:  # after the data's setup, whose raw scans go back to the system
         reuse_freed_memory()
     # Built after the skip check: a restarted sweep need not allocate svae_uni's 35 M weights.
-    model = instantiate(cfg.model, task=build_task(robot, datamodule), _convert_="object")
+    model = build_model(cfg, build_task(robot, datamodule))
     run_id = _start_run(cfg, client, experiment_id, sweep, method, robot, datamodule, identity)
     try:
         tracking.log_params(client, run_id, cfg, method=method)  # for the UI's compare view
@@ -173,37 +135,12 @@ def train(cfg: DictConfig) -> dict[str, float]:
         )
         with tempfile.TemporaryDirectory(prefix="svae_lab-") as tmp:
             tmp = Path(tmp)
-            checkpoint = ModelCheckpoint(
-                dirpath=tmp / "checkpoints",
-                filename="best",
-                monitor=cfg.select_metric,
-                mode="max",
-                save_top_k=1,
-                save_weights_only=True,
-            )
-            trainer_args = OmegaConf.to_container(cfg.trainer, resolve=True)
-            budget = cfg.epochs_by_method.get(method, trainer_args.pop("max_epochs"))
-            max_epochs = model.planned_epochs(budget)
-            trainer = L.Trainer(
-                max_epochs=max_epochs,
-                logger=tracking.RunLogger(run_id=run_id, tracking_uri=client.tracking_uri),
-                callbacks=[checkpoint, *progress_callbacks(trainer_args)],
-                default_root_dir=tmp,
-                **trainer_args,
-            )
-            _report(sweep, client, f"{label}: training, {max_epochs} epochs")
+            logger = tracking.RunLogger(run_id=run_id, tracking_uri=client.tracking_uri)
+            trainer, best = build_trainer(cfg, method, model, logger, tmp)
+            _report(sweep, client, f"{label}: training, {trainer.max_epochs} epochs")
             trainer.fit(model, datamodule=datamodule)
-            best_path, best_score = checkpoint.best_model_path, checkpoint.best_model_score
-            if not best_path:
-                # A method without gradient steps (pca_mlr) never advances global_step, so
-                # ModelCheckpoint saves nothing: its single fitted state is the selected one.
-                best_path = str(tmp / "checkpoints" / "fitted.ckpt")
-                trainer.save_checkpoint(best_path, weights_only=True)
-                best_score = trainer.callback_metrics[cfg.select_metric]
-            # Our own checkpoint, written moments ago: it holds the TaskSpec and optimiser factory.
-            tested = trainer.test(
-                model, datamodule=datamodule, ckpt_path=best_path, verbose=False, weights_only=False
-            )
+            best_score = best.restore(model)
+            tested = trainer.test(model, datamodule=datamodule, verbose=False)
             metrics = {key: float(value) for key, value in tested[0].items()}
             metrics[f"best/{cfg.select_metric}"] = float(best_score)
             metrics["time/train_s"] = time.perf_counter() - started
@@ -211,7 +148,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
             (tmp / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
             client.log_artifact(run_id, str(tmp / "config.yaml"))
             if cfg.logger.log_artifacts:
-                write_artifacts(model, datamodule, robot, best_path, tmp / "out")
+                write_artifacts(model, datamodule, robot, tmp / "out")
                 client.log_artifacts(run_id, str(tmp / "out"))
         tracking.retry(lambda: client.set_terminated(run_id, "FINISHED"))
     except BaseException as error:
@@ -241,9 +178,6 @@ def _report(sweep: dict[str, Any] | None, client: MlflowClient, line: str) -> No
     if sweep:
         line = sweeps.progress_line(sweep, client, line)
     print(f"[svae_lab] {line}", flush=True)
-
-
-register_schemas()
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="train")

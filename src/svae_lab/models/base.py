@@ -1,15 +1,16 @@
-"""What every method shares: the task it is built for, the loss settings, metrics and logging.
+"""What every method's LightningModule shares: the task it is built for, metrics and logging.
 
-A method subclasses `FailureIdentifier` (or `GenerativeFailureIdentifier` when it has a decoder)
-and provides `forward` (logits) and `loss_terms`; the base class logs the loss terms, the paper's
-scores (DESIGN.md §5) and keeps the test confusion matrix for the training code's artefacts.
+A method's LightningModule subclasses `FailureIdentifier` (or `GenerativeFailureIdentifier` when
+its network has a decoder), sets `self.network` (its plain `Network`, `<method>/torch_model.py`)
+and provides `loss_terms`; the base class logs the loss terms, the paper's scores (DESIGN.md §5)
+and keeps the test confusion matrix for the training code's artefacts.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -18,6 +19,7 @@ from lightning import LightningModule
 from torch import Tensor, nn
 from torchmetrics.classification import MulticlassConfusionMatrix
 
+from svae_lab.models.components import GenerativeNetwork, Network
 from svae_lab.models.metrics import scores
 
 if TYPE_CHECKING:
@@ -78,67 +80,12 @@ class TaskSpec:
         )
 
 
-ALPHA_BASES = ("none", "n_train", "n_batches")
-
-
-@dataclass
-class LossConfig:
-    """σ² and α of the SVAE loss (DESIGN.md §2); α = alpha_factor × basis.
-
-    | source                       | alpha_factor | alpha_basis | α               |
-    |------------------------------|--------------|-------------|-----------------|
-    | authors' published code      | 0.01         | n_batches   | 0.01 × batches  |
-    | paper §3.2                   | 0.1          | n_train     | 0.1 · N         |
-    | a fixed weight               | any          | none        | alpha_factor    |
-
-    The default is the authors' code, which produced their published weights.
-
-    Attributes:
-        sigma2: σ² of the Gaussian likelihood; 0.5 gives the plain sum of squared errors.
-        alpha_factor: Multiplier of the basis.
-        alpha_basis: `none` (1), `n_train` (N datapoints) or `n_batches` (training batches).
-    """
-
-    sigma2: float = 0.5
-    alpha_factor: float = 0.01
-    alpha_basis: str = "n_batches"
-
-    def __post_init__(self) -> None:
-        if not self.sigma2 > 0:
-            raise ValueError(f"loss.sigma2 must be > 0, got {self.sigma2!r}")
-        if not self.alpha_factor >= 0:
-            raise ValueError(f"loss.alpha_factor must be >= 0, got {self.alpha_factor!r}")
-        if self.alpha_basis not in ALPHA_BASES:
-            raise ValueError(
-                f"loss.alpha_basis must be one of {', '.join(ALPHA_BASES)}, "
-                f"got {self.alpha_basis!r}"
-            )
-
-    @classmethod
-    def from_mapping(cls, loss: LossConfig | Mapping | None) -> LossConfig:
-        """Accept a `LossConfig`, a mapping such as Hydra's `loss` node, or None (defaults)."""
-        if loss is None:
-            return cls()
-        if isinstance(loss, LossConfig):
-            return loss
-        known = {field.name for field in fields(cls)}
-        unknown = sorted(set(loss) - known)
-        if unknown:
-            raise ValueError(f"loss.{unknown[0]} is not a loss setting; known: {sorted(known)}")
-        return cls(**dict(loss))
-
-    def alpha(self, task: TaskSpec) -> float:
-        """α for this task."""
-        basis = {"none": 1, "n_train": task.n_train, "n_batches": task.n_train_batches}
-        return self.alpha_factor * basis[self.alpha_basis]
-
-
 class FailureIdentifier(LightningModule, ABC):
     """Base of the five methods: logging, val/test scores and the inference API.
 
-    Subclasses implement `forward(x_h, x_l) -> logits (B, C)` and
+    Subclasses set `self.network` in `__init__` and implement
     `loss_terms(batch) -> (terms, logits)`, where `terms` holds `loss` and, where the method has
-    them, `recon`, `kl`, `ce`.
+    them, `recon`, `kl`, `ce`. Nothing else is state: the network's `state_dict` is the model.
 
     Args:
         task: What the data decides (sizes, class names, dataset size), or a mapping of it.
@@ -147,11 +94,10 @@ class FailureIdentifier(LightningModule, ABC):
     """
 
     is_generative: bool = False
+    network: Network
 
     def __init__(self, task: TaskSpec | Mapping, optimizer: OptimizerFactory | None) -> None:
         super().__init__()
-        # Collects the arguments of the subclass' __init__ too, so checkpoints rebuild the method.
-        self.save_hyperparameters(logger=False)
         self.task = TaskSpec.from_mapping(task)
         self.optimizer_factory = optimizer
         self.confusion = nn.ModuleDict(
@@ -168,6 +114,10 @@ class FailureIdentifier(LightningModule, ABC):
     @abstractmethod
     def loss_terms(self, batch: Batch) -> tuple[dict[str, Tensor], Tensor]:
         """Loss terms (scalars) and logits (B, C) of one batch."""
+
+    def forward(self, x_h: Tensor, x_l: Tensor) -> Tensor:
+        """(B, H), (B, L) → (B, C) logits."""
+        return self.network(x_h, x_l)
 
     def predict_proba(self, x_h: Tensor, x_l: Tensor) -> Tensor:
         """(B, H), (B, L) → (B, C) class probabilities q(y | x)."""
@@ -244,21 +194,23 @@ class FailureIdentifier(LightningModule, ABC):
 
 
 class GenerativeFailureIdentifier(FailureIdentifier):
-    """A method with an encoder q(z | x) and a decoder of x_h; adds `test/recon_mae_m`.
-
-    Subclasses set `latent_dim` and implement `encode` and `decode`.
-    """
+    """A method whose network has an encoder q(z | x) and a decoder of x_h; adds
+    `test/recon_mae_m`."""
 
     is_generative = True
-    latent_dim: int
+    network: GenerativeNetwork
 
-    @abstractmethod
+    @property
+    def latent_dim(self) -> int:
+        return self.network.latent_dim
+
     def encode(self, x_h: Tensor, x_l: Tensor) -> tuple[Tensor, Tensor]:
         """(B, H), (B, L) → (mu, log_var) of q(z | x), each (B, d)."""
+        return self.network.encode(x_h, x_l)
 
-    @abstractmethod
     def decode(self, z: Tensor) -> Tensor:
         """(B, d) → (B, H) mean of the reconstructed x_h."""
+        return self.network.decode(z)
 
     def reconstruct(self, x_h: Tensor, x_l: Tensor) -> Tensor:
         """(B, H), (B, L) → (B, H) x̂_h decoded from mu (no sampling)."""

@@ -1,12 +1,15 @@
-"""Plain `nn.Module` blocks shared by every method (paper §3, appendix C).
+"""Plain `nn.Module` blocks shared by every method (paper §3, appendix C), and `Network`, the base
+of each method's network.
 
-The LightningModules in this package only wire these blocks together; none of them defines its own
-layers. Hidden layers use ReLU, as in the paper's appendix C.
+The networks (`models/<method>/torch_model.py`) only wire these blocks together; none of them
+defines its own layers. Hidden layers use ReLU, as in the paper's appendix C.
 """
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from typing import Any, ClassVar
 
 import torch
 from torch import Tensor, nn
@@ -98,3 +101,38 @@ class GaussianDecoder(nn.Module):
 def reparameterise(mu: Tensor, log_var: Tensor) -> Tensor:
     """Sample z = mu + sigma · eps, eps ~ N(0, I), differentiably in mu and log_var; (B, d)."""
     return mu + torch.exp(0.5 * log_var) * torch.randn_like(mu)
+
+
+class Network(nn.Module, ABC):
+    """A method's network: plain torch, what is exported and runs on the robot.
+
+    `sizes()` returns the constructor's arguments as JSON values, so that
+    `type(network)(**network.sizes())` rebuilds it and its `state_dict` fills it
+    (`svae_lab.models.networks.load_network`).
+    """
+
+    kind: ClassVar[str]  # its key in `svae_lab.models.networks.NETWORKS`
+    is_generative: ClassVar[bool] = False
+
+    @abstractmethod
+    def sizes(self) -> dict[str, Any]:
+        """The constructor's arguments (ints and lists of ints)."""
+
+    @abstractmethod
+    def forward(self, x_h: Tensor, x_l: Tensor) -> Tensor:
+        """(B, H), (B, L) → (B, C) logits of q(y | x)."""
+
+
+class GenerativeNetwork(Network):
+    """A network with an encoder q(z | x) and a decoder of x_h."""
+
+    is_generative = True
+    latent_dim: int
+
+    @abstractmethod
+    def encode(self, x_h: Tensor, x_l: Tensor) -> tuple[Tensor, Tensor]:
+        """(B, H), (B, L) → (mu, log_var) of q(z | x), each (B, d)."""
+
+    @abstractmethod
+    def decode(self, z: Tensor) -> Tensor:
+        """(B, d) → (B, H) mean of the reconstructed x_h."""

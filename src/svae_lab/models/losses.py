@@ -1,4 +1,5 @@
-"""The SVAE objective of paper eq. (4), per sample and averaged over the batch (DESIGN.md §2).
+"""The SVAE objective of paper eq. (4), per sample and averaged over the batch, and its settings
+(`LossConfig`, the `loss:` node of the generative model configs; DESIGN.md §2).
 
     loss = ‖x − x̂‖² / (2σ²) + KL(q(z|x) ‖ N(0, I)) + α · CE(y, q(y|x))
 
@@ -8,8 +9,69 @@ The reconstruction term is the Gaussian negative log-likelihood without its cons
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
+
 from torch import Tensor
 from torch.nn import functional as F
+
+if TYPE_CHECKING:
+    from svae_lab.models.base import TaskSpec
+
+ALPHA_BASES = ("none", "n_train", "n_batches")
+
+
+@dataclass
+class LossConfig:
+    """σ² and α of the SVAE loss (DESIGN.md §2); α = alpha_factor × basis.
+
+    | source                       | alpha_factor | alpha_basis | α               |
+    |------------------------------|--------------|-------------|-----------------|
+    | authors' published code      | 0.01         | n_batches   | 0.01 × batches  |
+    | paper §3.2                   | 0.1          | n_train     | 0.1 · N         |
+    | a fixed weight               | any          | none        | alpha_factor    |
+
+    The default is the authors' code, which produced their published weights.
+
+    Attributes:
+        sigma2: σ² of the Gaussian likelihood; 0.5 gives the plain sum of squared errors.
+        alpha_factor: Multiplier of the basis.
+        alpha_basis: `none` (1), `n_train` (N datapoints) or `n_batches` (training batches).
+    """
+
+    sigma2: float = 0.5
+    alpha_factor: float = 0.01
+    alpha_basis: str = "n_batches"
+
+    def __post_init__(self) -> None:
+        if not self.sigma2 > 0:
+            raise ValueError(f"loss.sigma2 must be > 0, got {self.sigma2!r}")
+        if not self.alpha_factor >= 0:
+            raise ValueError(f"loss.alpha_factor must be >= 0, got {self.alpha_factor!r}")
+        if self.alpha_basis not in ALPHA_BASES:
+            raise ValueError(
+                f"loss.alpha_basis must be one of {', '.join(ALPHA_BASES)}, "
+                f"got {self.alpha_basis!r}"
+            )
+
+    @classmethod
+    def from_mapping(cls, loss: LossConfig | Mapping | None) -> LossConfig:
+        """Accept a `LossConfig`, a mapping such as Hydra's `loss` node, or None (defaults)."""
+        if loss is None:
+            return cls()
+        if isinstance(loss, LossConfig):
+            return loss
+        known = {field.name for field in fields(cls)}
+        unknown = sorted(set(loss) - known)
+        if unknown:
+            raise ValueError(f"loss.{unknown[0]} is not a loss setting; known: {sorted(known)}")
+        return cls(**dict(loss))
+
+    def alpha(self, task: TaskSpec) -> float:
+        """α for this task."""
+        basis = {"none": 1, "n_train": task.n_train, "n_batches": task.n_train_batches}
+        return self.alpha_factor * basis[self.alpha_basis]
 
 
 def gaussian_reconstruction(x: Tensor, x_hat: Tensor, sigma2: float) -> Tensor:

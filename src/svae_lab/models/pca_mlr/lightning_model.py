@@ -1,11 +1,12 @@
-"""The PCA+MLR baseline (paper appendix C): PCA of x_h, then multinomial logistic regression.
+"""Fitting the PCA+MLR baseline (paper appendix C): PCA of x_h, then multinomial logistic
+regression.
 
     python -m svae_lab.train model=pca_mlr
 
 It runs under the same Trainer as the other methods, for one epoch and without an optimiser:
 the training batches are collected and scikit-learn fits once all of them are seen (before the
 epoch's validation, which Lightning runs before `on_train_epoch_end`). The fitted PCA and
-regression weights are buffers, so inference is torch and the checkpoint carries them.
+regression weights are copied into the buffers of the `PCAMLRNetwork`.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from torch.nn import functional as F
 
 from svae_lab.models.base import Batch, FailureIdentifier, TaskSpec
 from svae_lab.models.components import positive_int
+from svae_lab.models.pca_mlr.torch_model import PCAMLRNetwork
 
 
 class PCAMLR(FailureIdentifier):
@@ -32,22 +34,16 @@ class PCAMLR(FailureIdentifier):
         max_iter: Iteration limit of the lbfgs solver.
     """
 
+    network: PCAMLRNetwork
+
     def __init__(
         self, task: TaskSpec | Mapping, n_components: int = 30, max_iter: int = 2000
     ) -> None:
         super().__init__(task, optimizer=None)
-        self.n_components = positive_int(n_components, "model.n_components")
-        if self.n_components > self.task.n_beams:
-            raise ValueError(
-                f"model.n_components must be at most n_beams = {self.task.n_beams}, "
-                f"got {n_components}"
-            )
+        self.network = PCAMLRNetwork(
+            self.task.n_beams, self.task.n_low_dim, self.task.n_classes, n_components
+        )
         self.max_iter = positive_int(max_iter, "model.max_iter")
-        n_features = self.n_components + self.task.n_low_dim
-        self.register_buffer("pca_mean", torch.zeros(self.task.n_beams))  # (H,)
-        self.register_buffer("pca_components", torch.zeros(self.n_components, self.task.n_beams))
-        self.register_buffer("coef", torch.zeros(self.task.n_classes, n_features))  # (C, K + L)
-        self.register_buffer("intercept", torch.zeros(self.task.n_classes))  # (C,)
         self.train_batches: list[Batch] = []
 
     def planned_epochs(self, max_epochs: int) -> int:
@@ -57,13 +53,8 @@ class PCAMLR(FailureIdentifier):
     def configure_optimizers(self) -> None:
         return None
 
-    def forward(self, x_h: Tensor, x_l: Tensor) -> Tensor:
-        """(B, H), (B, L) → (B, C) logits."""
-        z = (x_h - self.pca_mean) @ self.pca_components.T  # (B, K)
-        return torch.cat([z, x_l], dim=1) @ self.coef.T + self.intercept
-
     def loss_terms(self, batch: Batch) -> tuple[dict[str, Tensor], Tensor]:
-        logits = self(batch["x_h"], batch["x_l"])  # (B, C)
+        logits = self.network(batch["x_h"], batch["x_l"])  # (B, C)
         ce = F.cross_entropy(logits, batch["y"])
         return {"loss": ce, "ce": ce}, logits
 
@@ -90,7 +81,8 @@ class PCAMLR(FailureIdentifier):
         variance_retained = self.fit_pca_regression(
             x_h.astype(np.float64), x_l.astype(np.float64), y
         )
-        logits = self(*(torch.from_numpy(x).to(self.pca_mean) for x in (x_h, x_l)))  # (N, C)
+        network = self.network
+        logits = network(*(torch.from_numpy(x).to(network.pca_mean) for x in (x_h, x_l)))  # (N, C)
         ce = F.cross_entropy(logits, torch.from_numpy(y).to(self.device))
         metrics = {"pca_variance_retained": variance_retained, "loss": ce, "ce": ce}
         self.log_dict(
@@ -106,7 +98,7 @@ class PCAMLR(FailureIdentifier):
             raise ValueError(f"pca_mlr: the training batches contain no example of {names}")
         # Exact and deterministic like the full SVD, ~5× faster for N ≫ H: the eigenvectors of
         # the (H, H) covariance.
-        pca = PCA(n_components=self.n_components, svd_solver="covariance_eigh").fit(x_h)
+        pca = PCA(n_components=self.network.n_components, svd_solver="covariance_eigh").fit(x_h)
         features = np.concatenate([pca.transform(x_h), x_l], axis=1)  # (N, K + L)
         regression = LogisticRegression(solver="lbfgs", max_iter=self.max_iter).fit(features, y)
         coef, intercept = regression.coef_, regression.intercept_
@@ -120,5 +112,5 @@ class PCAMLR(FailureIdentifier):
             ("coef", coef),
             ("intercept", intercept),
         ]:
-            getattr(self, name).copy_(torch.from_numpy(value))
+            getattr(self.network, name).copy_(torch.from_numpy(value))
         return float(pca.explained_variance_ratio_.sum())

@@ -18,13 +18,13 @@ from lightning.pytorch.utilities import rank_zero_warn
 from torch import Tensor
 from torch.nn import functional as F
 
-from svae_lab.models.base import Batch, LossConfig, OptimizerFactory, TaskSpec
+from svae_lab.models.base import Batch, GenerativeFailureIdentifier, OptimizerFactory, TaskSpec
 from svae_lab.models.components import positive_int, reparameterise
-from svae_lab.models.losses import elbo_terms
-from svae_lab.models.svae import SVAE
+from svae_lab.models.losses import LossConfig, elbo_terms
+from svae_lab.models.svae.torch_model import SVAENetwork
 
 
-class VAEMLP(SVAE):
+class VAEMLP(GenerativeFailureIdentifier):
     """A VAE of x_h, then a classifier on its frozen encoder: the SVAE's network (encoder,
     decoder, classifier on [mu, log_var, x_l]) trained in two stages instead of one.
 
@@ -33,13 +33,13 @@ class VAEMLP(SVAE):
         optimizer: Optimiser factory (Hydra `_partial_: true`); one optimiser over all weights,
             of which each stage leaves the other stage's weights without gradients.
         loss: The loss node; only σ² is used (there is no α in the two-stage method).
-        latent_dim: d, the size of z (paper: 2).
-        encoder_hidden: Hidden sizes of the encoder (paper: [128]).
-        decoder_hidden: Hidden sizes of the decoder (paper: [128]).
-        classifier_hidden: Hidden sizes of the classifier (paper: [64]).
+        latent_dim, encoder_hidden, decoder_hidden, classifier_hidden: the sizes of the
+            `SVAENetwork` (paper: 2, [128], [128], [64]).
         vae_epochs: Length of stage 1; None takes the Trainer budget `max_epochs`.
         classifier_epochs: Length of stage 2; None takes the Trainer budget `max_epochs`.
     """
+
+    network: SVAENetwork
 
     def __init__(
         self,
@@ -53,10 +53,17 @@ class VAEMLP(SVAE):
         vae_epochs: int | None = None,
         classifier_epochs: int | None = None,
     ) -> None:
-        super().__init__(
-            task, optimizer, loss, latent_dim, encoder_hidden, decoder_hidden, classifier_hidden
+        super().__init__(task, optimizer)
+        self.sigma2 = LossConfig.from_mapping(loss).sigma2
+        self.network = SVAENetwork(
+            self.task.n_beams,
+            self.task.n_low_dim,
+            self.task.n_classes,
+            latent_dim,
+            encoder_hidden,
+            decoder_hidden,
+            classifier_hidden,
         )
-        self.sigma2 = self.loss_config.sigma2
         self.configured_stage_epochs = (
             None if vae_epochs is None else positive_int(vae_epochs, "model.vae_epochs"),
             None
@@ -89,20 +96,19 @@ class VAEMLP(SVAE):
 
     def on_train_epoch_start(self) -> None:
         stage_2 = self.in_classifier_stage
-        self.encoder.requires_grad_(not stage_2)
-        self.decoder.requires_grad_(not stage_2)
-        self.classifier.requires_grad_(stage_2)
+        self.network.encoder.requires_grad_(not stage_2)
+        self.network.decoder.requires_grad_(not stage_2)
+        self.network.classifier.requires_grad_(stage_2)
         self.log("train/stage", 2.0 if stage_2 else 1.0, on_step=False, on_epoch=True)
 
     def loss_terms(self, batch: Batch) -> tuple[dict[str, Tensor], Tensor]:
         x_h, x_l = batch["x_h"], batch["x_l"]  # (B, H), (B, L)
         stage_2 = self.in_classifier_stage
         with torch.set_grad_enabled(torch.is_grad_enabled() and not stage_2):
-            mu, log_var = self.encode(x_h, x_l)  # (B, d) each
+            mu, log_var = self.network.encode(x_h, x_l)  # (B, d) each
             z = reparameterise(mu, log_var) if self.training and not stage_2 else mu
-            terms = elbo_terms(x_h, self.decode(z), mu, log_var, self.sigma2)
+            terms = elbo_terms(x_h, self.network.decode(z), mu, log_var, self.sigma2)
         # The classifier never sends gradients into the encoder: its features are fixed inputs.
-        features = torch.cat([mu.detach(), log_var.detach(), x_l], dim=1)  # (B, 2d + L)
-        logits = self.classifier(features)  # (B, C)
+        logits = self.network.classify(mu.detach(), log_var.detach(), x_l)  # (B, C)
         ce = F.cross_entropy(logits, batch["y"])
         return {**terms, "loss": ce if stage_2 else terms["loss"], "ce": ce}, logits

@@ -1,0 +1,100 @@
+"""The objects of one run, built from its config: threads, data module, task, model, trainer.
+
+    datamodule = build_datamodule(cfg, robot); datamodule.setup()
+    model = build_model(cfg, build_task(robot, datamodule))
+    trainer, best = build_trainer(cfg, model, logger=False, root_dir=tmp)
+
+Used by `svae_lab.train`, by the sweep's cost model (`svae_lab.sweep`) and by the benchmarks, so
+all of them build a run the same way.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+from hydra.core.hydra_config import HydraConfig
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from svae_lab.data.datamodule import FieldDataModule
+from svae_lab.models.base import FailureIdentifier, TaskSpec
+from svae_lab.progress_bar import ThrottledProgressBar
+from svae_lab.robot import RobotConfig
+from svae_lab.selection import BestWeights
+
+
+def hydra_config() -> Any | None:
+    """Hydra's runtime config inside a Hydra app, else None (a test calling `train`)."""
+    return HydraConfig.get() if HydraConfig.initialized() else None
+
+
+def parallel_jobs(n_jobs: int | None, cores: int) -> int:
+    """Jobs the joblib launcher runs at once for `hydra.launcher.n_jobs` (-1: one per core)."""
+    n_jobs = int(n_jobs or 1)
+    return cores if n_jobs < 0 else min(n_jobs, cores)
+
+
+def thread_count(cfg: DictConfig) -> int:
+    """Intra-op threads for this job: `threads`, else the cores shared among parallel jobs."""
+    if cfg.get("threads"):
+        return int(cfg.threads)
+    cores = os.cpu_count() or 1
+    hydra_cfg = hydra_config()
+    n_jobs = 1
+    if hydra_cfg is not None and hydra_cfg.mode.name == "MULTIRUN":
+        n_jobs = parallel_jobs(hydra_cfg.launcher.get("n_jobs", 1), cores)
+    return max(1, cores // n_jobs)
+
+
+def method_name(cfg: DictConfig) -> str:
+    """The model config's name (`model=…`), or its package's name outside a Hydra app."""
+    hydra_cfg = hydra_config()
+    if hydra_cfg is not None:
+        return hydra_cfg.runtime.choices.get("model", "model")
+    return cfg.model._target_.split(".")[2]  # svae_lab.models.<method>.lightning_model.<Class>
+
+
+def build_datamodule(cfg: DictConfig, robot: RobotConfig) -> FieldDataModule:
+    data = OmegaConf.to_container(cfg.data, resolve=True)
+    return FieldDataModule(robot, seed=cfg.seed, **data)
+
+
+def build_task(robot: RobotConfig, datamodule: FieldDataModule) -> TaskSpec:
+    return TaskSpec.for_robot(robot, datamodule.n_train, datamodule.n_train_batches)
+
+
+def build_model(cfg: DictConfig, task: TaskSpec) -> FailureIdentifier:
+    """The method of `cfg.model` for `task`, its optimiser a factory (`_partial_`)."""
+    return instantiate(cfg.model, task=task, _convert_="object")
+
+
+def progress_callbacks(trainer_args: dict[str, Any]) -> list[ThrottledProgressBar]:
+    """The progress bar, throttled, where the trainer config enables one (Lightning's default)."""
+    return [ThrottledProgressBar()] if trainer_args.get("enable_progress_bar", True) else []
+
+
+def planned_epochs(cfg: DictConfig, method: str, model: FailureIdentifier) -> int:
+    """Epochs the Trainer runs: the method's budget (`epochs_by_method`, else
+    `trainer.max_epochs`) as the method plans it (vae_mlp runs two stages, pca_mlr one epoch)."""
+    return model.planned_epochs(cfg.epochs_by_method.get(method, cfg.trainer.max_epochs))
+
+
+def build_trainer(
+    cfg: DictConfig, method: str, model: FailureIdentifier, logger: Any, root_dir: Path
+) -> tuple[L.Trainer, BestWeights]:
+    """The Trainer of `cfg.trainer` with the selection of `cfg.select_metric`."""
+    trainer_args = OmegaConf.to_container(cfg.trainer, resolve=True)
+    trainer_args.pop("max_epochs")
+    best = BestWeights(cfg.select_metric)
+    trainer = L.Trainer(
+        max_epochs=planned_epochs(cfg, method, model),
+        logger=logger,
+        callbacks=[best, *progress_callbacks(trainer_args)],
+        enable_checkpointing=False,
+        default_root_dir=root_dir,
+        **trainer_args,
+    )
+    return trainer, best

@@ -1,0 +1,2 @@
+"""The uni-modal SVAE baseline (paper appendix C): `torch_model.SVAEUniNetwork`, trained by
+`lightning_model.SVAEUni`."""

@@ -1,0 +1,65 @@
+"""Training the uni-modal SVAE baseline (paper appendix C) on the SVAE loss of its whole input.
+
+python -m svae_lab.train model=svae_uni seed=0
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+from torch import Tensor
+
+from svae_lab.models.base import Batch, GenerativeFailureIdentifier, OptimizerFactory, TaskSpec
+from svae_lab.models.components import reparameterise
+from svae_lab.models.losses import LossConfig, svae_terms
+from svae_lab.models.svae_uni.torch_model import SVAEUniNetwork
+
+
+class SVAEUni(GenerativeFailureIdentifier):
+    """SVAE on the single input x_h ⊕ repeated x_l, classifier on (mu, log_var).
+
+    As in `SVAE`, the reconstruction uses a sampled z while training and z = mu in evaluation;
+    the loss reconstructs the whole input, x_l channels included.
+
+    Args:
+        task: What the data decides (sizes, class names, dataset size).
+        optimizer: Optimiser factory (Hydra `_partial_: true`).
+        loss: σ² and α (`LossConfig` or the `loss` config node).
+        latent_dim, encoder_hidden, decoder_hidden, classifier_hidden: the sizes of the
+            `SVAEUniNetwork` (paper: 128, [2048, 1024], [1024, 2048], [64]).
+    """
+
+    network: SVAEUniNetwork
+
+    def __init__(
+        self,
+        task: TaskSpec | Mapping,
+        optimizer: OptimizerFactory,
+        loss: LossConfig | Mapping | None = None,
+        latent_dim: int = 128,
+        encoder_hidden: Sequence[int] = (2048, 1024),
+        decoder_hidden: Sequence[int] = (1024, 2048),
+        classifier_hidden: Sequence[int] = (64,),
+    ) -> None:
+        super().__init__(task, optimizer)
+        self.loss_config = LossConfig.from_mapping(loss)
+        self.alpha = self.loss_config.alpha(self.task)
+        self.network = SVAEUniNetwork(
+            self.task.n_beams,
+            self.task.n_low_dim,
+            self.task.n_classes,
+            latent_dim,
+            encoder_hidden,
+            decoder_hidden,
+            classifier_hidden,
+        )
+
+    def loss_terms(self, batch: Batch) -> tuple[dict[str, Tensor], Tensor]:
+        network = self.network
+        x = network.uni_modal_input(batch["x_h"], batch["x_l"])  # (B, H·(1+L))
+        mu, log_var = network.encoder(x)  # (B, d) each
+        z = reparameterise(mu, log_var) if self.training else mu
+        logits = network.classify(mu, log_var)  # (B, C)
+        x_hat = network.decoder(z)  # (B, H·(1+L))
+        sigma2 = self.loss_config.sigma2
+        return svae_terms(x, x_hat, mu, log_var, logits, batch["y"], sigma2, self.alpha), logits
