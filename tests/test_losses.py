@@ -5,9 +5,14 @@ import math
 import pytest
 import torch
 
-from svae_lab.models.base import LossConfig, TaskSpec
+from svae_lab.models.base import TaskSpec
 from svae_lab.models.components import reparameterise
-from svae_lab.models.losses import gaussian_reconstruction, kl_to_standard_normal, svae_terms
+from svae_lab.models.losses import (
+    LossConfig,
+    gaussian_reconstruction,
+    kl_to_standard_normal,
+    svae_terms,
+)
 
 TASK = TaskSpec(
     n_beams=2,
