@@ -8,14 +8,15 @@ from rosbags.highlevel import AnyReader
 
 from bundle_factory import make_toy_bundle
 from svae_lab.data.bag_writer import write_bag
-from svae_lab.data.bags import stamp_ns
+from svae_lab.data.bags import BagError, stamp_ns
 from svae_lab.data.runlog import DatasetInfo, read_dataset, write_dataset
 from svae_lab.deploy import Detector
 from svae_lab.deploy.decision import DecisionSettings
+from svae_lab.deploy.detector import ScanError
 from svae_lab.predict import predict
 from svae_lab.robot import load_robot
 from svae_lab.ros.demo import ros_unavailable, run_demo
-from svae_lab.ros.stream import ScanStream
+from svae_lab.ros.stream import NoWheelSpeed, ScanStream
 
 ROBOT = load_robot("terrasentia")
 # A hold and a debounce, so that the resets must reach the node at the right scan.
@@ -67,6 +68,37 @@ def test_stream_of_bag_messages_decides_like_predict(played_run, toy_bundle):
     assert [o.output.raw_class for o in outputs] == predicted["class"].tolist()
     assert [o.output.decision for o in outputs] == predicted.decision.tolist()
     assert any(o.output.held for o in outputs)
+
+
+def test_stream_wheels_resets_gaps_and_refused_scans(toy_bundle):
+    stream = ScanStream(Detector(toy_bundle), ROBOT)
+    radius = ROBOT.encoders.wheel_radius_m
+    scan = np.full(ROBOT.n_beams, 1.5, np.float32)
+    geometry = (np.deg2rad(-135.0), np.deg2rad(0.25), 0.0, 30.0)
+    second = 1_000_000_000
+    with pytest.raises(NoWheelSpeed):
+        stream.on_scan(5 * second, scan, *geometry)
+    stream.on_wheel(5 * second, 1.0, 2.0)
+    stream.on_wheel(6 * second, 3.0, 4.0)  # stamped after the next scans: not theirs
+    assert stream.wheel_speeds(5 * second + 1) == (radius, 2 * radius)
+    assert stream.wheel_speeds(6 * second) == (3 * radius, 4 * radius)
+    first = stream.on_scan(5 * second, scan, *geometry)
+    assert (first.t, first.reset) == (0.0, False)
+    assert stream.on_scan(5 * second + second // 5, scan, *geometry).reset is False
+    stream.on_reset()
+    assert stream.on_scan(5 * second + 2 * second // 5, scan, *geometry).reset is True
+    gap = stream.on_scan(7 * second, scan, *geometry)  # 1.6 s after the last: a reset
+    assert (gap.t, gap.reset) == (2.0, True)
+    broken = scan.copy()
+    broken[7] = np.nan  # the bundle refuses NaN (inputs.nan_ranges = reject) ...
+    with pytest.raises(ScanError, match="beam 7: NaN"):
+        stream.on_scan(7 * second + second // 5, broken, *geometry)
+    after = stream.on_scan(7 * second + second // 5, scan, *geometry)  # ... and forgets it
+    assert (after.t, after.reset) == (2.2, False)
+    again = stream.on_scan(5 * second, scan, *geometry)  # the bag played again: a new run
+    assert (again.t, again.reset) == (0.0, False)
+    with pytest.raises(BagError, match="1079 beams"):
+        stream.on_scan(8 * second, scan[:-1], *geometry)
 
 
 @pytest.mark.integration

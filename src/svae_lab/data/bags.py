@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from svae_lab.data.runlog import UNLABELLED, RunLog, RunLogError
 from svae_lab.robot import RobotConfig
@@ -161,8 +162,11 @@ class BagRun:
     scan_index: np.ndarray  # (T,) each step's message index on the scan topic
 
 
-def read_bag(path: str | Path, robot: RobotConfig, run_id: str | None = None) -> BagRun:
-    """Read one bag (a ROS 1 `.bag` file or a ROS 2 bag folder) as one run."""
+def read_bag(
+    path: str | Path, robot: RobotConfig, run_id: str | None = None, progress: bool = False
+) -> BagRun:
+    """Read one bag (a ROS 1 `.bag` file or a ROS 2 bag folder) as one run (`progress`: a bar
+    over its messages)."""
     from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.typesys import Stores, get_typestore
 
@@ -187,7 +191,7 @@ def read_bag(path: str | Path, robot: RobotConfig, run_id: str | None = None) ->
             if topic is not None and topic in topics:
                 _check_topic(path, topics, topic, msgtype, key)
                 wanted.add(topic)
-        streams = _read_streams(path, reader, robot, wanted)
+        streams = _read_streams(path, reader, robot, wanted, progress)
     finally:
         reader.close()
     return _assemble(path, robot, streams, run_id or path.name.removesuffix(".bag"))
@@ -206,7 +210,9 @@ def _check_topic(path: Path, topics: dict, topic: str, msgtype: str, key: str) -
         )
 
 
-def _read_streams(path: Path, reader: Any, robot: RobotConfig, wanted: set[str]) -> dict:
+def _read_streams(
+    path: Path, reader: Any, robot: RobotConfig, wanted: set[str], progress: bool
+) -> dict:
     ros = robot.ros
     streams = {topic: _Stream() for topic in wanted}
     counts = dict.fromkeys(wanted, 0)
@@ -214,7 +220,14 @@ def _read_streams(path: Path, reader: Any, robot: RobotConfig, wanted: set[str])
     wheel_scale = robot.encoders.wheel_radius_m if ros.wheel_units == "rad/s" else 1.0
     beams: slice | None = None
     connections = [c for c in reader.connections if c.topic in wanted]
-    for connection, log_ns, raw in reader.messages(connections=connections):
+    messages = tqdm(
+        reader.messages(connections=connections),
+        total=sum(c.msgcount for c in connections),
+        desc=path.name,
+        unit="msg",
+        disable=not progress,
+    )
+    for connection, log_ns, raw in messages:
         topic = connection.topic
         index = counts[topic]
         counts[topic] += 1
