@@ -28,8 +28,9 @@ from pathlib import Path
 import numpy as np
 
 from svae_lab.data.bags import BagError, normalise_type, read_field
+from svae_lab.deploy.bundle import BundleError
 from svae_lab.deploy.detector import Detector, ScanError
-from svae_lab.robot import RobotConfig, load_robot
+from svae_lab.robot import ConfigError, RobotConfig, load_robot
 from svae_lab.ros.stream import NoWheelSpeed, ScanStream
 
 NODE_NAME = "svae_lab_detector"
@@ -122,8 +123,12 @@ def main() -> None:
     if not bundle:
         rospy.logfatal("parameter ~bundle is not set: give the bundle folder (_bundle:=PATH)")
         sys.exit(2)
-    detector = Detector(Path(bundle), threads=int(rospy.get_param("~threads", 1)))
-    robot = robot_from_parameters(rospy, detector)
+    try:
+        detector = Detector(Path(bundle), threads=int(rospy.get_param("~threads", 1)))
+        robot = robot_from_parameters(rospy, detector)
+    except (BundleError, ConfigError) as error:
+        rospy.logfatal(str(error))
+        sys.exit(2)
     ros = robot.ros
     stream = ScanStream(detector, robot)
     wheel_type = normalise_type(ros.wheel_type).replace("/msg/", "/")
