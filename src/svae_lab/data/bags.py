@@ -168,6 +168,8 @@ def read_bag(
     """Read one bag (a ROS 1 `.bag` file or a ROS 2 bag folder) as one run (`progress`: a bar
     over its messages)."""
     from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.rosbag1 import ReaderError as Ros1Error
+    from rosbags.rosbag2 import ReaderError as Ros2Error
     from rosbags.typesys import Stores, get_typestore
 
     path = Path(path)
@@ -176,7 +178,12 @@ def read_bag(
         reader = AnyReader([path], default_typestore=get_typestore(Stores.LATEST))
         reader.open()
     except (AnyReaderError, FileNotFoundError, OSError) as error:
-        raise BagError(f"{path}: not a readable ROS bag ({error})") from None
+        hint = (
+            "; a recording cut short is repaired by `rosbag reindex`"
+            if path.suffix == ".bag"
+            else ""
+        )
+        raise BagError(f"{path}: not a readable ROS bag ({error}){hint}") from None
     try:
         topics = reader.topics
         _check_topic(path, topics, ros.scan_topic, SCAN_TYPE, "ros.scan_topic")
@@ -192,6 +199,8 @@ def read_bag(
                 _check_topic(path, topics, topic, msgtype, key)
                 wanted.add(topic)
         streams = _read_streams(path, reader, robot, wanted, progress)
+    except (AnyReaderError, Ros1Error, Ros2Error) as error:
+        raise BagError(f"{path}: damaged, reading stopped ({error})") from None
     finally:
         reader.close()
     return _assemble(path, robot, streams, run_id or path.name.removesuffix(".bag"))
