@@ -65,6 +65,13 @@ def test_no_module_imports_one_that_imports_it_back(module: str) -> None:
     assert not back, f"{module} imports {back}, which import {module} back"
 
 
+def test_the_data_package_never_imports_the_simulator() -> None:
+    for name in MODULES:
+        if name.startswith("svae_lab.data"):
+            simulator = sorted(m for m in reachable(name) if m.startswith("svae_lab.simulate"))
+            assert not simulator, f"{name} reaches {simulator}"
+
+
 def test_networks_are_plain_torch() -> None:
     """What is exported imports neither Lightning nor the training code."""
     for name, path in MODULES.items():

@@ -1,8 +1,10 @@
 import numpy as np
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from runlog_factory import make_dataset
+from svae_lab.builders import dataset_path
 from svae_lab.data.datamodule import FieldDataModule
 from svae_lab.data.features import FeatureStats
 from svae_lab.robot import ConfigError, load_robot
@@ -99,11 +101,12 @@ def test_bad_data_config_names_the_key(tmp_path):
 
 def test_without_a_path_the_simulated_benchmark_is_generated_and_reused(tmp_path):
     robot = load_robot("terrasentia")
-    dm = FieldDataModule(robot, simulator="tiny", cache_dir=tmp_path)
+    data = OmegaConf.create({"path": None, "simulator": "tiny", "cache_dir": str(tmp_path)})
+    dm = FieldDataModule(robot, dataset_path(data, robot))
     dm.setup()
     (generated,) = tmp_path.iterdir()
     assert dm.dataset.root == generated and dm.dataset.info.source
-    again = FieldDataModule(robot, simulator="tiny", cache_dir=tmp_path)
+    again = FieldDataModule(robot, dataset_path(data, robot))
     again.setup()
     assert list(tmp_path.iterdir()) == [generated]
     assert again.fingerprint() == dm.fingerprint()

@@ -1,6 +1,7 @@
-"""The objects of one run, built from its config: threads, data module, task, model, trainer.
+"""The objects of one run, built from its config: threads, dataset, data module, task, model,
+trainer.
 
-    datamodule = build_datamodule(cfg, robot); datamodule.setup()
+    datamodule = build_datamodule(cfg, robot); datamodule.setup()   # on dataset_path(cfg.data)
     model = build_model(cfg, build_task(robot, datamodule))
     trainer, best = build_trainer(cfg, model, logger=False, root_dir=tmp)
 
@@ -24,6 +25,7 @@ from svae_lab.models.base import FailureIdentifier, TaskSpec
 from svae_lab.progress_bar import ThrottledProgressBar
 from svae_lab.robot import RobotConfig
 from svae_lab.selection import BestWeights
+from svae_lab.simulate.benchmark import ensure_benchmark
 
 
 def hydra_config() -> Any | None:
@@ -57,9 +59,20 @@ def method_name(cfg: DictConfig) -> str:
     return cfg.model._target_.split(".")[2]  # svae_lab.models.<method>.lightning_model.<Class>
 
 
+def dataset_path(data: DictConfig, robot: RobotConfig) -> Path:
+    """The run-log directory `data.path`, else the simulated benchmark `data.simulator` of the
+    robot, generated into `data.cache_dir` on first use and then reused."""
+    if data.path is not None:
+        return Path(data.path)
+    return ensure_benchmark(robot, data.simulator, cache_dir=data.cache_dir, progress=True)
+
+
 def build_datamodule(cfg: DictConfig, robot: RobotConfig) -> FieldDataModule:
+    """The data module on `dataset_path(cfg.data, robot)`."""
     data = OmegaConf.to_container(cfg.data, resolve=True)
-    return FieldDataModule(robot, seed=cfg.seed, **data)
+    for key in ("path", "simulator", "cache_dir"):  # what dataset_path has resolved
+        data.pop(key)
+    return FieldDataModule(robot, dataset_path(cfg.data, robot), seed=cfg.seed, **data)
 
 
 def build_task(robot: RobotConfig, datamodule: FieldDataModule) -> TaskSpec:

@@ -28,7 +28,7 @@ from mlflow.entities import Metric, RunTag
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
 
-from svae_lab.builders import build_model, parallel_jobs, planned_epochs
+from svae_lab.builders import build_model, dataset_path, parallel_jobs, planned_epochs
 from svae_lab.models.base import TaskSpec
 from svae_lab.models.components import dense_weights
 from svae_lab.robot import load_robot
@@ -144,10 +144,7 @@ class SweepCallback(Callback):
         if config.data.path is None and not data_keys & set(swept_keys(config)):
             # Once here, not once per parallel job racing to write the same cache entry (a sweep
             # over the robot or the data leaves it to its jobs: this config may not be one).
-            from svae_lab.simulate.benchmark import ensure_benchmark
-
-            robot = load_robot(config.robot)
-            ensure_benchmark(robot, config.data.simulator, config.data.cache_dir, progress=True)
+            dataset_path(config.data, load_robot(config.robot))
         logger = config.logger
         client = MlflowClient(tracking_uri(logger.tracking_uri))
         experiment_id = get_experiment_id(client, logger.experiment_name, logger.artifact_location)

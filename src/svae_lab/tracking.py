@@ -1,4 +1,9 @@
-"""MLflow tracking (DESIGN.md §5): the store, runs, their tags and params, and sweeps.
+"""MLflow tracking (DESIGN.md §5): the store, the lifecycle of a training run, tags and params.
+
+    record = RunRecord(cfg, "svae", robot.name, datamodule.fingerprint(), sweep)
+    if cfg.skip_finished and (done := record.finished()): ...     # same config and data: skip
+    with record.running() as run:                                  # RUNNING → FINISHED | FAILED
+        run.log_metrics({...}); run.log_artifacts(folder)
 
 The default store is SQLite under the project's `mlruns/` (`sqlite:///…/mlruns/mlflow.db`,
 artefacts in `mlruns/artifacts`); `MLFLOW_TRACKING_URI` or `logger.tracking_uri` override it.
@@ -7,10 +12,15 @@ Sweeps (one parent run, jobs nested under it) are in `svae_lab.sweep`.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import subprocess
+import tempfile
 import time
+import traceback
 from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -117,3 +127,115 @@ def git_commit() -> str:
     if commit is None:
         return "unknown"
     return commit + ("-dirty" if _git("status", "--porcelain", "--untracked-files=no") else "")
+
+
+# Keys that change how a run is watched or where it is stored, not what it computes.
+NOT_IN_CONFIG_HASH = (
+    "logger",
+    "threads",
+    "reuse_freed_memory",
+    "skip_finished",
+    "sweep_key",
+    "profile",
+)
+
+
+def config_hash(cfg: DictConfig, dataset_fingerprint: str) -> str:
+    """Identity of a run's computation: the resolved config (less `NOT_IN_CONFIG_HASH` and the
+    progress bar) and the data, so a restarted sweep recognises the runs it already finished."""
+    resolved = OmegaConf.to_container(cfg, resolve=True)
+    for key in NOT_IN_CONFIG_HASH:
+        resolved.pop(key, None)
+    resolved["trainer"].pop("enable_progress_bar", None)
+    text = json.dumps([resolved, dataset_fingerprint], sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+class RunRecord:
+    """One training run in the store: its identity, the skip check and its lifecycle.
+
+    Args:
+        cfg: The run's composed config (`logger.*` says which store).
+        method: The model config's name, a tag and a param.
+        robot: The robot's name, a tag.
+        dataset_fingerprint: `FieldDataModule.fingerprint()`, a tag and part of the identity.
+        sweep: The sweep's record (`svae_lab.sweep.sweep_record`) in a multirun, else None.
+    """
+
+    def __init__(
+        self,
+        cfg: DictConfig,
+        method: str,
+        robot: str,
+        dataset_fingerprint: str,
+        sweep: Mapping[str, Any] | None = None,
+    ) -> None:
+        self.cfg, self.method, self.sweep = cfg, method, sweep
+        self.client = MlflowClient(tracking_uri(cfg.logger.tracking_uri))
+        self.experiment_id = (
+            sweep["experiment_id"]
+            if sweep
+            else get_experiment_id(
+                self.client, cfg.logger.experiment_name, cfg.logger.artifact_location
+            )
+        )
+        self.identity = config_hash(cfg, dataset_fingerprint)
+        self.tags = {
+            "method": method,
+            "seed": str(cfg.seed),
+            "robot": robot,
+            "dataset_fingerprint": dataset_fingerprint,
+            "git_commit": git_commit(),
+            "svae_lab.sweep_id": sweep["sweep_id"] if sweep else "none",
+            "svae_lab.config_hash": self.identity,
+        }
+        if sweep:
+            self.tags["mlflow.parentRunId"] = sweep["run_id"]
+        self.run_id: str | None = None
+
+    def finished(self):
+        """A FINISHED run with the same identity (under the same parent in a sweep), if any."""
+        query = (
+            f"tags.`svae_lab.config_hash` = '{self.identity}' and attributes.status = 'FINISHED'"
+        )
+        if self.sweep:
+            query += f" and tags.`mlflow.parentRunId` = '{self.sweep['run_id']}'"
+        runs = self.client.search_runs([self.experiment_id], filter_string=query, max_results=1)
+        return runs[0] if runs else None
+
+    @contextmanager
+    def running(self) -> Iterator[RunRecord]:
+        """Create the run (tags, params); FINISHED when the block ends, FAILED with the error's
+        traceback in the `error` tag when it raises. The run is FINISHED only after everything
+        the block logs, so a job killed before its artefacts are written never looks done."""
+        run_name = f"{self.method}-seed{self.cfg.seed}"
+        run = retry(
+            lambda: self.client.create_run(self.experiment_id, run_name=run_name, tags=self.tags)
+        )
+        self.run_id = run_id = run.info.run_id
+        try:
+            log_params(self.client, run_id, self.cfg, method=self.method)  # for the compare view
+            yield self
+        except BaseException as error:
+            message = "".join(traceback.format_exception(error))[-5000:]
+            retry(lambda: self.client.set_tag(run_id, "error", message))
+            retry(lambda: self.client.set_terminated(run_id, "FAILED"))
+            raise
+        retry(lambda: self.client.set_terminated(run_id, "FINISHED"))
+
+    def lightning_logger(self) -> RunLogger:
+        """Lightning's logger into this run (per-epoch curves), leaving its status to `running`."""
+        return RunLogger(run_id=self.run_id, tracking_uri=self.client.tracking_uri)
+
+    def log_metrics(self, metrics: Mapping[str, float], step: int = 0) -> None:
+        log_metrics(self.client, self.run_id, metrics, step)
+
+    def log_config(self) -> None:
+        """The resolved config as `config.yaml`."""
+        with tempfile.TemporaryDirectory(prefix="svae_lab-") as folder:
+            path = Path(folder) / "config.yaml"
+            path.write_text(OmegaConf.to_yaml(self.cfg, resolve=True))
+            self.client.log_artifact(self.run_id, str(path))
+
+    def log_artifacts(self, folder: Path) -> None:
+        self.client.log_artifacts(self.run_id, str(folder))

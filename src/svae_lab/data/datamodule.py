@@ -1,7 +1,6 @@
 """The LightningDataModule: run logs → split by run → balanced, augmented in-memory batches.
 
-    dm = FieldDataModule(load_robot("terrasentia"))            # the simulated default benchmark
-    dm = FieldDataModule(robot, path="logs/my_field_runs")      # any run-log directory
+    dm = FieldDataModule(load_robot("terrasentia"), "logs/my_field_runs")  # a run-log directory
     dm.setup()
     batch = next(iter(dm.train_dataloader()))  # {"x_h": (B, H), "x_l": (B, L), "y": (B,)}
 
@@ -84,9 +83,8 @@ class FieldDataModule(L.LightningDataModule):
 
     Args:
         robot: the robot whose logs these are (beam count and classes are checked on read).
-        path: a run-log directory; None uses the simulated default benchmark (generated and
-            cached on first use).
-        simulator: simulator config name (or node) for the default benchmark.
+        path: a run-log directory (`svae_lab.builders.dataset_path` resolves the config's,
+            which may be the simulated benchmark).
         split_seed: seed of the run split and the under-sampling, fixed by default so that the
             training seed varies only the weights, as in the paper.
         seed: seed of the shuffling and the augmentation noise.
@@ -99,8 +97,7 @@ class FieldDataModule(L.LightningDataModule):
     def __init__(
         self,
         robot: RobotConfig,
-        path: str | Path | None = None,
-        simulator: Any = "default",
+        path: str | Path,
         split_seed: int = 0,
         seed: int = 0,
         test_fraction: float = 0.2,
@@ -111,7 +108,6 @@ class FieldDataModule(L.LightningDataModule):
         augmentation: str = "fresh",
         range_noise: float = 0.1,
         sector_noise: float = 0.4,
-        cache_dir: str | Path | None = None,
     ):
         super().__init__()
         if augmentation not in AUGMENTATION_MODES:
@@ -122,8 +118,7 @@ class FieldDataModule(L.LightningDataModule):
         if batch_size <= 0:
             raise ConfigError(f"data.batch_size: must be a positive integer, got {batch_size}")
         self.robot = robot
-        self.path = Path(path) if path is not None else None
-        self.simulator = simulator
+        self.path = Path(path)
         self.split_seed = split_seed
         self.seed = seed
         self.test_fraction = test_fraction
@@ -134,7 +129,6 @@ class FieldDataModule(L.LightningDataModule):
         self.augmentation = augmentation
         self.range_noise = range_noise
         self.sector_noise = sector_noise
-        self.cache_dir = cache_dir
         self.dataset: Dataset | None = None
 
     def _balance_rules(self, balance: dict[str, Any] | None) -> list[ClassBalance]:
@@ -154,17 +148,10 @@ class FieldDataModule(L.LightningDataModule):
             rules.append(rule)
         return rules
 
-    def dataset_path(self) -> Path:
-        if self.path is not None:
-            return self.path
-        from svae_lab.simulate.benchmark import ensure_benchmark
-
-        return ensure_benchmark(self.robot, self.simulator, cache_dir=self.cache_dir, progress=True)
-
     def setup(self, stage: str | None = None) -> None:
         if self.dataset is not None:
             return
-        self.dataset = read_dataset(self.dataset_path(), self.robot)
+        self.dataset = read_dataset(self.path, self.robot)
         runs = self.dataset.runs
         self.run_split: RunSplit = split_runs(
             runs, self.robot.n_classes, self.test_fraction, self.val_fraction, self.split_seed
