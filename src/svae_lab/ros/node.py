@@ -20,6 +20,7 @@ A scan's latency is from its callback's start to its three outputs published.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from dataclasses import asdict
@@ -66,7 +67,7 @@ def import_rospy():
 def robot_from_parameters(rospy, detector: Detector) -> RobotConfig:
     """The robot config, with the `ros.*` keys the parameter server overrides."""
     robot = load_robot(rospy.get_param("~robot", detector.spec.robot.name))
-    detector.spec.check_robot(robot, where=f"parameter ~robot '{robot.name}'")
+    detector.spec.check_robot(robot, where="parameter ~robot")
     overrides = {
         key: rospy.get_param(f"~{key}") for key in ROBOT_KEYS if rospy.has_param(f"~{key}")
     }
@@ -118,7 +119,11 @@ def main() -> None:
     from sensor_msgs.msg import LaserScan
     from std_msgs.msg import Empty, Float32MultiArray, Int8, MultiArrayDimension, MultiArrayLayout
 
-    rospy.init_node(NODE_NAME)
+    try:
+        rospy.init_node(NODE_NAME)
+    except OSError as error:
+        master = os.environ.get("ROS_MASTER_URI", "http://localhost:11311")
+        sys.exit(f"svae_lab.ros: no ROS master at ROS_MASTER_URI={master} ({error}); start roscore")
     bundle = rospy.get_param("~bundle", "")
     if not bundle:
         rospy.logfatal("parameter ~bundle is not set: give the bundle folder (_bundle:=PATH)")
