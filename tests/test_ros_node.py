@@ -26,7 +26,7 @@ SETTINGS = DecisionSettings(hold_s=0.6, max_gap_s=None, debounce_k=2, debounce_n
 @pytest.fixture(scope="module")
 def toy_bundle(tmp_path_factory):
     path = tmp_path_factory.mktemp("bundle") / "toy"
-    make_toy_bundle(path, ROBOT, seed=4, decision=SETTINGS)
+    make_toy_bundle(path, ROBOT, seed=2, decision=SETTINGS)  # its classes vary over the run
     return path
 
 
@@ -39,6 +39,9 @@ def played_run(tiny_dataset, toy_bundle, tmp_path_factory):
     data = write_dataset(root / "data", DatasetInfo.for_robot(ROBOT), [run])
     predict(toy_bundle, data, root / "preds.parquet", threads=1, progress=False)
     table = pq.read_table(root / "preds.parquet").to_pandas()
+    # Not a trivial comparison: several classes, and held/debounced decisions that differ.
+    assert table["class"].nunique() >= 2
+    assert (table["class"] != table.decision).any()
     bag = write_bag(run, ROBOT, root / f"{run.run_id}.bag")
     return {"run": run, "bag": bag, "predicted": table}
 
