@@ -43,7 +43,7 @@ class ScanError(ValueError):
     """A scan or wheel speed the detector cannot score; the message says which value and why."""
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class StepOutput:
     """What `Detector.step` returns for one scan."""
 

@@ -1,9 +1,11 @@
 """Write a bundle: trace a detector graph to `model.onnx`, describe it in `detector.json`.
 
-    spec = write_bundle(graph, out, method="svae", robot=robot, stats=stats, source=source)
+    graph = DetectorGraph(Preprocessing.for_robot(robot, stats), network)
+    spec = write_bundle(graph, out, method="svae", robot=robot, source=source)
 
-`graph` maps (ranges (B, H) metres, wheel_speeds (B, 2) m/s) to class probabilities (B, C) and,
-for generative methods, (mu, log_var) (B, d) each (`deploy.graph.DetectorGraph`). The bundle is
+`graph` (`deploy.graph.DetectorGraph`) maps (ranges (B, H) metres, wheel_speeds (B, 2) m/s) to
+class probabilities (B, C) and, for generative networks, (mu, log_var) (B, d) each. The feature
+statistics written to `detector.json` are the float32 values inside the graph. The bundle is
 opened again under ONNX Runtime before this returns, so a bundle that is written also loads.
 """
 
@@ -16,7 +18,6 @@ from pathlib import Path
 
 import onnx
 import torch
-from torch import nn
 
 from svae_lab.data.features import FeatureStats
 from svae_lab.deploy.bundle import (
@@ -32,6 +33,8 @@ from svae_lab.deploy.bundle import (
 )
 from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.deploy.detector import open_session
+from svae_lab.deploy.graph import DetectorGraph
+from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.robot import RobotConfig
 
 OPSET = 17
@@ -44,7 +47,7 @@ def x_l_names(robot: RobotConfig) -> list[str]:
     return ["v_left", "v_right", *sectors]
 
 
-def export_onnx(graph: nn.Module, path: Path, n_beams: int, outputs: list[str]) -> None:
+def export_onnx(graph: DetectorGraph, path: Path, n_beams: int, outputs: list[str]) -> None:
     """Trace `graph` (eval mode) to ONNX with a dynamic batch dimension."""
     graph = graph.eval()
     example = (torch.full((2, n_beams), 1.0), torch.zeros(2, 2))
@@ -65,31 +68,36 @@ def export_onnx(graph: nn.Module, path: Path, n_beams: int, outputs: list[str]) 
 
 
 def write_bundle(
-    graph: nn.Module,
+    graph: DetectorGraph,
     out: str | Path,
     *,
     method: str,
-    generative: bool,
-    latent_dim: int | None,
     robot: RobotConfig,
-    stats: FeatureStats,
     source: Source,
     decision: DecisionSettings | None = None,
     inputs: InputPolicy | None = None,
 ) -> DetectorSpec:
     """Export `graph` and its description into the folder `out`; returns the written spec."""
+    pre = graph.preprocessing
+    expected = Preprocessing.for_robot(robot, FeatureStats(pre.mean.tolist(), pre.std.tolist()))
+    if (
+        pre.n_beams != robot.n_beams
+        or pre.clip_m != robot.clip_m
+        or not torch.equal(pre.sectors, expected.sectors)
+    ):
+        raise ValueError(f"the graph's preprocessing is not that of robot '{robot.name}'")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    outputs = ["probs", "mu", "log_var"] if generative else ["probs"]
+    outputs = graph.output_names
     spec = DetectorSpec(
         method=method,
-        generative=generative,
-        latent_dim=latent_dim if generative else None,
+        generative=graph.generative,
+        latent_dim=graph.latent_dim,
         robot=RobotGeometry.of(robot),
         class_names=list(robot.class_names),
         x_l=x_l_names(robot),
         sector_features="mean",
-        feature_stats={"mean": list(stats.mean), "std": list(stats.std)},
+        feature_stats={"mean": pre.mean.tolist(), "std": pre.std.tolist()},
         source=source,
         model=GraphInfo(file=ONNX_FILE, sha256="", opset=OPSET, inputs={}, outputs={}),
         decision=decision or DecisionSettings(),
@@ -107,7 +115,7 @@ def write_bundle(
 
     spec.model.sha256 = file_sha256(out / ONNX_FILE)
     spec.model.inputs = {"ranges": [None, robot.n_beams], "wheel_speeds": [None, 2]}
-    sizes = {"probs": robot.n_classes, "mu": latent_dim, "log_var": latent_dim}
+    sizes = {"probs": robot.n_classes, "mu": graph.latent_dim, "log_var": graph.latent_dim}
     spec.model.outputs = {name: [None, sizes[name]] for name in outputs}
     write_spec(spec, out)
     open_session(out)  # refuses what it would refuse on the robot

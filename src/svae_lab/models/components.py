@@ -136,3 +136,9 @@ class GenerativeNetwork(Network):
     @abstractmethod
     def decode(self, z: Tensor) -> Tensor:
         """(B, d) → (B, H) mean of the reconstructed x_h."""
+
+    @abstractmethod
+    def classify(self, mu: Tensor, log_var: Tensor, x_l: Tensor) -> Tensor:
+        """(B, d), (B, d), (B, L) → (B, C) logits from the latent statistics (and x_l where the
+        classifier sees it), so that an exported graph returns logits and (mu, log_var) from one
+        pass of the encoder."""

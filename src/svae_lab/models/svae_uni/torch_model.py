@@ -83,8 +83,8 @@ class SVAEUniNetwork(GenerativeNetwork):
     def decode(self, z: Tensor) -> Tensor:
         return self.decoder(z)[:, : self.n_beams]
 
-    def classify(self, mu: Tensor, log_var: Tensor) -> Tensor:
-        """(B, d), (B, d) → (B, C) logits of q(y | x)."""
+    def classify(self, mu: Tensor, log_var: Tensor, x_l: Tensor | None = None) -> Tensor:
+        """(B, d), (B, d) → (B, C) logits of q(y | x); x_l is not used (the encoder saw it)."""
         return self.classifier(torch.cat([mu, log_var], dim=1))
 
     def forward(self, x_h: Tensor, x_l: Tensor) -> Tensor:

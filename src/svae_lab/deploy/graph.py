@@ -1,0 +1,41 @@
+"""The exported computation: raw ranges and wheel speeds → class probabilities (and mu, log σ²).
+
+    graph = DetectorGraph(Preprocessing.for_robot(robot, stats), network)
+    probs, mu, log_var = graph(ranges, wheel_speeds)       # generative networks
+    (probs,) = graph(ranges, wheel_speeds)                  # mlp, pca_mlr
+
+The network is a method's plain `svae_lab.models.components.Network`; the probabilities are the
+softmax of its logits, as the platform's own `predict_proba`.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from svae_lab.deploy.preprocessing import Preprocessing
+from svae_lab.models.components import Network
+
+
+class DetectorGraph(nn.Module):
+    """Preprocessing then the network; what `model.onnx` computes."""
+
+    def __init__(self, preprocessing: Preprocessing, network: Network) -> None:
+        super().__init__()
+        self.preprocessing = preprocessing
+        self.network = network
+        self.generative = network.is_generative
+        self.latent_dim = getattr(network, "latent_dim", None) if self.generative else None
+
+    @property
+    def output_names(self) -> list[str]:
+        return ["probs", "mu", "log_var"] if self.generative else ["probs"]
+
+    def forward(self, ranges: Tensor, wheel_speeds: Tensor) -> tuple[Tensor, ...]:
+        """(B, H) metres, (B, 2) m/s → probs (B, C)[, mu (B, d), log_var (B, d)]."""
+        x_h, x_l = self.preprocessing(ranges, wheel_speeds)  # (B, H), (B, L)
+        if self.generative:
+            mu, log_var = self.network.encode(x_h, x_l)  # (B, d) each
+            logits = self.network.classify(mu, log_var, x_l)  # (B, C)
+            return torch.softmax(logits, dim=1), mu, log_var
+        return (torch.softmax(self.network(x_h, x_l), dim=1),)

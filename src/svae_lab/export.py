@@ -1,0 +1,269 @@
+"""Export a trained run as a detector bundle, and log it to MLflow as a registered model.
+
+    python -m svae_lab.export RUN_ID --out bundles/svae
+    python -m svae_lab.export --sweep paper --method svae --out bundles/svae   # median-kappa seed
+
+The bundle (DESIGN.md §7, `svae_lab.deploy.bundle`) holds `model.onnx`, whose graph takes the
+robot's raw ranges in metres (+inf: no return) and the two wheel speeds with a dynamic batch, does
+the preprocessing inside (clip, normalise, sector means, standardisation with the run's training
+statistics) and returns the class probabilities (and mu, log σ² for the generative methods), and
+`detector.json`. It is also logged to its run as an MLflow Model (ONNX flavour, with a signature;
+`detector.json` beside it) under `detector/`, the exact bundle folder under `bundle/`, and
+registered in the Model Registry under the robot's name (a new version per export, tagged with
+the method and the run).
+
+`--sweep` takes a sweep id (`svae_lab.sweep_id`) or a sweep key (`sweep_key=…` of the reproduce
+profiles) and picks the method's run of median test kappa, as the report does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import mlflow
+import numpy as np
+import onnx
+from mlflow.exceptions import MlflowException
+from mlflow.models import ModelSignature
+from mlflow.tracking import MlflowClient
+from mlflow.types import Schema, TensorSpec
+
+from svae_lab import tracking
+from svae_lab.data.features import FeatureStats
+from svae_lab.deploy.bundle import (
+    NAN_POLICIES,
+    ONNX_FILE,
+    SPEC_FILE,
+    BundleError,
+    DetectorSpec,
+    InputPolicy,
+    Source,
+)
+from svae_lab.deploy.decision import DecisionSettings
+from svae_lab.deploy.graph import DetectorGraph
+from svae_lab.deploy.preprocessing import Preprocessing
+from svae_lab.deploy.writer import write_bundle
+from svae_lab.models.networks import read_network
+from svae_lab.report.runs import SweepNotFoundError, group_runs, load_sweep, sweep_class_names
+from svae_lab.robot import ConfigError, load_robot
+
+ARTIFACT_MODEL = "detector"
+ARTIFACT_BUNDLE = "bundle"
+RUN_MODEL_FILES = ("network.json", "network.pt", "feature_stats.json", "robot.yaml")
+GAP_PERIODS = 3.0
+"""Default `decision.max_gap_s` in system periods: the gap the importers read as a reset."""
+
+
+class ExportError(ValueError):
+    """The run cannot be exported; the message names the run and what is missing."""
+
+
+def sweep_run(client: MlflowClient, experiment: str, sweep: str, method: str) -> str:
+    """The run id of `method`'s median-kappa seed in the sweep with this id or key."""
+    try:
+        found = load_sweep(client, experiment, sweep)
+    except SweepNotFoundError:
+        record = client.get_experiment_by_name(experiment)
+        parents = []
+        if record is not None:
+            query = f"tags.`svae_lab.sweep_key` = '{sweep}' and tags.`svae_lab.role` = 'sweep'"
+            parents = client.search_runs(
+                [record.experiment_id],
+                query,
+                max_results=1,
+                order_by=["attributes.start_time DESC"],
+            )
+        if not parents:
+            raise
+        found = load_sweep(client, experiment, parents[0].data.tags["svae_lab.sweep_id"])
+    groups = group_runs(found.runs, "method", sweep_class_names(found.runs))
+    methods = {group.label: group for group in groups}
+    if method not in methods:
+        raise ExportError(
+            f"sweep {sweep!r} has no run of method {method!r}; it has {sorted(methods)}"
+        )
+    run = methods[method].median_kappa_run()
+    if run is None:
+        raise ExportError(
+            f"sweep {sweep!r}: no finished run of {method!r} ({methods[method].status_line()})"
+        )
+    return run.run_id
+
+
+def export_run(
+    client: MlflowClient,
+    run_id: str,
+    out: Path,
+    decision: dict[str, Any] | None = None,
+    nan_ranges: str = "reject",
+) -> DetectorSpec:
+    """Write the bundle of a finished run into `out` (see the module docstring).
+
+    `decision` holds `DecisionSettings` fields; by default the reset step alone is held
+    (appendix B), a gap over `GAP_PERIODS` system periods counts as a reset, no debounce.
+    """
+    try:
+        run = client.get_run(run_id)
+    except MlflowException:
+        raise ExportError(f"no run {run_id!r} in the MLflow store {client.tracking_uri}") from None
+    if run.info.status != "FINISHED":
+        raise ExportError(f"run {run_id} is {run.info.status}; only a FINISHED run is exported")
+    features = run.data.params.get("data.sector_features", "mean")
+    if features != "mean":
+        raise ExportError(
+            f"run {run_id}: data.sector_features={features}; the exported graph computes "
+            "sector means only"
+        )
+    with tempfile.TemporaryDirectory(prefix="svae_lab-export-") as tmp:
+        try:
+            local = Path(client.download_artifacts(run_id, "model", tmp))
+        except (MlflowException, OSError):
+            local = Path(tmp) / "missing"
+        missing = [name for name in RUN_MODEL_FILES if not (local / name).is_file()]
+        if missing:
+            raise ExportError(
+                f"run {run_id}: artefacts model/{', model/'.join(missing)} are missing "
+                "(was it trained with logger.log_artifacts=false, or before network.json?)"
+            )
+        try:
+            network = read_network(local)
+            robot = load_robot(local / "robot.yaml")
+            stats = FeatureStats.load(local / "feature_stats.json")
+        except (ValueError, ConfigError, TypeError, OSError) as error:
+            raise ExportError(f"run {run_id}: {error}") from None
+    settings = DecisionSettings(
+        **{"max_gap_s": GAP_PERIODS / robot.system_rate_hz, **(decision or {})}
+    )
+    sizes = network.sizes()
+    for key, value in [("n_beams", robot.n_beams), ("n_low_dim", robot.n_low_dim),
+                       ("n_classes", robot.n_classes)]:  # fmt: skip
+        if sizes[key] != value:
+            raise ExportError(
+                f"run {run_id}: model/network.json sizes.{key} = {sizes[key]}, but its "
+                f"model/robot.yaml robot '{robot.name}' has {value}"
+            )
+    graph = DetectorGraph(Preprocessing.for_robot(robot, stats), network).eval()
+    source = Source(
+        run_id=run_id,
+        git_commit=run.data.tags.get("git_commit", "unknown"),
+        dataset_fingerprint=run.data.tags.get("dataset_fingerprint"),
+        experiment_id=run.info.experiment_id,
+    )
+    method = run.data.tags.get("method", network.kind)
+    return write_bundle(
+        graph, out, method=method, robot=robot, source=source, decision=settings,
+        inputs=InputPolicy(nan_ranges=nan_ranges),
+    )  # fmt: skip
+
+
+def signature(spec: DetectorSpec) -> ModelSignature:
+    """The graph's tensors as an MLflow signature (float32, batch dimension -1)."""
+    f32 = np.dtype(np.float32)
+    inputs = Schema([TensorSpec(f32, (-1, d[1]), name) for name, d in spec.model.inputs.items()])
+    outputs = Schema([TensorSpec(f32, (-1, d[1]), name) for name, d in spec.model.outputs.items()])
+    return ModelSignature(inputs=inputs, outputs=outputs)
+
+
+def log_bundle(client: MlflowClient, run_id: str, bundle: Path, spec: DetectorSpec) -> str:
+    """Log the bundle to its run (MLflow Model and folder), register it; returns the version."""
+    import onnxruntime
+
+    client.log_artifacts(run_id, str(bundle), ARTIFACT_BUNDLE)
+    mlflow.set_tracking_uri(client.tracking_uri)
+    with mlflow.start_run(run_id=run_id):
+        info = mlflow.onnx.log_model(
+            onnx.load(str(bundle / ONNX_FILE)),
+            name=ARTIFACT_MODEL,
+            signature=signature(spec),
+            registered_model_name=spec.robot.name,
+            extra_files=[str(bundle / SPEC_FILE)],
+            save_as_external_data=False,
+            pip_requirements=[
+                f"onnx=={onnx.__version__}",
+                f"onnxruntime=={onnxruntime.__version__}",
+            ],
+            metadata={
+                "method": spec.method,
+                "robot": spec.robot.name,
+                "class_names": spec.class_names,
+            },
+        )
+    version = str(info.registered_model_version)
+    for key, value in {"method": spec.method, "run_id": run_id, "robot": spec.robot.name}.items():
+        client.set_model_version_tag(spec.robot.name, version, key, value)
+    return version
+
+
+def _seconds_or_none(text: str) -> float | str | None:
+    if text in ("none", "default"):
+        return None if text == "none" else text
+    return float(text)
+
+
+def decision_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    """The `DecisionSettings` fields the command line sets (max_gap_s only if given)."""
+    k, n = args.debounce
+    fields = {"hold_s": args.hold_s, "debounce_k": k, "debounce_n": n}
+    return fields if args.max_gap_s == "default" else {**fields, "max_gap_s": args.max_gap_s}
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="python -m svae_lab.export", description=__doc__.split("\n")[0]
+    )
+    parser.add_argument("run", nargs="?", help="MLflow run id (or use --sweep and --method)")
+    parser.add_argument("--sweep", help="sweep id or sweep key: export its median-kappa seed")
+    parser.add_argument("--method", help="with --sweep: which method's run")
+    parser.add_argument("--out", type=Path, required=True, help="bundle folder to write")
+    parser.add_argument("--experiment", default="svae_lab")
+    parser.add_argument("--tracking-uri", help="default: $MLFLOW_TRACKING_URI, else mlruns/")
+    parser.add_argument(
+        "--hold-s", type=_seconds_or_none, default=0.0,
+        help="hold the previous decision this long after a reset or gap (default 0: that step "
+        "only, as the paper's appendix B; 'none': no hold)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--max-gap-s", type=_seconds_or_none, default="default",
+        help="a larger gap between steps is a discontinuity (default: 3 system periods of the "
+        "robot; 'none': only the reset flag)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--debounce", type=int, nargs=2, metavar=("K", "N"), default=(1, 1),
+        help="switch decisions only when K of the last N raw classes agree (default 1 1: off)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--nan-ranges", choices=NAN_POLICIES, default="reject",
+        help="a NaN range (REP 117: invalid): reject the scan, or read it as no return",
+    )  # fmt: skip
+    parser.add_argument("--no-log", action="store_true", help="write the bundle only")
+    args = parser.parse_args(argv)
+    if (args.run is None) == (args.sweep is None):
+        parser.error("give either RUN or --sweep (with --method)")
+    if args.sweep is not None and args.method is None:
+        parser.error("--sweep needs --method")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    client = MlflowClient(tracking.tracking_uri(args.tracking_uri))
+    try:
+        run_id = args.run or sweep_run(client, args.experiment, args.sweep, args.method)
+        spec = export_run(client, run_id, args.out, decision_from_args(args), args.nan_ranges)
+        line = f"[svae_lab] {spec.method} run {run_id} exported to {args.out}"
+        if not args.no_log:
+            version = log_bundle(client, run_id, args.out, spec)
+            line += f"; registered as model '{spec.robot.name}' version {version}"
+    except (BundleError, ExportError, SweepNotFoundError, ValueError) as error:
+        print(f"svae_lab.export: {error}", file=sys.stderr)
+        return 2
+    print(line)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

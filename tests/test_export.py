@@ -1,0 +1,145 @@
+"""Export of trained runs: all five methods, parity under ONNX Runtime, MLflow Model + registry."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from mlflow.tracking import MlflowClient
+
+from svae_lab.data.datamodule import FieldDataModule
+from svae_lab.data.runlog import read_dataset
+from svae_lab.deploy import Detector
+from svae_lab.export import ExportError, export_run, main
+from svae_lab.models.metrics import scores
+from svae_lab.models.networks import read_network
+from svae_lab.robot import CONF_DIR, load_robot
+from svae_lab.train import train
+
+METHODS = sorted(path.stem for path in (CONF_DIR / "model").glob("*.yaml"))
+SMALL = {  # svae_uni at full size is 35 M weights; parity does not depend on the sizes
+    "svae_uni": ["model.latent_dim=8", "model.encoder_hidden=[64,32]",
+                 "model.decoder_hidden=[32,64]"],
+}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def trained(tiny_dataset, tmp_path_factory):
+    """One short run of each method in a store of this module."""
+    root = tmp_path_factory.mktemp("export_store")
+    uri = f"sqlite:///{root / 'mlflow.db'}"
+    runs = {}
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("MLFLOW_TRACKING_URI", uri)
+        for method in METHODS:
+            overrides = [
+                f"data.path={tiny_dataset}", f"logger.artifact_location={(root / 'a').as_uri()}",
+                "trainer.max_epochs=1", "trainer.limit_train_batches=2",
+                "trainer.limit_val_batches=1", "trainer.enable_progress_bar=false",
+                f"model={method}", "seed=1",
+                *SMALL.get(method, []),
+            ]  # fmt: skip
+            with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+                metrics = train(compose("train", overrides=overrides))
+            client = MlflowClient(uri)
+            (run,) = client.search_runs(
+                [client.get_experiment_by_name("svae_lab").experiment_id],
+                f"tags.method = '{method}'",
+            )
+            runs[method] = {"run_id": run.info.run_id, "metrics": metrics}
+    return {"uri": uri, "root": root, "runs": runs, "dataset": tiny_dataset}
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_exports_with_parity(trained, method, tmp_path):
+    client = MlflowClient(trained["uri"])
+    run_id = trained["runs"][method]["run_id"]
+    spec = export_run(client, run_id, tmp_path / method)
+    robot = load_robot("terrasentia")
+    assert spec.method == method and spec.source.run_id == run_id
+    assert spec.generative == (method in {"svae", "svae_uni", "vae_mlp"})
+    assert spec.decision.max_gap_s == pytest.approx(3 / robot.system_rate_hz)
+    assert spec.source.dataset_fingerprint and spec.source.git_commit
+
+    # The platform's own test predictions: the run's network on the data module's test split.
+    dm = FieldDataModule(robot, path=trained["dataset"])
+    dm.setup()
+    network = read_network(client.download_artifacts(run_id, "model", str(tmp_path / "dl")))
+    test = dm.test_split
+    with torch.no_grad():
+        logits = network(torch.from_numpy(test.x_h), torch.from_numpy(dm.stats.apply(test.x_l)))
+    platform = torch.softmax(logits, dim=1).numpy()
+
+    # The bundle under ONNX Runtime, from the raw test runs (ranges in metres, +inf and all).
+    detector = Detector(tmp_path / method, robot="terrasentia")
+    runs = {run.run_id: run for run in read_dataset(trained["dataset"]).runs}
+    bundle = []
+    for run_id_of_log in test.run_ids:
+        log = runs[run_id_of_log]
+        rows = log.label >= 0
+        speeds = np.stack([log.v_left, log.v_right], axis=1)[rows]
+        bundle.append(detector.predict_proba(log.ranges[rows], speeds)["probs"])
+    bundle = np.concatenate(bundle)
+
+    assert bundle.shape == platform.shape
+    assert (bundle.argmax(axis=1) == platform.argmax(axis=1)).all()  # 100 % of test steps
+    np.testing.assert_allclose(bundle, platform, rtol=0, atol=1e-5)
+    # and so the bundle's kappa is the one the run logged as test/kappa
+    counts = np.zeros((robot.n_classes,) * 2, np.int64)
+    np.add.at(counts, (test.y, bundle.argmax(axis=1)), 1)
+    kappa = float(scores(torch.from_numpy(counts))["kappa"])
+    assert kappa == pytest.approx(trained["runs"][method]["metrics"]["test/kappa"], abs=1e-6)
+
+
+def test_export_errors(trained, tmp_path):
+    client = MlflowClient(trained["uri"])
+    with pytest.raises(ExportError, match="no run 'nope'"):
+        export_run(client, "nope", tmp_path / "x")
+    run_id = trained["runs"]["mlp"]["run_id"]
+    store = trained["root"] / "a"
+    (weights,) = store.glob(f"**/{run_id}/artifacts/model/network.pt")
+    moved = weights.with_name("moved.pt")
+    weights.rename(moved)
+    try:
+        with pytest.raises(ExportError, match=r"model/network.pt are missing"):
+            export_run(client, run_id, tmp_path / "y")
+    finally:
+        moved.rename(weights)
+
+
+def test_sweep_median_run_is_logged_and_registered(tiny_sweep, tmp_path, capsys):
+    client = MlflowClient(tiny_sweep["uri"])
+    experiment = client.get_experiment_by_name("svae_lab")
+    (parent,) = client.search_runs([experiment.experiment_id], "tags.`svae_lab.role` = 'sweep'")
+    sweep_id = parent.data.tags["svae_lab.sweep_id"]
+    out = tmp_path / "bundle"
+    code = main([
+        "--sweep", sweep_id, "--method", "svae", "--out", str(out),
+        "--tracking-uri", tiny_sweep["uri"], "--hold-s", "0.4", "--debounce", "2", "3",
+    ])  # fmt: skip
+    assert code == 0, capsys.readouterr().err
+    spec = json.loads((out / "detector.json").read_text())
+    children = client.search_runs(
+        [experiment.experiment_id], f"tags.`mlflow.parentRunId` = '{parent.info.run_id}'"
+    )
+    kappas = sorted((run.data.metrics["test/kappa"], run.data.tags["seed"], run.info.run_id)
+                    for run in children)  # fmt: skip
+    assert spec["source"]["run_id"] == kappas[0][2]  # lower median of two seeds
+    decision = spec["decision"]
+    assert (decision["hold_s"], decision["debounce_k"], decision["debounce_n"]) == (0.4, 2, 3)
+    assert decision["max_gap_s"] == pytest.approx(0.6)  # 3 system periods at 5 Hz
+
+    run_id = spec["source"]["run_id"]
+    versions = client.search_model_versions("name = 'terrasentia'")
+    assert [v.run_id for v in versions] == [run_id]
+    version = versions[0]
+    assert version.tags["method"] == "svae" and version.tags["run_id"] == run_id
+    artifacts = {entry.path for entry in client.list_artifacts(run_id, "detector")}
+    assert "detector/MLmodel" in artifacts
+    mlmodel = (tmp_path / "mlmodel").resolve()
+    local = client.download_artifacts(run_id, "detector/MLmodel", str(mlmodel.parent))
+    text = open(local).read()
+    assert "onnx:" in text and "signature:" in text and '"name": "ranges"' in text
+    bundle = client.download_artifacts(run_id, "bundle", str(tmp_path / "downloaded"))
+    assert Detector(bundle).spec.source.run_id == run_id
