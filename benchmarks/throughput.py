@@ -50,8 +50,8 @@ class Worker:
 
     def __init__(self, loop: str):
         from svae_lab.builders import build_datamodule, build_task
-        from svae_lab.config import compose_config
         from svae_lab.robot import load_robot
+        from svae_lab.train import compose_config
 
         self.loop = loop
         self.base = compose_config()
@@ -65,7 +65,7 @@ class Worker:
         self.task = build_task(robot, self.datamodule)
 
     def config(self, method: str):
-        from svae_lab.config import compose_config
+        from svae_lab.train import compose_config
 
         return compose_config([f"model={method}"])
 

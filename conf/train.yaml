@@ -27,12 +27,6 @@ skip_finished: false
 profile: null             # a note shown first in the sweep's report (e.g. what a quick profile cuts)
 # The validation metric whose best epoch is kept and tested (and returned to sweepers).
 select_metric: val/avg_acc
-# The SVAE loss (DESIGN.md §2): α = alpha_factor × basis, basis one of none | n_train | n_batches.
-#   authors' code (default): 0.01 × n_batches      paper §3.2: alpha_factor=0.1 alpha_basis=n_train
-loss:
-  sigma2: 0.5
-  alpha_factor: 0.01
-  alpha_basis: n_batches
 
 hydra:
   job:

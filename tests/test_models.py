@@ -27,7 +27,6 @@ MODEL_CONFIGS = sorted((Path(__file__).parents[1] / "conf" / "model").glob("*.ya
 CLASS_NAMES = ["normal", "row_collision", "obstacle"]
 N_BEAMS, N_LOW_DIM, BATCH_SIZE, N_BATCHES = 64, 6, 32, 4
 TASK = TaskSpec(N_BEAMS, N_LOW_DIM, CLASS_NAMES, 1.8, BATCH_SIZE * N_BATCHES, N_BATCHES)
-LOSS = {"sigma2": 0.5, "alpha_factor": 0.01, "alpha_basis": "n_batches"}
 
 
 def synthetic_batches(seed: int) -> list[dict[str, torch.Tensor]]:
@@ -50,7 +49,7 @@ def loader(batches: list[dict[str, torch.Tensor]]) -> DataLoader:
 
 def build(config: Path, **overrides) -> FailureIdentifier:
     """The model as the training code builds it: instantiate(cfg.model, task=task)."""
-    cfg = OmegaConf.create({"loss": LOSS, "model": OmegaConf.load(config)})
+    cfg = OmegaConf.create({"model": OmegaConf.load(config)})
     cfg.model.merge_with(overrides)
     return instantiate(cfg.model, task=TASK)
 

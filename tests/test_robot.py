@@ -1,6 +1,8 @@
 import pytest
 
-from svae_lab.robot import CONF_DIR, ConfigError, load_robot
+from svae_lab.config import ConfigError
+from svae_lab.paths import CONF_DIR
+from svae_lab.robot import load_robot
 
 
 @pytest.mark.parametrize("name", ["terrasentia", "orchard_scout"])

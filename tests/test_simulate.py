@@ -5,9 +5,10 @@ import math
 import numpy as np
 import pytest
 
+from svae_lab.config import ConfigError
 from svae_lab.data.features import run_features, scan_features, sector_means
 from svae_lab.data.runlog import read_dataset
-from svae_lab.robot import ConfigError, load_robot
+from svae_lab.robot import load_robot
 from svae_lab.simulate import benchmark
 from svae_lab.simulate.benchmark import ensure_benchmark
 from svae_lab.simulate.config import load_simulator

@@ -11,10 +11,11 @@ from hydra import compose, initialize_config_dir
 from lightning.pytorch.callbacks import TQDMProgressBar
 
 from svae_lab.builders import build_datamodule, build_model, build_task
-from svae_lab.config import compose_config
+from svae_lab.paths import CONF_DIR
 from svae_lab.progress_bar import ThrottledProgressBar
-from svae_lab.robot import CONF_DIR, load_robot
+from svae_lab.robot import load_robot
 from svae_lab.sweep import method_work, time_left
+from svae_lab.train import compose_config
 
 PAGE_FAULTS = """
 import resource, sys, torch

@@ -14,7 +14,7 @@ from hydra.errors import InstantiationException, MissingConfigException
 from mlflow.tracking import MlflowClient
 
 from svae_lab.models.networks import read_network
-from svae_lab.robot import CONF_DIR
+from svae_lab.paths import CONF_DIR
 from svae_lab.train import train
 
 METHODS = sorted(path.stem for path in (CONF_DIR / "model").glob("*.yaml"))
@@ -234,7 +234,7 @@ def test_the_sweep_counts_its_jobs_per_method():
     assert count_jobs(quick) == {m: 3 for m in ("svae_uni", "mlp", "vae_mlp", "svae", "pca_mlr")}
     assert count_jobs(single) == {"mlp": 1}
     assert count_jobs(alpha) == {"svae": 15}
-    assert swept_keys(quick) == [] and swept_keys(alpha) == ["loss.alpha_factor"]
+    assert swept_keys(quick) == [] and swept_keys(alpha) == ["model.loss.alpha_factor"]
 
 
 @pytest.mark.parametrize(

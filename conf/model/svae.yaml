@@ -4,7 +4,13 @@ latent_dim: 2
 encoder_hidden: [128]
 decoder_hidden: [128]
 classifier_hidden: [64]
-loss: ${loss}
+# The SVAE loss (DESIGN.md §2, svae_lab.models.losses.LossConfig): α = alpha_factor × basis, basis
+# one of none | n_train | n_batches.
+#   authors' code (default): 0.01 × n_batches      paper §3.2: alpha_factor=0.1 alpha_basis=n_train
+loss:
+  sigma2: 0.5
+  alpha_factor: 0.01
+  alpha_basis: n_batches
 optimizer:
   _target_: torch.optim.Adam
   _partial_: true

@@ -7,8 +7,9 @@ decoder_hidden: [128]
 classifier_hidden: [64]
 vae_epochs: null
 classifier_epochs: null
-# Only loss.sigma2 is used: the two stages have no α.
-loss: ${loss}
+# σ² of the Gaussian likelihood (svae_lab.models.losses.LossConfig); the two stages have no α.
+loss:
+  sigma2: 0.5
 optimizer:
   _target_: torch.optim.Adam
   _partial_: true

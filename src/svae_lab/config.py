@@ -1,67 +1,59 @@
-"""Structured schemas of the config groups, so that a wrong key or type fails when Hydra composes
-the config, with the key in the message (`data.batch_size`, `robot.lidar.n_beams`, …).
+"""Loading validated configs, and the error that names the file and key of a bad one.
 
-The YAML files of `conf/robot`, `conf/data` and `conf/logger` start from these schemas (their
-`defaults: [base_<group>, _self_]`). Values are checked further where they are used: robots by
-`RobotConfig`, the data module's by `FieldDataModule`, models' by their constructors, and the
-trainer's arguments (any `lightning.Trainer` argument may be added) by Lightning.
+    from svae_lab.config import ConfigError, load_config
+    sim = load_config(SimulatorConfig, "tiny", "simulator")   # conf/simulator/tiny.yaml
+
+Each schema is a dataclass defined, and registered with Hydra's config store, beside the code it
+configures: `RobotConfig` in `svae_lab.robot`, `DataConfig` in `svae_lab.data.datamodule`,
+`LoggerConfig` in `svae_lab.tracking`; so a wrong key or type fails when Hydra composes the
+config, with the key in the message (`data.batch_size`, `robot.lidar.n_beams`, …). Values are
+checked further where they are used.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any
+from pathlib import Path
+from typing import Any, TypeVar
 
-from hydra import compose, initialize_config_dir
-from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig
+from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
-from svae_lab.robot import CONF_DIR, ClassBalance, RobotConfig
+from svae_lab.paths import CONF_DIR
 
-
-@dataclass
-class DataConfig:
-    """Arguments of `svae_lab.data.datamodule.FieldDataModule` (see conf/data/default.yaml)."""
-
-    path: str | None = None
-    simulator: Any = "default"
-    cache_dir: str | None = None
-    split_seed: int = 0
-    test_fraction: float = 0.2
-    val_fraction: float = 0.1
-    batch_size: int = 64
-    eval_batch_size: int = 1024
-    balance: dict[str, ClassBalance] | None = None
-    augmentation: str = "fresh"
-    range_noise: float = 0.1
-    sector_noise: float = 0.4
+T = TypeVar("T")
 
 
-@dataclass
-class LoggerConfig:
-    """MLflow tracking (see conf/logger/mlflow.yaml)."""
-
-    tracking_uri: str | None = None
-    experiment_name: str = "svae_lab"
-    artifact_location: str | None = None
-    log_artifacts: bool = True
+class ConfigError(ValueError):
+    """A config failed validation; the message names the file (if any) and the key."""
 
 
-def register_schemas() -> None:
-    store = ConfigStore.instance()
-    store.store(group="robot", name="base_robot", node=RobotConfig)
-    store.store(group="data", name="base_data", node=DataConfig)
-    store.store(group="logger", name="base_logger", node=LoggerConfig)
+def load_config(schema: type[T], source: Any, group: str) -> T:
+    """Build a validated dataclass `schema` from a config name in `conf/<group>/`, a YAML path,
+    a dict or a Hydra node (an instance of `schema` passes through).
 
-
-register_schemas()  # here, where they are defined: whoever composes a config imports this module
-
-
-def compose_config(
-    overrides: Sequence[str] = (), name: str = "train", return_hydra_config: bool = False
-) -> DictConfig:
-    """The config `conf/<name>.yaml` with `overrides`, as `python -m svae_lab.train` composes it
-    (outside a Hydra app: tests, benchmarks)."""
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose(name, overrides=list(overrides), return_hydra_config=return_hydra_config)
+    Raises:
+        ConfigError: naming the file and the offending key, e.g. `robot.lidar.n_beams`.
+    """
+    if isinstance(source, schema):
+        return source
+    origin = "<config>"
+    if isinstance(source, str | Path):
+        path = Path(source)
+        if not path.suffix:
+            path = CONF_DIR / group / f"{source}.yaml"
+        if not path.is_file():
+            known = sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
+            raise ConfigError(f"{path}: no such {group} config (known: {known})")
+        origin = str(path)
+        source = OmegaConf.load(path)
+        source.pop("defaults", None)  # the Hydra schema line; the schema is applied here
+    try:
+        config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(schema), source))
+    except OmegaConfBaseException as error:
+        key = getattr(error, "full_key", None) or "?"
+        reason = str(error.msg).splitlines()[0]
+        raise ConfigError(f"{origin}: {group}.{key}: {reason}") from None
+    except ConfigError as error:
+        raise ConfigError(f"{origin}: {error}") from None
+    assert isinstance(config, schema)
+    return config

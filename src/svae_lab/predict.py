@@ -26,12 +26,13 @@ import torch
 from tqdm import tqdm
 
 from svae_lab.artifacts import percent_per_actual
+from svae_lab.config import ConfigError
 from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, read_dataset, read_info
 from svae_lab.deploy.bundle import BundleError, DetectorSpec, read_spec
 from svae_lab.deploy.decision import decide
 from svae_lab.deploy.detector import Detector, ScanError
 from svae_lab.models.metrics import scores
-from svae_lab.robot import ConfigError, load_robot
+from svae_lab.robot import load_robot
 
 CHUNK = 4096  # scans per ONNX Runtime call: large enough to amortise the call, small in memory
 

@@ -12,24 +12,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
-from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import OmegaConfBaseException
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig
 
-CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
-"""The project's config tree (next to `src/` in a checkout or editable install)."""
+from svae_lab.config import ConfigError, load_config
+from svae_lab.data.balance import ClassBalance, check_balance
 
 SIMULATOR_EVENTS = ("normal", "row_collision", "untraversable_obstacle", "traversable_obstacle")
 """The situations the field simulator can produce; a robot maps each to one of its classes."""
-
-
-T = TypeVar("T")
-
-
-class ConfigError(ValueError):
-    """A config failed validation; the message names the file (if any) and the key."""
 
 
 @dataclass
@@ -93,18 +86,6 @@ class RosConfig:
     label_topic: str | None = "/svae_lab/label"
     reset_topic: str | None = "/svae_lab/reset"
     reset_gap_s: float = 0.6
-
-
-@dataclass
-class ClassBalance:
-    """How the training set treats one class: keep a fraction, then add noisy copies.
-
-    The final count is about `keep × copies × n`: the kept originals plus `copies − 1`
-    noisy copies of each (paper §4.2: normal keep 1/7; authors' code: copies 3/2/2).
-    """
-
-    keep: float = 1.0
-    copies: int = 1
 
 
 @dataclass
@@ -277,45 +258,11 @@ def _check_ros(ros: RosConfig) -> None:
             _fail(f"ros.{key}", f"must be > 0, got {getattr(ros, key)}")
 
 
-def check_balance(rule: ClassBalance, key: str) -> None:
-    if not 0 < rule.keep <= 1:
-        raise ConfigError(f"{key}.keep: must be in (0, 1], got {rule.keep}")
-    if rule.copies < 1:
-        raise ConfigError(f"{key}.copies: must be >= 1, got {rule.copies}")
-
-
-def load_config(schema: type[T], source: Any, group: str) -> T:
-    """Build a validated dataclass `schema` from a config name in `conf/<group>/`, a YAML path,
-    a dict or a Hydra node (an instance of `schema` passes through).
-
-    Raises:
-        ConfigError: naming the file and the offending key, e.g. `robot.lidar.n_beams`.
-    """
-    if isinstance(source, schema):
-        return source
-    origin = "<config>"
-    if isinstance(source, str | Path):
-        path = Path(source)
-        if not path.suffix:
-            path = CONF_DIR / group / f"{source}.yaml"
-        if not path.is_file():
-            known = sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
-            raise ConfigError(f"{path}: no such {group} config (known: {known})")
-        origin = str(path)
-        source = OmegaConf.load(path)
-        source.pop("defaults", None)  # the Hydra schema line; the schema is applied here
-    try:
-        config = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(schema), source))
-    except OmegaConfBaseException as error:
-        key = getattr(error, "full_key", None) or "?"
-        reason = str(error.msg).splitlines()[0]
-        raise ConfigError(f"{origin}: {group}.{key}: {reason}") from None
-    except ConfigError as error:
-        raise ConfigError(f"{origin}: {error}") from None
-    assert isinstance(config, schema)
-    return config
-
-
 def load_robot(source: str | Path | dict[str, Any] | DictConfig | RobotConfig) -> RobotConfig:
     """A validated `RobotConfig` from a name (`conf/robot/<name>.yaml`), a path, a dict, a node."""
     return load_config(RobotConfig, source, "robot")
+
+
+# The schema of conf/robot/*.yaml (`defaults: [base_robot, _self_]`): a wrong key or type fails
+# when Hydra composes the config, naming the key.
+ConfigStore.instance().store(group="robot", name="base_robot", node=RobotConfig)

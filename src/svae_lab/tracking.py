@@ -21,19 +21,33 @@ import time
 import traceback
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
+from hydra.core.config_store import ConfigStore
 from lightning.pytorch.loggers import MLFlowLogger
 from mlflow.entities import Metric, Param
 from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
 
-from svae_lab.robot import CONF_DIR
+from svae_lab.paths import PROJECT_DIR
 
-PROJECT_DIR = CONF_DIR.parent
 T = TypeVar("T")
+
+
+@dataclass
+class LoggerConfig:
+    """The schema of conf/logger/*.yaml (`defaults: [base_logger, _self_]`): where runs go."""
+
+    tracking_uri: str | None = None
+    experiment_name: str = "svae_lab"
+    artifact_location: str | None = None
+    log_artifacts: bool = True
+
+
+ConfigStore.instance().store(group="logger", name="base_logger", node=LoggerConfig)
 
 
 def default_tracking_uri() -> str:

@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import hydra
 import lightning as L
 import torch
+from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig, OmegaConf
 
 from svae_lab import sweep as sweeps
@@ -33,7 +35,7 @@ from svae_lab.builders import (
     method_name,
     thread_count,
 )
-from svae_lab.config import CONF_DIR
+from svae_lab.paths import CONF_DIR
 from svae_lab.robot import load_robot
 from svae_lab.tracking import RunRecord
 
@@ -106,6 +108,13 @@ class Progress:
         if self.sweep:
             line = sweeps.progress_line(self.sweep, self.record.client, line)
         print(f"[svae_lab] {line}", flush=True)
+
+
+def compose_config(overrides: Sequence[str] = (), return_hydra_config: bool = False) -> DictConfig:
+    """The config as `python -m svae_lab.train OVERRIDES…` composes it, outside a Hydra app
+    (tests, benchmarks); the schemas are registered by the modules `train` imports."""
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("train", overrides=list(overrides), return_hydra_config=return_hydra_config)
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="train")

@@ -22,9 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
+from svae_lab.config import ConfigError
 from svae_lab.data.bags import LABEL_TYPE, RESET_TYPE, SCAN_TYPE, UNLABELLED_NAME, normalise_type
 from svae_lab.data.runlog import RunLog
-from svae_lab.robot import ConfigError, RobotConfig
+from svae_lab.robot import RobotConfig
 
 BAG_START_NS = 1_577_836_800 * 1_000_000_000
 FRAME_ID = "laser"

@@ -23,13 +23,39 @@ from typing import Any
 import lightning as L
 import numpy as np
 import torch
+from hydra.core.config_store import ConfigStore
 
-from svae_lab.data.features import FeatureStats, run_features
+from svae_lab.config import ConfigError
+from svae_lab.data.balance import ClassBalance, balance_plan, balance_rules, noisy_copies
+from svae_lab.data.features import SECTORS, FeatureStats, run_features
 from svae_lab.data.runlog import Dataset, read_dataset
 from svae_lab.data.splits import RunSplit, split_runs
-from svae_lab.robot import ClassBalance, ConfigError, RobotConfig, check_balance
+from svae_lab.robot import RobotConfig
 
 AUGMENTATION_MODES = ("fresh", "fixed", "none")
+
+
+@dataclass
+class DataConfig:
+    """The schema of conf/data/*.yaml (`defaults: [base_data, _self_]`): the arguments of
+    `FieldDataModule`, and `path` / `simulator` / `cache_dir`, which
+    `svae_lab.builders.dataset_path` resolves to its `path`."""
+
+    path: str | None = None
+    simulator: Any = "default"
+    cache_dir: str | None = None
+    split_seed: int = 0
+    test_fraction: float = 0.2
+    val_fraction: float = 0.1
+    batch_size: int = 64
+    eval_batch_size: int = 1024
+    balance: dict[str, ClassBalance] | None = None
+    augmentation: str = "fresh"
+    range_noise: float = 0.1
+    sector_noise: float = 0.4
+
+
+ConfigStore.instance().store(group="data", name="base_data", node=DataConfig)
 
 
 @dataclass
@@ -125,28 +151,12 @@ class FieldDataModule(L.LightningDataModule):
         self.val_fraction = val_fraction
         self.batch_size = batch_size
         self.eval_batch_size = eval_batch_size
-        self.balance = self._balance_rules(balance)
+        given = robot.balance if balance is None else balance
+        self.balance = balance_rules(given, robot.class_names, f"robot '{robot.name}'")
         self.augmentation = augmentation
         self.range_noise = range_noise
         self.sector_noise = sector_noise
         self.dataset: Dataset | None = None
-
-    def _balance_rules(self, balance: dict[str, Any] | None) -> list[ClassBalance]:
-        given = self.robot.balance if balance is None else balance
-        unknown = set(given) - set(self.robot.class_names)
-        if unknown:
-            raise ConfigError(
-                f"data.balance: class(es) {sorted(unknown)} are not among robot "
-                f"'{self.robot.name}' classes {self.robot.class_names}"
-            )
-        rules = []
-        for name in self.robot.class_names:
-            rule = given.get(name, ClassBalance())
-            if not isinstance(rule, ClassBalance):
-                rule = ClassBalance(**dict(rule))
-            check_balance(rule, f"data.balance.{name}")
-            rules.append(rule)
-        return rules
 
     def setup(self, stage: str | None = None) -> None:
         if self.dataset is not None:
@@ -162,7 +172,9 @@ class FieldDataModule(L.LightningDataModule):
         self.test_split = self._gather([by_id[i] for i in self.run_split.test])
         self.dataset = Dataset(self.dataset.root, self.dataset.info, runs=[])  # see docstring
         self.stats = FeatureStats.fit(self.train_split.x_l)
-        self._balanced_originals, self._copy_rows = self._balance_plan()
+        self._balanced_originals, self._copy_rows = balance_plan(
+            self.train_split.y, self.balance, self.split_seed
+        )
         if self.augmentation != "fresh":  # drawn once; "fresh" draws them each epoch instead
             self._fixed_copies = self._noisy_copies(np.random.default_rng(self.seed))
 
@@ -191,29 +203,11 @@ class FieldDataModule(L.LightningDataModule):
             reset=np.concatenate([run.reset[m] for run, m in zip(runs, labelled)]),
         )
 
-    def _balance_plan(self) -> tuple[np.ndarray, np.ndarray]:
-        """Rows of the training split kept as originals, and the rows copied with noise."""
-        rng = np.random.default_rng(self.split_seed)
-        kept, copies = [], []
-        for label, rule in enumerate(self.balance):
-            rows = np.flatnonzero(self.train_split.y == label)
-            n_keep = max(1, round(rule.keep * len(rows))) if len(rows) else 0
-            rows = np.sort(rng.choice(rows, size=n_keep, replace=False))
-            kept.append(rows)
-            copies.extend([rows] * (rule.copies - 1))
-        empty = np.zeros(0, np.int64)
-        return np.concatenate(kept), np.concatenate(copies) if copies else empty
-
     def _noisy_copies(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        x_h = self.train_split.x_h[self._copy_rows]
-        x_l = self.train_split.x_l[self._copy_rows].copy()
+        x_h, x_l = self.train_split.x_h[self._copy_rows], self.train_split.x_l[self._copy_rows]
         if self.augmentation == "none":
-            return x_h, x_l
-        x_h = x_h * (1 + self.range_noise * rng.standard_normal(x_h.shape, dtype=np.float32))
-        sectors = x_l[:, 2:]
-        x_l[:, 2:] = sectors * (1 + self.sector_noise * rng.standard_normal(sectors.shape))
-        x_l[:, 2:] = np.clip(x_l[:, 2:], 0.0, 1.0)
-        return np.clip(x_h, 0.0, 1.0), x_l
+            return x_h, x_l.copy()
+        return noisy_copies(x_h, x_l, rng, self.range_noise, self.sector_noise, SECTORS)
 
     @property
     def n_train(self) -> int:

@@ -18,6 +18,17 @@ import numpy as np
 from svae_lab.data.runlog import RunLog
 from svae_lab.robot import RobotConfig
 
+SPEEDS = ("v_left", "v_right")
+"""The first columns of x_l: the wheel speeds, as measured."""
+SECTORS = slice(len(SPEEDS), None)
+"""The columns of x_l after the speeds: one mean of x_h per sector of the robot config."""
+
+
+def x_l_names(robot: RobotConfig) -> list[str]:
+    """The names of the L columns of x_l in order: `v_left`, `v_right`, `sector_mean[lo,hi]deg`…"""
+    sectors = [f"sector_mean[{lo:g},{hi:g}]deg" for lo, hi in robot.sectors_deg]
+    return [*SPEEDS, *sectors]
+
 
 def scan_features(ranges: np.ndarray, robot: RobotConfig) -> np.ndarray:
     """(T, H) ranges in metres → (T, H) float32 x_h in [0, 1]."""

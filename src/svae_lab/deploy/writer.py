@@ -19,7 +19,7 @@ from pathlib import Path
 import onnx
 import torch
 
-from svae_lab.data.features import FeatureStats
+from svae_lab.data.features import FeatureStats, x_l_names
 from svae_lab.deploy.bundle import (
     METADATA_KEY,
     ONNX_FILE,
@@ -39,12 +39,6 @@ from svae_lab.robot import RobotConfig
 
 OPSET = 17
 INPUTS = ("ranges", "wheel_speeds")
-
-
-def x_l_names(robot: RobotConfig) -> list[str]:
-    """Names of the x_l features in order, e.g. `sector_mean[-30,-15]deg`."""
-    sectors = [f"sector_mean[{lo:g},{hi:g}]deg" for lo, hi in robot.sectors_deg]
-    return ["v_left", "v_right", *sectors]
 
 
 def export_onnx(graph: DetectorGraph, path: Path, n_beams: int, outputs: list[str]) -> None:

@@ -2,7 +2,7 @@
 
     python -m svae_lab.report                                   # the latest sweep of svae_lab
     python -m svae_lab.report --sweep <sweep id> --name paper
-    python -m svae_lab.report --group-by loss.alpha_factor      # rows per swept param value
+    python -m svae_lab.report --group-by model.loss.alpha_factor      # rows per swept param value
 
 Modules: `runs` (the sweep's runs, grouped into rows), `stats` (mean ± std, merged obstacles),
 `tables` (Markdown, CSV, LaTeX), `figures` (PNG from the runs' artefacts), `build`

@@ -31,7 +31,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--group-by",
         default="method",
         metavar="method|PARAM",
-        help="rows per method, or per value of a param such as loss.alpha_factor",
+        help="rows per method, or per value of a param such as model.loss.alpha_factor",
     )
     parser.add_argument(
         "--tracking-uri", help="MLflow store (default: $MLFLOW_TRACKING_URI, else mlruns/)"

@@ -273,7 +273,7 @@ def write_report(
         sweep_id: the parent run's `svae_lab.sweep_id` tag; None for the experiment's latest sweep.
         experiment: the MLflow experiment name.
         name: the report folder's name; None for the sweep's experiment config name, else its id.
-        group_by: "method", or a param key (e.g. `loss.alpha_factor`) for α / size sweeps.
+        group_by: "method", or a param key (e.g. `model.loss.alpha_factor`) for α / size sweeps.
         tracking_uri: None for `svae_lab.tracking.tracking_uri(None)`.
         out: the folder that holds the reports.
         ddof: 1 for the sample standard deviation over seeds, 0 for the population one.

@@ -1,7 +1,7 @@
 """The runs of one sweep, read from MLflow and grouped into the rows of the report.
 
     sweep = load_sweep(client, "svae_lab", sweep_id=None)      # None: the latest sweep
-    groups = group_runs(sweep.runs, "method")                 # or a param key: "loss.alpha_factor"
+    groups = group_runs(sweep.runs, "method")     # or a param key: "model.loss.alpha_factor"
 
 A sweep is a parent run tagged `svae_lab.role=sweep` with its jobs nested under it
 (`mlflow.parentRunId`). A run counts only when it FINISHED with every test metric; every other

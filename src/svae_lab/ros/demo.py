@@ -35,12 +35,14 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
+from svae_lab.config import ConfigError
 from svae_lab.data.bags import read_bag
 from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, read_dataset, write_dataset
 from svae_lab.data.splits import split_runs
 from svae_lab.deploy.bundle import BundleError, read_spec
+from svae_lab.paths import CONF_DIR
 from svae_lab.predict import predict
-from svae_lab.robot import CONF_DIR, ConfigError, RobotConfig, load_robot
+from svae_lab.robot import RobotConfig, load_robot
 from svae_lab.ros.node import NODE_NAME, OUTPUT_TOPICS
 from svae_lab.simulate import __main__ as simulate_cli
 from svae_lab.simulate.benchmark import ensure_benchmark

@@ -28,10 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
+from svae_lab.config import ConfigError
 from svae_lab.data.bags import BagError, normalise_type, read_field
 from svae_lab.deploy.bundle import BundleError
 from svae_lab.deploy.detector import Detector, ScanError
-from svae_lab.robot import ConfigError, RobotConfig, load_robot
+from svae_lab.robot import RobotConfig, load_robot
 from svae_lab.ros.stream import NoWheelSpeed, ScanStream
 
 NODE_NAME = "svae_lab_detector"

@@ -26,7 +26,8 @@ from typing import Any
 from tqdm import tqdm
 
 from svae_lab.data.runlog import DatasetInfo, RunLog, write_dataset
-from svae_lab.robot import CONF_DIR, RobotConfig, load_robot
+from svae_lab.paths import PROJECT_DIR
+from svae_lab.robot import RobotConfig, load_robot
 from svae_lab.simulate.config import SimulatorConfig, load_simulator
 from svae_lab.simulate.drive import simulate_run
 
@@ -36,7 +37,7 @@ PARALLEL_MIN_STEPS = 3000  # below this, worker start-up costs more than it save
 
 
 def default_cache_dir() -> Path:
-    return Path(os.environ.get(CACHE_ENV) or CONF_DIR.parent / ".cache" / "datasets")
+    return Path(os.environ.get(CACHE_ENV) or PROJECT_DIR / ".cache" / "datasets")
 
 
 def benchmark_key(robot: RobotConfig, sim: SimulatorConfig) -> str:

@@ -15,7 +15,8 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from svae_lab.robot import SIMULATOR_EVENTS, ConfigError, load_config
+from svae_lab.config import ConfigError, load_config
+from svae_lab.robot import SIMULATOR_EVENTS
 
 ANOMALIES = SIMULATOR_EVENTS[1:]
 

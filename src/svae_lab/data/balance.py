@@ -1,0 +1,95 @@
+"""Class balance of the training set (paper §4.2): keep a fraction of each class, then add copies
+with multiplicative noise.
+
+    rules = balance_rules(robot.balance, robot.class_names, "robot 'terrasentia'")
+    originals, rows = balance_plan(y, rules, seed=0)
+    x_h_copies, x_l_copies = noisy_copies(x_h[rows], x_l[rows], rng, 0.1, 0.4, SECTORS)
+
+Authors' code: normal keeps 1 in 7; untraversable obstacles get 3 copies in all, row collisions
+and traversable obstacles 2 (`copies` counts the original). The noise is ranges ×(1 + 0.1ε) and
+sector means ×(1 + 0.4ε), clipped to [0, 1]; the wheel speeds are copied unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from svae_lab.config import ConfigError
+
+
+@dataclass
+class ClassBalance:
+    """How the training set treats one class: keep a fraction, then add noisy copies.
+
+    The final count is about `keep × copies × n`: the kept originals plus `copies − 1`
+    noisy copies of each (paper §4.2: normal keep 1/7; authors' code: copies 3/2/2).
+    """
+
+    keep: float = 1.0
+    copies: int = 1
+
+
+def check_balance(rule: ClassBalance, key: str) -> None:
+    """Raise a `ConfigError` naming `key` unless 0 < keep ≤ 1 and copies ≥ 1."""
+    if not 0 < rule.keep <= 1:
+        raise ConfigError(f"{key}.keep: must be in (0, 1], got {rule.keep}")
+    if rule.copies < 1:
+        raise ConfigError(f"{key}.copies: must be >= 1, got {rule.copies}")
+
+
+def balance_rules(
+    given: Mapping[str, Any], class_names: Sequence[str], owner: str, key: str = "data.balance"
+) -> list[ClassBalance]:
+    """One checked `ClassBalance` per class, in label order (a class not in `given` is kept
+    whole); `owner` names whose classes these are in the error for an unknown class."""
+    unknown = set(given) - set(class_names)
+    if unknown:
+        raise ConfigError(
+            f"{key}: class(es) {sorted(unknown)} are not among {owner} classes {list(class_names)}"
+        )
+    rules = []
+    for name in class_names:
+        rule = given.get(name, ClassBalance())
+        if not isinstance(rule, ClassBalance):
+            rule = ClassBalance(**dict(rule))
+        check_balance(rule, f"{key}.{name}")
+        rules.append(rule)
+    return rules
+
+
+def balance_plan(
+    y: np.ndarray, rules: Sequence[ClassBalance], seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of (N,) labels `y` kept as originals, and the rows to copy with noise."""
+    rng = np.random.default_rng(seed)
+    kept, copies = [], []
+    for label, rule in enumerate(rules):
+        rows = np.flatnonzero(y == label)
+        n_keep = max(1, round(rule.keep * len(rows))) if len(rows) else 0
+        rows = np.sort(rng.choice(rows, size=n_keep, replace=False))
+        kept.append(rows)
+        copies.extend([rows] * (rule.copies - 1))
+    empty = np.zeros(0, np.int64)
+    return np.concatenate(kept), np.concatenate(copies) if copies else empty
+
+
+def noisy_copies(
+    x_h: np.ndarray,
+    x_l: np.ndarray,
+    rng: np.random.Generator,
+    range_noise: float,
+    sector_noise: float,
+    sectors: slice,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(N, H) x_h and (N, L) x_l of the rows to copy → their noisy copies, clipped to [0, 1];
+    `sectors` are the columns of x_l that hold sector means (`svae_lab.data.features.SECTORS`)."""
+    x_l = x_l.copy()
+    x_h = x_h * (1 + range_noise * rng.standard_normal(x_h.shape, dtype=np.float32))
+    means = x_l[:, sectors]
+    x_l[:, sectors] = means * (1 + sector_noise * rng.standard_normal(means.shape))
+    x_l[:, sectors] = np.clip(x_l[:, sectors], 0.0, 1.0)
+    return np.clip(x_h, 0.0, 1.0), x_l
