@@ -14,7 +14,8 @@ from svae_lab.deploy import Detector
 from svae_lab.export import ExportError, export_run, main
 from svae_lab.models.metrics import scores
 from svae_lab.models.networks import read_network
-from svae_lab.robot import CONF_DIR, load_robot
+from svae_lab.paths import CONF_DIR
+from svae_lab.robot import load_robot
 from svae_lab.train import train
 
 METHODS = sorted(path.stem for path in (CONF_DIR / "model").glob("*.yaml"))

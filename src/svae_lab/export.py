@@ -33,6 +33,7 @@ from mlflow.tracking import MlflowClient
 from mlflow.types import Schema, TensorSpec
 
 from svae_lab import tracking
+from svae_lab.config import ConfigError
 from svae_lab.data.features import FeatureStats
 from svae_lab.deploy.bundle import (
     NAN_POLICIES,
@@ -49,7 +50,7 @@ from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.deploy.writer import write_bundle
 from svae_lab.models.networks import read_network
 from svae_lab.report.runs import SweepNotFoundError, group_runs, load_sweep, sweep_class_names
-from svae_lab.robot import ConfigError, load_robot
+from svae_lab.robot import load_robot
 
 ARTIFACT_MODEL = "detector"
 ARTIFACT_BUNDLE = "bundle"
