@@ -234,7 +234,8 @@ def test_errors_name_bag_topic_message_and_field(tmp_path):
     with pytest.raises(BagError, match=expected):
         read_bag(bag, odd)
 
-    backwards = [scan + (T0 + k,) for k, scan in enumerate(scans_at([0.0, 0.4, 0.2]))]
+    # the third scan goes back behind the second, which falls between two steps
+    backwards = [scan + (T0 + k,) for k, scan in enumerate(scans_at([0.0, 0.1, 0.05]))]
     bag = write_custom_bag(tmp_path / "order.bag", backwards, wheels)
     expected = (
         r"order.bag: topic /terrasentia/scan, message 2, field "

@@ -227,7 +227,7 @@ def _read_streams(
     counts = dict.fromkeys(wanted, 0)
     period_ns = 1e9 / robot.system_rate_hz - 0.5e9 / robot.lidar.rate_hz
     wheel_scale = robot.encoders.wheel_radius_m if ros.wheel_units == "rad/s" else 1.0
-    beams: slice | None = None
+    previous_scan_ns: int | None = None
     connections = [c for c in reader.connections if c.topic in wanted]
     messages = tqdm(
         reader.messages(connections=connections),
@@ -249,11 +249,12 @@ def _read_streams(
         stream = streams[topic]
         if topic == ros.scan_topic:
             time_ns = stamp_ns(message)
-            if stream.time_ns and time_ns <= stream.time_ns[-1]:
+            if previous_scan_ns is not None and time_ns <= previous_scan_ns:
                 raise BagError(
                     f"{where(path, topic, index, 'header.stamp')}: {time_ns} ns does not come "
-                    f"after the previous step's {stream.time_ns[-1]} ns"
+                    f"after the previous scan's {previous_scan_ns} ns"
                 )
+            previous_scan_ns = time_ns
             context = where(path, topic, index, "ranges")
             beams = check_scan_geometry(
                 len(message.ranges), message.angle_min, message.angle_increment, robot, context
