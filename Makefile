@@ -8,8 +8,9 @@ export PIP_DISABLE_PIP_VERSION_CHECK := 1
 .DEFAULT_GOAL := help
 .PHONY: help install system-packages ros-bridge ros-demo test lint format simulate reproduce reproduce-quick ui benchmark clean
 UI_PORT ?= 5000
-BUNDLE ?= bundles/svae
+BUNDLE ?=
 ROS_DEMO_DIR ?= outputs/ros-demo
+ROS_DEMO_SIMULATOR ?= $(if $(BUNDLE),default,tiny)
 
 help: ## List the targets and what they do
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  %-18s %s\n", $$1, $$2}'
@@ -58,9 +59,8 @@ ui: $(STAMP) ## The MLflow UI over the project's store, on 127.0.0.1 only (UI_PO
 	$(BIN)/mlflow ui --backend-store-uri sqlite:///$(CURDIR)/mlruns/mlflow.db \
 		--default-artifact-root $(CURDIR)/mlruns/artifacts --host 127.0.0.1 --port $(UI_PORT)
 
-ros-demo: $(STAMP) system-packages ros-bridge ## A simulated test run's bag played to the ROS detector node on a real roscore, checked against predict (BUNDLE=bundles/svae)
-	@test -f $(BUNDLE)/detector.json || { echo "no bundle at $(BUNDLE): export one (README, ROS) or pass BUNDLE=DIR"; exit 2; }
-	$(BIN)/python -m svae_lab.ros.demo $(BUNDLE) --work $(ROS_DEMO_DIR)
+ros-demo: $(STAMP) system-packages ros-bridge ## A simulated test run's bag played to the ROS detector node on a real roscore, checked against predict (BUNDLE=DIR, else a quick SVAE is trained)
+	$(BIN)/python -m svae_lab.ros.demo $(if $(BUNDLE),$(BUNDLE),--train) --simulator $(ROS_DEMO_SIMULATOR) --work $(ROS_DEMO_DIR)
 
 benchmark: $(STAMP) ## Training throughput of each method beside a bare PyTorch loop, and the matmul rate
 	$(BIN)/python benchmarks/throughput.py

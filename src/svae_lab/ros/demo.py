@@ -1,10 +1,12 @@
 """A bag played to the detector node on a real ROS master, its answers compared with predict.
 
     python -m svae_lab.ros.demo BUNDLE [BAG] [--simulator default] [--work DIR] [--rate 1.0]
-    make ros-demo [BUNDLE=bundles/svae]
+    python -m svae_lab.ros.demo --train [--simulator tiny] --work DIR      # make ros-demo
 
 Without BAG it plays the first test run of the simulated benchmark of the bundle's robot (the
-run split of training's defaults), written with `python -m svae_lab.simulate ... --bag`.
+run split of training's defaults), written with `python -m svae_lab.simulate ... --bag`. With
+`--train` instead of BUNDLE it first trains an SVAE on that benchmark (a short budget, in an
+MLflow store of its own under the work folder) and exports it (`python -m svae_lab.export`).
 
 It starts `roscore` on a free loopback port, then `rosbag record` of the node's three outputs and
 the node (`roslaunch svae_lab detector.launch`, with a per-scan latency log), waits until the
@@ -247,9 +249,43 @@ def simulated_test_bag(robot: RobotConfig, simulator: str, work: Path) -> Path:
     return bag
 
 
+def train_bundle(simulator: str, work: Path, epochs: int = 20) -> Path:
+    """Train an SVAE on a simulated benchmark in a store under `work`, export it as a bundle."""
+    from mlflow.tracking import MlflowClient
+
+    from svae_lab.export import ExportError, export_run
+
+    store = f"sqlite:///{(work / 'mlflow.db').resolve()}"
+    command = [
+        sys.executable, "-m", "svae_lab.train", "model=svae", f"data.simulator={simulator}",
+        f"trainer.max_epochs={epochs}", "trainer.enable_progress_bar=false",
+        f"logger.artifact_location={(work / 'artifacts').resolve().as_uri()}",
+        f"hydra.run.dir={work / 'hydra'}",
+    ]  # fmt: skip
+    done = subprocess.run(command, env=dict(os.environ, MLFLOW_TRACKING_URI=store), check=False)
+    if done.returncode != 0:
+        raise DemoError(f"training the demo's SVAE failed ({done.returncode})")
+    client = MlflowClient(store)
+    experiments = client.search_experiments()
+    runs = client.search_runs(
+        [e.experiment_id for e in experiments], "attributes.status = 'FINISHED'", max_results=1
+    )
+    if not runs:
+        raise DemoError(f"no finished run in {store} after training")
+    bundle = work / "bundle"
+    try:
+        export_run(client, runs[0].info.run_id, bundle)
+    except ExportError as error:
+        raise DemoError(f"exporting the demo's SVAE failed: {error}") from None
+    return bundle
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m svae_lab.ros.demo", description=__doc__)
-    parser.add_argument("bundle", type=Path)
+    parser.add_argument("bundle", nargs="?", type=Path, help="the bundle (or --train one)")
+    parser.add_argument(
+        "--train", action="store_true", help="train and export an SVAE on the benchmark first"
+    )
     parser.add_argument(
         "bag", nargs="?", type=Path, help="a ROS 1 bag of the bundle's robot (default: simulated)"
     )
@@ -257,15 +293,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--work", type=Path, help="keep the logs and outputs here")
     parser.add_argument("--rate", type=float, default=1.0, help="rosbag play's rate (1: real time)")
     args = parser.parse_args(argv)
+    if (args.bundle is None) == (not args.train):
+        parser.error("give a BUNDLE or --train")
     if reason := ros_unavailable():
         print(f"error: {reason}", file=sys.stderr)
         return 2
     work = args.work or Path(tempfile.mkdtemp(prefix="svae_lab_ros_demo."))
     work.mkdir(parents=True, exist_ok=True)
     try:
-        robot = load_robot(read_spec(args.bundle).robot.name)
+        bundle = args.bundle or train_bundle(args.simulator, work)
+        robot = load_robot(read_spec(bundle).robot.name)
         bag = args.bag or simulated_test_bag(robot, args.simulator, work)
-        result = run_demo(args.bundle, bag, work, args.rate)
+        result = run_demo(bundle, bag, work, args.rate)
     except DemoError as error:
         print(f"error: {error} (logs: {work / 'ros'})", file=sys.stderr)
         return 1
