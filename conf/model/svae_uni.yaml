@@ -18,3 +18,10 @@ optimizer:
   # One fused pass over the parameters per step instead of a dozen: the same Adam update, but
   # for svae_uni (35 M parameters) the default update costs as much memory traffic as the matmuls.
   fused: true
+# x_l in the uni-modal input as the paper has it (m/s, sector means of the normalised scan), not
+# standardised: README "Why svae_uni was far below the paper"; `standardised` is the old input.
+x_l_units: paper
+# true: the first encoder layer without the six repeated blocks (1 086 inputs instead of 7 560),
+# the same layer and the same Adam steps in real arithmetic but rounded differently, so seeded
+# results differ (README "svae_uni's speed"); false, the default, is the literal layer.
+fold_repeated_input: false

@@ -76,7 +76,9 @@ def build_datamodule(cfg: DictConfig, robot: RobotConfig) -> FieldDataModule:
 
 
 def build_task(robot: RobotConfig, datamodule: FieldDataModule) -> TaskSpec:
-    return TaskSpec.for_robot(robot, datamodule.n_train, datamodule.n_train_batches)
+    return TaskSpec.for_robot(
+        robot, datamodule.n_train, datamodule.n_train_batches, x_l_stats=datamodule.stats
+    )
 
 
 def build_model(cfg: DictConfig, task: TaskSpec) -> FailureIdentifier:

@@ -23,6 +23,7 @@ from svae_lab.models.components import GenerativeNetwork, Network
 from svae_lab.models.metrics import scores
 
 if TYPE_CHECKING:
+    from svae_lab.data.features import FeatureStats
     from svae_lab.robot import RobotConfig
 
 Batch = Mapping[str, Tensor]
@@ -40,6 +41,8 @@ class TaskSpec:
         clip_m: Clip distance of the ranges in metres (x_h = clipped range / clip_m).
         n_train: N, the number of training datapoints (after balancing).
         n_train_batches: Number of training batches per epoch.
+        x_l_mean, x_l_std: The standardisation of the x_l the model is given (training-set
+            statistics); None where x_l is not standardised. svae_uni undoes it (paper units).
     """
 
     n_beams: int
@@ -48,14 +51,23 @@ class TaskSpec:
     clip_m: float
     n_train: int
     n_train_batches: int
+    x_l_mean: list[float] | None = None
+    x_l_std: list[float] | None = None
 
     @property
     def n_classes(self) -> int:
         return len(self.class_names)
 
     @classmethod
-    def for_robot(cls, robot: RobotConfig, n_train: int, n_train_batches: int) -> TaskSpec:
-        """The sizes and classes of a `RobotConfig`, with the training set's size."""
+    def for_robot(
+        cls,
+        robot: RobotConfig,
+        n_train: int,
+        n_train_batches: int,
+        x_l_stats: FeatureStats | None = None,
+    ) -> TaskSpec:
+        """The sizes and classes of a `RobotConfig`, with the training set's size and, where
+        given, the standardisation of x_l."""
         return cls(
             n_beams=robot.n_beams,
             n_low_dim=robot.n_low_dim,
@@ -63,6 +75,8 @@ class TaskSpec:
             clip_m=robot.clip_m,
             n_train=n_train,
             n_train_batches=n_train_batches,
+            x_l_mean=None if x_l_stats is None else list(x_l_stats.mean),
+            x_l_std=None if x_l_stats is None else list(x_l_stats.std),
         )
 
     @classmethod
@@ -77,7 +91,13 @@ class TaskSpec:
             clip_m=float(task["clip_m"]),
             n_train=int(task["n_train"]),
             n_train_batches=int(task["n_train_batches"]),
+            x_l_mean=_floats(task.get("x_l_mean")),
+            x_l_std=_floats(task.get("x_l_std")),
         )
+
+
+def _floats(values: Iterable[float] | None) -> list[float] | None:
+    return None if values is None else [float(value) for value in values]
 
 
 class FailureIdentifier(LightningModule, ABC):

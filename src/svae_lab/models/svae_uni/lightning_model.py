@@ -22,11 +22,13 @@ class SVAEUni(GenerativeFailureIdentifier):
     the loss reconstructs the whole input, x_l channels included.
 
     Args:
-        task: What the data decides (sizes, class names, dataset size).
+        task: What the data decides (sizes, class names, dataset size, x_l's standardisation).
         optimizer: Optimiser factory (Hydra `_partial_: true`).
         loss: σ² and α (`LossConfig` or the `loss` config node).
         latent_dim, encoder_hidden, decoder_hidden, classifier_hidden: the sizes of the
             `SVAEUniNetwork` (paper: 128, [2048, 1024], [1024, 2048], [64]).
+        fold_repeated_input, x_l_units: how the network computes its first layer and in which
+            units it repeats x_l (`SVAEUniNetwork`).
     """
 
     network: SVAEUniNetwork
@@ -40,6 +42,8 @@ class SVAEUni(GenerativeFailureIdentifier):
         encoder_hidden: Sequence[int] = (2048, 1024),
         decoder_hidden: Sequence[int] = (1024, 2048),
         classifier_hidden: Sequence[int] = (64,),
+        fold_repeated_input: bool = False,
+        x_l_units: str = "paper",
     ) -> None:
         super().__init__(task, optimizer)
         self.loss_config = LossConfig.from_mapping(loss)
@@ -52,12 +56,19 @@ class SVAEUni(GenerativeFailureIdentifier):
             encoder_hidden,
             decoder_hidden,
             classifier_hidden,
+            fold_repeated_input,
+            x_l_units,
         )
+        if self.task.x_l_mean is not None and self.task.x_l_std is not None:
+            self.network.set_x_l_statistics(self.task.x_l_mean, self.task.x_l_std)
 
     def loss_terms(self, batch: Batch) -> tuple[dict[str, Tensor], Tensor]:
         network = self.network
-        x = network.uni_modal_input(batch["x_h"], batch["x_l"])  # (B, H·(1+L))
-        mu, log_var = network.encoder(x)  # (B, d) each
+        x = network.uni_modal_input(batch["x_h"], batch["x_l"])  # (B, H·(1+L)), reconstructed
+        if network.fold_repeated_input:
+            mu, log_var = network.encode(batch["x_h"], batch["x_l"])  # (B, d) each
+        else:
+            mu, log_var = network.encoder(x)
         z = reparameterise(mu, log_var) if self.training else mu
         logits = network.classify(mu, log_var)  # (B, C)
         x_hat = network.decoder(z)  # (B, H·(1+L))
