@@ -11,7 +11,7 @@ from svae_lab.data.bag_writer import write_bag
 from svae_lab.data.bags import BagError, stamp_ns
 from svae_lab.data.runlog import DatasetInfo, read_dataset, write_dataset
 from svae_lab.deploy import Detector
-from svae_lab.deploy.decision import DecisionSettings
+from svae_lab.deploy.decision import DecisionSettings, decide
 from svae_lab.deploy.detector import ScanError
 from svae_lab.predict import predict
 from svae_lab.robot import load_robot
@@ -24,26 +24,37 @@ SETTINGS = DecisionSettings(hold_s=0.6, max_gap_s=None, debounce_k=2, debounce_n
 
 
 @pytest.fixture(scope="module")
-def toy_bundle(tmp_path_factory):
-    path = tmp_path_factory.mktemp("bundle") / "toy"
-    make_toy_bundle(path, ROBOT, seed=2, decision=SETTINGS)  # its classes vary over the run
-    return path
+def test_run(tiny_dataset):
+    """The simulated run with the most resets (then the most classes)."""
+    runs = read_dataset(tiny_dataset, ROBOT).runs
+    return max(runs, key=lambda r: (int(r.reset.sum()), len(set(r.label.tolist()))))
 
 
 @pytest.fixture(scope="module")
-def played_run(tiny_dataset, toy_bundle, tmp_path_factory):
-    """A simulated run with resets, its bag, and `svae_lab.predict` on it."""
+def toy_bundle(test_run, tmp_path_factory):
+    """A seeded toy bundle whose classes vary over the run and whose held (debounced) decisions
+    differ from them somewhere, so that equal outputs are a real check: the first such seed."""
+    root = tmp_path_factory.mktemp("bundle")
+    speeds = np.stack([test_run.v_left, test_run.v_right], axis=1)
+    for seed in range(20):
+        path = root / f"toy_{seed}"
+        make_toy_bundle(path, ROBOT, seed=seed, decision=SETTINGS)
+        classes = Detector(path).predict_proba(test_run.ranges, speeds)["probs"].argmax(axis=1)
+        held = decide(classes, test_run.t, test_run.reset, SETTINGS)
+        if len(set(classes.tolist())) >= 2 and (held != classes).any():
+            return path
+    pytest.fail("no toy bundle seed in 0..19 gives varied classes on the test run")
+
+
+@pytest.fixture(scope="module")
+def played_run(test_run, toy_bundle, tmp_path_factory):
+    """The run, its bag, and `svae_lab.predict` on it."""
     root = tmp_path_factory.mktemp("played")
-    runs = read_dataset(tiny_dataset, ROBOT).runs
-    run = max(runs, key=lambda r: (int(r.reset.sum()), len(set(r.label.tolist()))))
-    data = write_dataset(root / "data", DatasetInfo.for_robot(ROBOT), [run])
+    data = write_dataset(root / "data", DatasetInfo.for_robot(ROBOT), [test_run])
     predict(toy_bundle, data, root / "preds.parquet", threads=1, progress=False)
     table = pq.read_table(root / "preds.parquet").to_pandas()
-    # Not a trivial comparison: several classes, and held/debounced decisions that differ.
-    assert table["class"].nunique() >= 2
-    assert (table["class"] != table.decision).any()
-    bag = write_bag(run, ROBOT, root / f"{run.run_id}.bag")
-    return {"run": run, "bag": bag, "predicted": table}
+    bag = write_bag(test_run, ROBOT, root / f"{test_run.run_id}.bag")
+    return {"run": test_run, "bag": bag, "predicted": table}
 
 
 def test_stream_of_bag_messages_decides_like_predict(played_run, toy_bundle):
