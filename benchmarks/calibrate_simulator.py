@@ -1,15 +1,26 @@
-"""How hard is the simulated benchmark? Two simple baselines on its run-based test split.
+"""Calibrate the field simulator: the physics per class, and two linear probes against the paper.
 
     python benchmarks/calibrate_simulator.py [robot=terrasentia] [simulator=default]
+                                             [sector_features=mean|authors_flags]
 
-Generates (or reuses) the benchmark, splits it with `split_runs(..., seed=0)` and prints, on the
-test runs, the average per-class accuracy (mean recall over classes) and Cohen's kappa of
-(a) multinomial logistic regression on the standardised x_l only and
-(b) PCA(30) of x_h, with x_l, then logistic regression,
-both trained on the train runs with the class weights of the paper's balancing (the
-robot config's `balance`: keep × copies, e.g. normal 1/7, untraversable 3×), as the methods
-see them. The simulator is calibrated so
-that neither exceeds 90 % (DESIGN.md §3); calibrate with these two models only.
+The calibration protocol (README, "The simulated benchmark"): the simulator is tuned only with
+what this script prints and the physics tests (tests/test_simulate.py), never with the learned
+methods, which are its test. It generates (or reuses) the benchmark, splits it by run as
+training does (`split_runs(..., seed=0)`), and prints
+
+1. the physics per class, as the sensors show it: how close the nearest return ahead is, how
+   often the four front sectors are all (or any) within 25 cm (the authors' clearance test), how
+   tilted the corridor is, what the wheels do (share at cruise speed, share stopped);
+2. (a) logistic regression on the standardised x_l alone, and (b) PCA(30) of x_h with x_l, then
+   logistic regression (the paper's PCA+MLR), both trained on the train runs with the class
+   weights of the paper's balancing (the robot config's `balance`, keep × copies), and (b)'s
+   confusion matrix on the test runs beside the paper's PCA+MLR matrix (appendix A; columns
+   actual, rows predicted, % of actual);
+3. for a robot with the paper's four classes, the targets for (b) and whether they are met
+   (the exit status is 1 if one is not). The targets follow from the field data: normal driving
+   is easy to tell from every anomaly; the hard part, for a linear model, is telling an
+   untraversable obstacle from a row collision, since close plants at the front look alike
+   locally and only the corridor's global shape tells them apart (paper §4.3).
 """
 
 from __future__ import annotations
@@ -19,47 +30,136 @@ import sys
 import numpy as np
 from sklearn.decomposition import PCA
 from sklearn.linear_model import LogisticRegression
-from sklearn.metrics import cohen_kappa_score, confusion_matrix, recall_score
+from sklearn.metrics import cohen_kappa_score, confusion_matrix
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 
-from svae_lab.data.features import run_features
+from svae_lab.data.features import SECTOR_FEATURES, authors_clearance_flags, run_features
 from svae_lab.data.runlog import read_dataset
 from svae_lab.data.splits import split_runs
 from svae_lab.robot import load_robot
 from svae_lab.simulate.benchmark import ensure_benchmark
+from svae_lab.simulate.motion import encoder_quantum
+
+PAPER_CLASSES = ["normal", "row_collision", "untraversable_obstacle", "traversable_obstacle"]
+# Paper, appendix A, "Confusion matrix for PCA+MLR": rows predicted, columns actual, % of actual.
+PAPER_PCA_MLR = np.array(
+    [
+        [97.87, 0.00, 1.11, 0.00],
+        [1.50, 78.08, 81.11, 3.16],
+        [0.25, 2.74, 2.22, 0.00],
+        [0.37, 19.18, 15.56, 96.84],
+    ]
+)
+SHORT = {"normal": "normal", "row_collision": "row coll.", "untraversable_obstacle": "untrav."}
+SHORT["traversable_obstacle"] = "trav."
 
 
-def stack(runs, robot, ids):
+def stack(runs, robot, ids, sector_features):
     chosen = [run for run in runs if run.run_id in set(ids)]
-    x_h, x_l = zip(*(run_features(run, robot) for run in chosen), strict=True)
+    parts = [run_features(run, robot, sector_features) for run in chosen]
+    x_h, x_l = zip(*parts, strict=True)
     labels = np.concatenate([run.label for run in chosen]).astype(np.int64)
     keep = labels >= 0
     return np.concatenate(x_h)[keep], np.concatenate(x_l)[keep], labels[keep]
 
 
-def report(name, model, train, test, class_names) -> None:
+def physics(runs, robot) -> None:
+    """Per class: where the robot stands and what the front sectors and wheels read."""
+    ranges = np.concatenate([run.ranges for run in runs])
+    labels = np.concatenate([run.label for run in runs])
+    speed = np.concatenate([0.5 * (run.v_left + run.v_right) for run in runs])
+    flags = authors_clearance_flags(ranges, robot)
+    angle = np.rad2deg(robot.beam_angles_rad)
+    clipped = np.minimum(ranges, robot.clip_m)
+    ahead = clipped[:, np.abs(angle) <= 30].min(axis=1)
+    left = np.percentile(clipped[:, (angle > 30) & (angle < 120)], 10, axis=1)
+    right = np.percentile(clipped[:, (angle < -30) & (angle > -120)], 10, axis=1)
+    tilt = np.abs(np.log(np.maximum(left, 0.01) / np.maximum(right, 0.01)))
+    cruise, stopped = 0.7 * robot.body.cruise_speed_mps, 0.5 * encoder_quantum(robot)
+    print("physics per class (all runs): nearest return within ±30° (median, m); front sectors")
+    print("within 25 cm (authors' flags 0): all four / any; corridor asymmetry |ln(left/right)|;")
+    print(f"mean wheel speed: share >= 70 % of cruise ({cruise:.2f} m/s), share stopped")
+    print(f"  {'class':24s} {'steps':>6s} {'%':>5s} {'ahead':>6s} {'all4':>5s} {'any':>5s}"
+          f" {'asym':>5s} {'cruise':>7s} {'stop':>5s}")  # fmt: skip
+    for c, name in enumerate(robot.class_names):
+        m = labels == c
+        if not m.any():
+            continue
+        blocked = flags[m] == 0
+        print(
+            f"  {name:24s} {int(m.sum()):6d} {100 * m.mean():5.1f} {np.median(ahead[m]):6.2f}"
+            f" {100 * blocked.all(axis=1).mean():4.0f}% {100 * blocked.any(axis=1).mean():4.0f}%"
+            f" {np.median(tilt[m]):5.2f} {100 * (speed[m] >= cruise).mean():6.0f}%"
+            f" {100 * (np.abs(speed[m]) < stopped).mean():4.0f}%"
+        )
+
+
+def fit_and_score(name, model, train, test, class_names) -> np.ndarray:
+    """Fit, print the headline scores; returns the confusion matrix, % of actual (rows actual)."""
     model.fit(*train)
     predicted = model.predict(test[0])
-    recall = recall_score(test[1], predicted, average=None, labels=range(len(class_names)))
+    counts = confusion_matrix(test[1], predicted, labels=range(len(class_names)))
+    percent = 100 * counts / np.maximum(counts.sum(axis=1, keepdims=True), 1)
+    recall = np.diag(percent)
     kappa = cohen_kappa_score(test[1], predicted)
-    per_class = "  ".join(f"{c} {100 * r:.1f}" for c, r in zip(class_names, recall, strict=True))
-    print(f"{name}: avg per-class acc {100 * recall.mean():.1f} %, kappa {kappa:.3f}")
+    per_class = "  ".join(f"{SHORT.get(c, c)} {r:.1f}" for c, r in zip(class_names, recall))
+    print(f"{name}: avg per-class acc {recall.mean():.1f} %, kappa {kappa:.3f}")
     print(f"    per class: {per_class}")
-    print("    confusion (rows actual, columns predicted):")
-    print(confusion_matrix(test[1], predicted, labels=range(len(class_names))))
+    return percent
 
 
-def main(argv: list[str]) -> None:
+def print_beside_paper(percent: np.ndarray, class_names: list[str]) -> None:
+    """Ours beside the paper's PCA+MLR matrix, in the paper's layout (columns actual)."""
+    ours = percent.T  # rows predicted, columns actual
+    paper = PAPER_PCA_MLR if class_names == PAPER_CLASSES else None
+    head = "".join(f"{SHORT.get(c, c)[:9]:>9s}" for c in class_names)
+    print("(b) confusion, % of actual: columns actual, rows predicted")
+    print(f"  {'predicted':11s}{head}   |  paper (field data, appendix A)" if paper is not None
+          else f"  {'predicted':11s}{head}")  # fmt: skip
+    for r, name in enumerate(class_names):
+        row = "".join(f"{v:9.1f}" for v in ours[r])
+        side = "   | " + "".join(f"{v:9.2f}" for v in paper[r]) if paper is not None else ""
+        print(f"  {SHORT.get(name, name)[:11]:11s}{row}{side}")
+
+
+def targets(percent: np.ndarray) -> list[tuple[str, bool]]:
+    """The calibration targets for probe (b) (README), from its matrix (rows actual, %)."""
+    normal, row, untrav, trav = range(4)
+    untrav_errors = np.delete(percent[untrav], untrav)
+    return [
+        (f"normal >= 96 % ({percent[normal, normal]:.1f})", percent[normal, normal] >= 96),
+        (f"traversable >= 85 % ({percent[trav, trav]:.1f})", percent[trav, trav] >= 85),
+        (f"row collision 65-90 % ({percent[row, row]:.1f})", 65 <= percent[row, row] <= 90),
+        (f"untraversable <= 40 % ({percent[untrav, untrav]:.1f})", percent[untrav, untrav] <= 40),
+        (
+            f"most untraversable errors go to row collision ({percent[untrav, row]:.1f} of"
+            f" {untrav_errors.sum():.1f})",
+            percent[untrav, row] > 0.5 * untrav_errors.sum(),
+        ),
+        (
+            "no anomaly class > 10 % predicted normal ("
+            + ", ".join(f"{percent[c, normal]:.1f}" for c in (row, untrav, trav))
+            + ")",
+            bool((percent[1:, normal] <= 10).all()),
+        ),
+    ]
+
+
+def main(argv: list[str]) -> int:
     options = dict(arg.split("=", 1) for arg in argv)
     robot = load_robot(options.get("robot", "terrasentia"))
+    sector_features = options.get("sector_features", "mean")
+    if sector_features not in SECTOR_FEATURES:
+        raise SystemExit(f"sector_features: one of {SECTOR_FEATURES}, got {sector_features!r}")
     root = ensure_benchmark(robot, options.get("simulator", "default"), progress=True)
     dataset = read_dataset(root, robot)
     split = split_runs(dataset.runs, robot.n_classes, seed=0)
-    train_h, train_l, train_y = stack(dataset.runs, robot, split.train)
-    test_h, test_l, test_y = stack(dataset.runs, robot, split.test)
-    print(f"{root.name}: train {len(train_y)} steps, test {len(test_y)} steps")
+    train_h, train_l, train_y = stack(dataset.runs, robot, split.train, sector_features)
+    test_h, test_l, test_y = stack(dataset.runs, robot, split.test, sector_features)
+    print(f"{root.name}: train {len(train_y)}, test {len(test_y)} steps; x_l {sector_features}")
     print(f"test class counts: {np.bincount(test_y, minlength=robot.n_classes).tolist()}")
+    physics(dataset.runs, robot)
 
     weights = {
         label: robot.balance[name].keep * robot.balance[name].copies if name in robot.balance else 1
@@ -69,7 +169,7 @@ def main(argv: list[str]) -> None:
     def logistic():
         return LogisticRegression(class_weight=weights, max_iter=2000)
 
-    report(
+    fit_and_score(
         "(a) LR on x_l",
         make_pipeline(StandardScaler(), logistic()),
         (train_l, train_y),
@@ -82,14 +182,22 @@ def main(argv: list[str]) -> None:
     def joint(x_h, x_l):
         return np.concatenate([pca.transform(x_h), scaler.transform(x_l)], axis=1)
 
-    report(
+    percent = fit_and_score(
         "(b) PCA(30) of x_h + x_l, LR",
         make_pipeline(StandardScaler(), logistic()),
         (joint(train_h, train_l), train_y),
         (joint(test_h, test_l), test_y),
         robot.class_names,
     )
+    print_beside_paper(percent, robot.class_names)
+    if robot.class_names != PAPER_CLASSES:
+        return 0
+    results = targets(percent)
+    print("targets for (b):")
+    for text, met in results:
+        print(f"  [{'met' if met else 'MISSED'}] {text}")
+    return 0 if all(met for _, met in results) else 1
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    sys.exit(main(sys.argv[1:]))

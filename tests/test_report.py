@@ -266,7 +266,8 @@ def test_cost_table_has_time_per_run_and_recon_error_where_there_is_one(paper_re
 
 def test_failed_running_and_missing_seeds_are_reported_not_averaged(paper_report):
     report = (paper_report / "report.md").read_text()
-    assert report.splitlines()[0] == f"Profile: {PROFILE}"
+    reading = "x_l sector features: mean distance per sector (the paper's text)"
+    assert report.splitlines()[0] == f"Profile: {PROFILE}; {reading}"
     assert "- mlp: 3 of 4 seeds finished; seed 3 RUNNING" in report
     assert "- svae: 2 of 4 seeds finished; seed 2 FAILED, seed 3 missing" in report
     assert "sweep-paper" in report and "abc1234" in report and "fp1234" in report
@@ -337,7 +338,8 @@ def test_latest_sweep_grouped_by_a_param_on_a_three_class_robot(store, tmp_path)
     assert float(rows["loss.alpha_factor=0.1"]["kappa mean"]) == pytest.approx(0.75)
     assert rows["loss.alpha_factor=0.1"]["n"] == "2"
     report = (report_dir / "report.md").read_text()
-    assert not report.startswith("Profile:")
+    # No profile tag: the line only says which x_l reading the runs used (none recorded: mean).
+    assert report.startswith("Profile: x_l sector features: mean distance per sector")
     assert "Skipped: the class list ['normal', 'collision', 'obstacle']" in report
     assert "orchard_scout" in report
 

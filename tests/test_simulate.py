@@ -5,9 +5,15 @@ import math
 import numpy as np
 import pytest
 
+from svae_lab.data.features import (
+    authors_clearance_flags,
+    low_dim_features,
+    scan_features,
+    sector_columns,
+    sector_means,
+)
+from svae_lab.data.runlog import RunLog, read_dataset
 from svae_lab.config import ConfigError
-from svae_lab.data.features import run_features, scan_features, sector_means
-from svae_lab.data.runlog import read_dataset
 from svae_lab.robot import load_robot
 from svae_lab.simulate import benchmark
 from svae_lab.simulate.benchmark import ensure_benchmark
@@ -67,30 +73,88 @@ def test_same_seed_same_log_other_seed_other_log():
     assert not np.array_equal(first.ranges[:n], other.ranges[:n])
 
 
-def _features(dataset):
-    x_l = np.concatenate([run_features(run, TERRASENTIA)[1] for run in dataset.runs])
-    x_h = np.concatenate([scan_features(run.ranges, TERRASENTIA) for run in dataset.runs])
+def _per_step(dataset):
+    """Labels, authors' clearance flags (T, 4), mean wheel speed and the corridor's asymmetry."""
+    ranges = np.concatenate([run.ranges for run in dataset.runs])
     labels = np.concatenate([run.label for run in dataset.runs])
-    return x_h, x_l, labels
-
-
-def test_untraversable_obstacle_closes_the_front(tiny):
-    _, x_l, labels = _features(tiny)
-    front = x_l[:, 3:5].mean(axis=1)  # the two sectors either side of straight ahead
-    untraversable = TERRASENTIA.class_index("untraversable_obstacle")
-    assert front[labels == untraversable].mean() < front[labels == 0].mean() - 0.05
-
-
-def test_row_collision_shows_a_rotated_corridor(tiny):
-    # Pushed into one row, the robot sees that row much closer than the other.
-    ranges = np.concatenate([np.minimum(run.ranges, 1.8) for run in tiny.runs])
-    labels = np.concatenate([run.label for run in tiny.runs])
+    speed = np.concatenate([0.5 * (run.v_left + run.v_right) for run in dataset.runs])
+    clipped = np.minimum(ranges, 1.8)
     angle = degrees(TERRASENTIA)
-    left = np.percentile(ranges[:, (angle > 30) & (angle < 120)], 10, axis=1)
-    right = np.percentile(ranges[:, (angle < -30) & (angle > -120)], 10, axis=1)
+    left = np.percentile(clipped[:, (angle > 30) & (angle < 120)], 10, axis=1)
+    right = np.percentile(clipped[:, (angle < -30) & (angle > -120)], 10, axis=1)
     asymmetry = np.abs(np.log(left / right))
-    collision = TERRASENTIA.class_index("row_collision")
-    assert asymmetry[labels == collision].mean() > 1.5 * asymmetry[labels == 0].mean()
+    return labels, authors_clearance_flags(ranges, TERRASENTIA), speed, asymmetry
+
+
+CRUISE = TERRASENTIA.body.cruise_speed_mps
+
+
+def test_normal_driving_cruises_with_a_clear_front(tiny):
+    labels, flags, speed, _ = _per_step(tiny)
+    normal = labels == 0
+    assert (speed[normal] >= 0.7 * CRUISE).mean() > 0.8
+    assert (flags[normal].sum(axis=1) == 4).mean() > 0.9  # nothing within 25 cm ahead
+
+
+def test_untraversable_robot_stands_against_the_obstacle(tiny):
+    # The obstacle fills the four front sectors within 25 cm (the authors' clearance test).
+    labels, flags, speed, _ = _per_step(tiny)
+    untraversable = labels == TERRASENTIA.class_index("untraversable_obstacle")
+    assert (flags[untraversable].sum(axis=1) == 0).mean() > 0.5
+    assert (speed[untraversable] < 0.5 * CRUISE).mean() > 0.5
+
+
+def test_traversable_label_is_the_stop_or_crawl_before_and_on_the_obstacle(tiny):
+    # Not the driving after it: the wheels are slow in the labelled steps, the front is clear.
+    labels, flags, speed, _ = _per_step(tiny)
+    traversable = labels == TERRASENTIA.class_index("traversable_obstacle")
+    assert (speed[traversable] < 0.5 * CRUISE).mean() > 0.8
+    assert (flags[traversable].sum(axis=1) == 4).mean() > 0.8
+
+
+def test_row_collision_is_a_tilted_corridor_plants_close_and_wheels_not_cruising(tiny):
+    labels, flags, speed, asymmetry = _per_step(tiny)
+    collision = labels == TERRASENTIA.class_index("row_collision")
+    assert asymmetry[collision].mean() > 1.5 * asymmetry[labels == 0].mean()
+    assert (flags[collision].sum(axis=1) < 4).mean() > 0.6  # plants within 25 cm ahead
+    assert (speed[collision] >= 0.7 * CRUISE).mean() < 0.2
+
+
+def test_authors_flags_follow_their_formula_on_a_hand_made_scan():
+    # The authors' detect_obstacles: clip at 250 mm, / 250, mean over beams 420:480, 480:540,
+    # 540:600, 600:660, truncated to int; x_l = [flags, v_left, v_right].
+    ranges = np.full(1080, 1.0)
+    ranges[420:480] = 0.3  # beyond 25 cm ...
+    ranges[479] = 0.249  # ... but for its last beam (-15.25°): one beam blocks a sector
+    ranges[480:540] = np.inf  # no return counts as clear
+    ranges[540:600] = 0.26
+    ranges[600:660] = 0.2
+    ranges[660] = 0.01  # outside every sector (+30°)
+    millimetres = np.where(np.isfinite(ranges), ranges * 1000, 30000)
+    expected = [
+        int((np.clip(millimetres, 0, 250) / 250)[lo : lo + 60].mean())
+        for lo in (420, 480, 540, 600)
+    ]
+    assert expected == [0, 1, 1, 0]
+    assert authors_clearance_flags(ranges[None], TERRASENTIA)[0].tolist() == expected
+    run = RunLog(
+        run_id="hand",
+        t=np.zeros(1),
+        ranges=ranges[None].astype(np.float32),
+        v_left=np.array([0.3], np.float32),
+        v_right=np.array([0.1], np.float32),
+        label=np.zeros(1, np.int8),
+        reset=np.zeros(1, bool),
+    )
+    x_h = scan_features(run.ranges, TERRASENTIA)
+    x_l = low_dim_features(run, x_h, TERRASENTIA, "authors_flags")[0]
+    np.testing.assert_allclose(x_l, [0, 1, 1, 0, 0.3, 0.1], rtol=1e-6)
+    assert sector_columns(TERRASENTIA, "authors_flags") == slice(0, 4)
+    mean = low_dim_features(run, x_h, TERRASENTIA, "mean")[0]
+    np.testing.assert_allclose(mean[:2], [0.3, 0.1], rtol=1e-6)
+    assert sector_columns(TERRASENTIA, "mean") == slice(2, 6)
+    with pytest.raises(ConfigError, match=r"data\.sector_features"):
+        low_dim_features(run, x_h, TERRASENTIA, "flags")
 
 
 def test_orchard_scout_simulates_its_own_beams_and_classes(tiny_dataset_orchard):

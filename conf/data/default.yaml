@@ -17,4 +17,8 @@ eval_batch_size: 1024
 balance: null
 augmentation: fresh       # fresh: new noise every epoch | fixed: the authors' fixed copies | none
 range_noise: 0.1          # copies: ranges × (1 + 0.1 ε)
-sector_noise: 0.4         # copies: sector means × (1 + 0.4 ε)
+sector_noise: 0.4         # copies: sector features × (1 + 0.4 ε)
+# x_l's sector features, two readings of the paper (README, "x_l"):
+#   mean (default): the paper's text, eq. 6: [v_left, v_right, mean clipped distance per sector]
+#   authors_flags:  the authors' code: [25 cm clearance flag per sector, v_left, v_right]
+sector_features: mean

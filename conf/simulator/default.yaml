@@ -9,5 +9,5 @@ events:
   # Normal slow-downs and brief stops: rarer and shorter than the code's defaults, so that, as in
   # the field data, a slow robot is more often an obstacle than normal driving (calibrated with
   # benchmarks/calibrate_simulator.py: PCA + LR stays well under 90 % average accuracy).
-  slowdowns_per_minute: 0.7
+  slowdowns_per_minute: 0.3
   slowdown_s: [1.0, 3.0]

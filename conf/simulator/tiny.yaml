@@ -2,7 +2,7 @@
 # situation occurs in at least three runs (tests/test_simulate.py checks it), and it generates
 # in well under two seconds.
 name: tiny
-seed: 3
+seed: 23
 n_runs: 12
 run_steps: [40, 60]
 events:
@@ -10,3 +10,4 @@ events:
   settle_s: 1.5
   hold_s: [1.0, 2.0]
   obstacle_distance_m: [0.8, 1.2]
+  weights: {row_collision: 0.34, untraversable_obstacle: 0.33, traversable_obstacle: 0.33}

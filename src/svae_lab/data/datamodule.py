@@ -27,7 +27,12 @@ from hydra.core.config_store import ConfigStore
 
 from svae_lab.config import ConfigError
 from svae_lab.data.balance import ClassBalance, balance_plan, balance_rules, noisy_copies
-from svae_lab.data.features import SECTORS, FeatureStats, run_features
+from svae_lab.data.features import (
+    FeatureStats,
+    check_sector_features,
+    run_features,
+    sector_columns,
+)
 from svae_lab.data.runlog import Dataset, read_dataset
 from svae_lab.data.splits import RunSplit, split_runs
 from svae_lab.robot import RobotConfig
@@ -53,6 +58,7 @@ class DataConfig:
     augmentation: str = "fresh"
     range_noise: float = 0.1
     sector_noise: float = 0.4
+    sector_features: str = "mean"
 
 
 ConfigStore.instance().store(group="data", name="base_data", node=DataConfig)
@@ -134,6 +140,7 @@ class FieldDataModule(L.LightningDataModule):
         augmentation: str = "fresh",
         range_noise: float = 0.1,
         sector_noise: float = 0.4,
+        sector_features: str = "mean",
     ):
         super().__init__()
         if augmentation not in AUGMENTATION_MODES:
@@ -141,6 +148,7 @@ class FieldDataModule(L.LightningDataModule):
                 f"data.augmentation: must be one of {list(AUGMENTATION_MODES)}, "
                 f"got {augmentation!r}"
             )
+        check_sector_features(sector_features)
         if batch_size <= 0:
             raise ConfigError(f"data.batch_size: must be a positive integer, got {batch_size}")
         self.robot = robot
@@ -156,6 +164,7 @@ class FieldDataModule(L.LightningDataModule):
         self.augmentation = augmentation
         self.range_noise = range_noise
         self.sector_noise = sector_noise
+        self.sector_features = sector_features
         self.dataset: Dataset | None = None
 
     def setup(self, stage: str | None = None) -> None:
@@ -179,7 +188,7 @@ class FieldDataModule(L.LightningDataModule):
             self._fixed_copies = self._noisy_copies(np.random.default_rng(self.seed))
 
     def _gather(self, runs: list) -> Split:
-        parts = [run_features(run, self.robot) for run in runs]
+        parts = [run_features(run, self.robot, self.sector_features) for run in runs]
         labelled = [run.label >= 0 for run in runs]
         if not runs:
             return Split(
@@ -207,7 +216,8 @@ class FieldDataModule(L.LightningDataModule):
         x_h, x_l = self.train_split.x_h[self._copy_rows], self.train_split.x_l[self._copy_rows]
         if self.augmentation == "none":
             return x_h, x_l.copy()
-        return noisy_copies(x_h, x_l, rng, self.range_noise, self.sector_noise, SECTORS)
+        columns = sector_columns(self.robot, self.sector_features)
+        return noisy_copies(x_h, x_l, rng, self.range_noise, self.sector_noise, columns)
 
     @property
     def n_train(self) -> int:

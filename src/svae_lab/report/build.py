@@ -83,6 +83,18 @@ def report_name(sweep: Sweep) -> str:
     return figures.slug(name)
 
 
+SECTOR_READINGS = {
+    "mean": "mean distance per sector (the paper's text)",
+    "authors_flags": "25 cm clearance flags per sector (the authors' code)",
+}
+
+
+def _sector_reading(runs: list) -> str:
+    """Which reading of x_l's sector features the runs used (runs from before the option: mean)."""
+    used = sorted({run.params.get("data.sector_features", "mean") for run in runs})
+    return "x_l sector features: " + ", ".join(SECTOR_READINGS.get(u, u) for u in used)
+
+
 def _header(sweep: Sweep, groups: list[Group], name: str, group_by: str, ddof: int) -> list[str]:
     runs = sweep.runs
     commits = {run.tags.get("git_commit") for run in [sweep.parent, *runs]} - {None}
@@ -92,8 +104,8 @@ def _header(sweep: Sweep, groups: list[Group], name: str, group_by: str, ddof: i
         statuses[run.status] = statuses.get(run.status, 0) + 1
     started = datetime.fromtimestamp(sweep.parent.start_time / 1000, UTC)
     lines = []
-    if profile := sweep.parent.tags.get("svae_lab.profile"):
-        lines += [f"Profile: {profile}", ""]
+    profile = sweep.parent.tags.get("svae_lab.profile")
+    lines += [f"Profile: {'; '.join(filter(None, [profile, _sector_reading(runs)]))}", ""]
     lines += [
         f"# svae_lab report: {name}",
         "",

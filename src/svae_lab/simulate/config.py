@@ -59,19 +59,21 @@ class MotionConfig:
     wheel_noise_mps: float = 0.02  # terrain bumps in each wheel's speed
     slip: list[float] = field(default_factory=lambda: [0.0, 0.08])  # normal wheel slip fraction
     push_depth_m: list[float] = field(default_factory=lambda: [0.05, 0.15])  # into a row or weed
-    stall_prob: float = 0.5  # blocked wheels stall (else they spin and slip)
+    # How much a fully blocked body slows the torque-limited motors (1: they stall), per episode.
+    blocked_load: list[float] = field(default_factory=lambda: [0.6, 1.0])
+    blocked_chatter: float = 3.0  # extra wheel-speed noise of loaded wheels slipping in the soil
 
 
 @dataclass
 class EventConfig:
     """How often each situation happens and how the robot and the operator behave."""
 
-    anomalies_per_minute: float = 1.8
+    anomalies_per_minute: float = 1.6
     weights: dict[str, float] = field(
         default_factory=lambda: {
-            "row_collision": 0.34,
-            "untraversable_obstacle": 0.26,
-            "traversable_obstacle": 0.40,
+            "row_collision": 0.55,
+            "untraversable_obstacle": 0.17,
+            "traversable_obstacle": 0.28,
         }
     )
     settle_s: float = 6.0  # normal driving after a reset before the next anomaly can start
@@ -81,11 +83,18 @@ class EventConfig:
     drift_heading_deg: list[float] = field(default_factory=lambda: [8.0, 22.0])
     wobbles_per_minute: float = 1.5  # normal drifts toward a row that recover before contact
     obstacle_distance_m: list[float] = field(default_factory=lambda: [1.2, 2.5])
-    stop_distance_m: list[float] = field(default_factory=lambda: [0.1, 0.5])
-    push_obstacle_prob: float = 0.3  # the robot drives into an untraversable obstacle
-    traversable_slow_s: list[float] = field(default_factory=lambda: [1.0, 3.5])
-    traversable_speed_mps: list[float] = field(default_factory=lambda: [0.0, 0.12])
-    traversable_visible_prob: float = 0.3  # a stone or stem reaches the scan plane
+    # Untraversable: contact this close to the obstacle's face (its outer leaves bend).
+    stop_gap_m: list[float] = field(default_factory=lambda: [0.0, 0.06])
+    # Held by a row or an obstacle, the navigation stops the motors after a reaction time with
+    # this probability; else the robot keeps pushing until the operator resets it.
+    give_up_prob: float = 0.5
+    give_up_s: list[float] = field(default_factory=lambda: [0.4, 1.5])
+    obstacle_dodge_m: list[float] = field(default_factory=lambda: [0.05, 0.22])  # veer off centre
+    # Traversable: the stop or crawl when a front wheel meets it, then the slow climb over it.
+    traversable_stop_s: list[float] = field(default_factory=lambda: [1.0, 3.5])
+    traversable_stop_speed_mps: list[float] = field(default_factory=lambda: [0.0, 0.06])
+    traversable_climb_speed_mps: list[float] = field(default_factory=lambda: [0.04, 0.14])
+    traversable_visible_prob: float = 0.15  # a stone or stem reaches the scan plane
     hold_s: list[float] = field(default_factory=lambda: [1.5, 4.5])  # until the operator resets
     reset_jump_m: list[float] = field(default_factory=lambda: [1.0, 3.0])
     label_jitter_steps: float = 1.5  # std of the annotator's onset/offset error

@@ -40,8 +40,11 @@ def _start_episode(
     event: str, sim: SimulatorConfig, robot: Robot, spacing: float, rng: np.random.Generator
 ) -> Episode:
     ev, motion, body = sim.events, sim.motion, robot.robot.body
-    hold = plan_hold(ev, rng, robot.robot.system_rate_hz)
-    stalled = bool(rng.random() < motion.stall_prob)
+    rate = robot.robot.system_rate_hz
+    hold = plan_hold(ev, rng, rate)
+    load = rng.uniform(*motion.blocked_load)
+    give_up = int(round(rng.uniform(*ev.give_up_s) * rate))
+    stop_after = give_up if rng.random() < ev.give_up_prob else None
     if event == "row_collision":
         return RowCollision(
             event,
@@ -49,13 +52,15 @@ def _start_episode(
             side=1 if rng.random() < 0.5 else -1,
             drift_heading=math.radians(rng.uniform(*ev.drift_heading_deg)),
             push_depth=rng.uniform(*motion.push_depth_m),
-            stalled=stalled,
+            load=load,
+            stop_after=stop_after,
+            rng=np.random.default_rng(rng.integers(2**63)),
         )
     lidar_x, _ = robot.lidar_xy
     x = lidar_x + rng.uniform(*ev.obstacle_distance_m)
     if event == "untraversable_obstacle":
         if rng.random() < 0.55:
-            width = min(rng.uniform(1.4, 2.5) * body.width_m, 0.95 * spacing)
+            width = min(rng.uniform(1.4, 2.2) * body.width_m, 0.95 * spacing)
             obstacle = weed_mass(rng, x, width)
         else:
             obstacle = lodged_plant(rng, x, spacing)
@@ -65,23 +70,23 @@ def _start_episode(
             hold,
             obstacle=obstacle,
             face_x=float(points.min()) if points.size else x,
-            stop_distance=rng.uniform(*ev.stop_distance_m),
-            pushes=bool(rng.random() < ev.push_obstacle_prob),
+            stop_gap=rng.uniform(*ev.stop_gap_m),
+            stop_after=stop_after,
             push_depth=rng.uniform(*motion.push_depth_m),
-            stalled=stalled,
+            load=load,
+            dodge=(1 if rng.random() < 0.5 else -1) * rng.uniform(*ev.obstacle_dodge_m),
         )
     track = 0.5 * body.width_m * (1 if rng.random() < 0.5 else -1)
     lateral = float(rng.choice([0.0, track])) + rng.normal(0, 0.03)
     return Traversable(
         event,
-        max(0, int(round(rng.uniform(0.0, 1.0) * robot.robot.system_rate_hz))),
+        hold,
         obstacle=small_obstacle(rng, x, lateral, ev.traversable_visible_prob),
         obstacle_x=x,
         lateral=lateral,
-        slow_steps=max(
-            1, int(round(rng.uniform(*ev.traversable_slow_s) * robot.robot.system_rate_hz))
-        ),
-        slow_speed=rng.uniform(*ev.traversable_speed_mps),
+        stop_steps=max(1, int(round(rng.uniform(*ev.traversable_stop_s) * rate))),
+        stop_speed=rng.uniform(*ev.traversable_stop_speed_mps),
+        climb_speed=rng.uniform(*ev.traversable_climb_speed_mps),
         drag=rng.uniform(0.3, 0.8),
     )
 
@@ -106,7 +111,7 @@ def simulate_run(robot_cfg: RobotConfig, sim: SimulatorConfig, run_index: int) -
     )
     # The box the body sweeps, in the sensor frame: what is in it is pushed aside.
     behind = 0.5 * body.length_m + body.lidar_offset_m
-    ahead = 0.5 * body.length_m - body.lidar_offset_m + PUSH_AHEAD_M
+    front = 0.5 * body.length_m - body.lidar_offset_m
     half_width = 0.5 * body.width_m + 0.02
 
     ranges = np.empty((n_steps, beams.n_beams), dtype=np.float32)
@@ -122,9 +127,11 @@ def simulate_run(robot_cfg: RobotConfig, sim: SimulatorConfig, run_index: int) -
             if episode.onset is not None:
                 class_index = robot_cfg.class_index(robot_cfg.event_classes[episode.event])
                 spans.append((episode.onset, step - 1, class_index))
-            jump = rng.uniform(*ev.reset_jump_m)
-            robot.place(robot.x + jump + 1.0, rng.normal(0, 0.03), rng.normal(0, 0.03))
-            reset[step], episode, settle = True, None, int(ev.settle_s * rate)
+            if episode.reset_after:
+                jump = rng.uniform(*ev.reset_jump_m)
+                robot.place(robot.x + jump + 1.0, rng.normal(0, 0.03), rng.normal(0, 0.03))
+                reset[step] = True
+            episode, settle = None, int(ev.settle_s * rate)
         settle -= 1
         if episode is None:
             if row_penetration(robot, spacing)[0] > 0:  # drifted into a row on its own
@@ -151,12 +158,17 @@ def simulate_run(robot_cfg: RobotConfig, sim: SimulatorConfig, run_index: int) -
         speeds[step] = robot.step(command)
 
         lidar_x, lidar_y = robot.lidar_xy
-        world = field.near(lidar_x, sim.field.view_radius_m)
-        if episode is not None:
-            world = Primitives.concat([world, episode.obstacle])
-        local = world.to_sensor(lidar_x, lidar_y, robot.heading).outside_box(
-            -behind, ahead, half_width
+        # Leaves ahead are bent aside by a moving body, not by one the plants hold back.
+        canopy = (
+            field.near(lidar_x, sim.field.view_radius_m)
+            .to_sensor(lidar_x, lidar_y, robot.heading)
+            .outside_box(-behind, front + PUSH_AHEAD_M * (1.0 - command.blocked), half_width)
         )
+        parts = [canopy]
+        if episode is not None:
+            obstacle = episode.obstacle.to_sensor(lidar_x, lidar_y, robot.heading)
+            parts.append(obstacle.outside_box(-behind, front, half_width))
+        local = Primitives.concat(parts)
         ranges[step] = _sense(local, beams, robot_cfg, rng, sim.field.view_radius_m)
     if episode is not None and episode.onset is not None:
         class_index = robot_cfg.class_index(robot_cfg.event_classes[episode.event])

@@ -2,12 +2,14 @@
 
 An episode only sets up the world and the robot's intent (drift toward a row, an obstacle ahead);
 what is labelled, and when, follows from what the robot then physically does:
-- row collision: the heading drifts until a front corner pushes into a row; onset at contact;
+- row collision: the heading drifts until a front corner crashes into a row; the stems stop the
+  body, the loaded motors slow or stall, pressed plants lean over the front; onset at contact;
 - untraversable obstacle: a weed mass or lodged plant wider than the robot lies across the lane;
-  the robot stops in front of it (or pushes into it); onset at the stop;
-- traversable obstacle: a stone, clod or lodged stem mostly below the scan plane; the robot slows
-  or stops when a front wheel meets it, then climbs over; onset at the slow-down.
-Each ends when the operator resets the robot after a hold time.
+  the robot drives on until its front meets it and stands against it, stopped or pushing; onset
+  at contact; it ends when the operator resets the robot after a hold time, as a row collision;
+- traversable obstacle: a stone, clod or lodged stem mostly below the scan plane; the robot stops
+  or slows right down when a front wheel meets it, then climbs over slowly; the label spans the
+  stop and the climb and ends when the rear wheel is over, the robot driving on (no reset).
 """
 
 from __future__ import annotations
@@ -20,6 +22,11 @@ import numpy as np
 from svae_lab.simulate.config import EventConfig
 from svae_lab.simulate.field import Primitives, leaves_from
 from svae_lab.simulate.motion import Command, Robot
+
+WHEELBASE_FRACTION = 0.6  # axle distance / body length: the wheels sit inside the body
+CONTACT_BITE = 0.4  # share of the body's motion that stems or weeds stop at first contact
+DODGE_RANGE_M = 1.0  # the navigation reacts to an obstacle this close to the front
+HELD = 0.7  # a body this blocked has crashed: the row holds it
 
 
 def row_penetration(robot: Robot, spacing: float) -> tuple[float, int]:
@@ -36,18 +43,39 @@ def row_penetration(robot: Robot, spacing: float) -> tuple[float, int]:
     return best, side
 
 
+def contact_block(depth: float, push_depth: float) -> float:
+    """How blocked (0 … 1) a body is that reaches `depth` m into stems or a weed mass: they resist
+    from the first contact (CONTACT_BITE) and stop it within `push_depth`."""
+    return float(np.clip(CONTACT_BITE + depth / push_depth, 0.0, 1.0)) if depth > 0 else 0.0
+
+
 @dataclass
 class Episode:
-    """One anomalous situation; `onset` is the first truly anomalous step (None: not yet)."""
+    """One anomalous situation; `onset` is the first truly anomalous step (None: not yet).
+
+    `obstacle` is what the episode adds to the world (world frame); unlike the canopy's leaves,
+    the robot does not bend it out of the way ahead of its front, only crushes what its body
+    covers. `reset_after`: the operator repositions the robot when the episode is done.
+    """
 
     event: str
     hold_steps: int
     obstacle: Primitives = field(default_factory=Primitives.empty)
     onset: int | None = None
     done: bool = False
+    reset_after: bool = True
+    # Held by a row or an obstacle, the robot keeps driving into it (loaded motors, slipping
+    # wheels) until the navigation gives up and stops the motors this many steps after the
+    # onset (None: it never does before the operator's reset). Same for every held robot.
+    stop_after: int | None = None
 
     def command(self, step: int, robot: Robot, spacing: float, cruise: float) -> Command:
         raise NotImplementedError
+
+    def _drive(self, step: int, cruise: float) -> float:
+        """The speed commanded while held: cruise until the navigation stops the motors."""
+        given_up = self.onset is not None and self.stop_after is not None
+        return 0.0 if given_up and step - self.onset >= self.stop_after else cruise
 
     def _hold(self, step: int) -> None:
         if self.onset is not None and step - self.onset + 1 >= self.hold_steps:
@@ -56,83 +84,100 @@ class Episode:
 
 @dataclass
 class RowCollision(Episode):
+    """The heading drifts until a front corner crashes into a row; the stems there stop the body,
+    the motors slow or stall under the load, and the plants the corner presses lean over the
+    robot's front (`drape`, drawn at contact)."""
+
     side: int = 1
     drift_heading: float = 0.3
     push_depth: float = 0.1
-    stalled: bool = False
+    load: float = 1.0
+    rng: np.random.Generator = field(default_factory=np.random.default_rng)
 
     def command(self, step: int, robot: Robot, spacing: float, cruise: float) -> Command:
-        depth, _ = row_penetration(robot, spacing)
-        if depth > 0 and self.onset is None:
+        depth, side = row_penetration(robot, spacing)
+        blocked = contact_block(depth, self.push_depth)
+        if blocked >= HELD and self.onset is None:  # the annotator sees it held by the row
             self.onset = step
+            self.obstacle = pressed_plants(self.rng, robot, side)
         self._hold(step)
-        blocked = float(np.clip(depth / self.push_depth, 0.0, 1.0)) if depth > 0 else 0.0
         return Command(
-            speed=cruise,
+            speed=self._drive(step, cruise),
             centre_offset=self.side * (0.5 * spacing + 0.4),
             max_heading=self.drift_heading,
             blocked=blocked,
-            stalled=self.stalled,
+            load=self.load,
         )
 
 
 @dataclass
 class Untraversable(Episode):
+    """The robot drives on until its front meets the obstacle (it cannot tell weeds from canopy
+    leaves), then stands against it, pushing with loaded motors until the navigation stops
+    them, as against a row. The obstacle blocks the body wherever the front reaches past its
+    face. Within a metre the navigation takes the obstacle's edge for a row's and veers toward
+    the side it reads as more open (`dodge`, m off the centre line), so the robot often meets
+    it off centre and at an angle."""
+
     face_x: float = 0.0  # world x of the obstacle's near face
-    stop_distance: float = 0.3
-    pushes: bool = False
+    stop_gap: float = 0.03  # contact: leaves at the face bend, the stems behind them hold
     push_depth: float = 0.1
-    stalled: bool = False
+    load: float = 1.0
+    dodge: float = 0.0
 
     def command(self, step: int, robot: Robot, spacing: float, cruise: float) -> Command:
         gap = self.face_x - (robot.x + 0.5 * robot.robot.body.length_m)
-        if self.pushes:
-            if gap < 0 and self.onset is None:
-                self.onset = step
-            self._hold(step)
-            blocked = float(np.clip(-gap / self.push_depth, 0.0, 1.0))
-            return Command(speed=cruise, blocked=blocked, stalled=self.stalled)
-        if gap < self.stop_distance and self.onset is None:
+        if gap < self.stop_gap and self.onset is None:
             self.onset = step
         self._hold(step)
-        return Command(speed=0.0 if self.onset is not None else cruise)
+        blocked = contact_block(-gap, self.push_depth)
+        return Command(
+            speed=self._drive(step, cruise),
+            centre_offset=self.dodge if gap < DODGE_RANGE_M else 0.0,
+            blocked=blocked,
+            load=self.load,
+        )
 
 
 @dataclass
 class Traversable(Episode):
+    """A stone, clod or stem under one wheel track: when the front wheel meets it the robot stops
+    or slows right down (the torque is not enough at first), then climbs over it slowly, one
+    wheel dragging; the label spans the stop and the climb, until the rear wheel is over. The
+    robot then drives on: no reset."""
+
     obstacle_x: float = 0.0
     lateral: float = 0.0
-    slow_steps: int = 5
-    slow_speed: float = 0.05
+    stop_steps: int = 5
+    stop_speed: float = 0.0
+    climb_speed: float = 0.08
     drag: float = 0.5
-    climbed_at: int | None = None
+    reset_after: bool = False
 
     def command(self, step: int, robot: Robot, spacing: float, cruise: float) -> Command:
-        half = 0.5 * robot.robot.body.length_m
-        if self.onset is None and self.obstacle_x - (robot.x + half) < 0.03:
+        body, radius = robot.robot.body, robot.robot.encoders.wheel_radius_m
+        half_base = 0.5 * WHEELBASE_FRACTION * body.length_m
+        if self.onset is None and self.obstacle_x - (robot.x + half_base + radius) < 0.02:
             self.onset = step
         if self.onset is None:
             return Command(speed=cruise)
+        if self.obstacle_x < robot.x - half_base - radius:  # the rear wheel is over it
+            self.done = True
         left = self.lateral > robot.y  # obstacle under the left wheel (y to the left)
-        if step - self.onset < self.slow_steps:
-            drag = self.drag
-            speed = self.slow_speed
-        else:
-            drag, speed = 0.3 * self.drag, cruise
-            if self.climbed_at is None and self.obstacle_x < robot.x - half:
-                self.climbed_at = step
-            if self.climbed_at is not None and step - self.climbed_at >= self.hold_steps:
-                self.done = True
+        stopped = step - self.onset < self.stop_steps
+        drag = 0.5 * self.drag if stopped else self.drag
         return Command(
-            speed=speed, left_drag=drag if left else 0.0, right_drag=0.0 if left else drag
+            speed=self.stop_speed if stopped else self.climb_speed,
+            left_drag=drag if left else 0.0,
+            right_drag=0.0 if left else drag,
         )
 
 
 def weed_mass(rng: np.random.Generator, x: float, width: float) -> Primitives:
     """Weeds or a lodged tangle wider than the robot: short leaves and thin stems in an ellipse."""
     depth = rng.uniform(0.1, 0.3)
-    centre = rng.normal(0.0, 0.06)
-    n = int(rng.integers(20, 46))
+    centre = rng.normal(0.0, 0.1)
+    n = int(rng.integers(30, 61))
     r, a = np.sqrt(rng.random(n)), rng.uniform(0, 2 * math.pi, n)
     px = x + 0.5 * depth * (1 + r * np.cos(a))
     py = centre + 0.5 * width * r * np.sin(a)
@@ -146,18 +191,18 @@ def weed_mass(rng: np.random.Generator, x: float, width: float) -> Primitives:
         ],
         axis=1,
     )
-    return Primitives(stems[rng.random(k) < 0.75], leaves[rng.random(n) < 0.75])
+    return Primitives(stems[rng.random(k) < 0.75], leaves[rng.random(n) < 0.85])
 
 
 def lodged_plant(rng: np.random.Generator, x: float, spacing: float) -> Primitives:
     """A plant fallen from one row across the lane, leaves on its stem."""
     side = 1.0 if rng.random() < 0.5 else -1.0
-    angle = -side * rng.uniform(math.radians(35), math.radians(80))  # across, leaning forward
+    angle = -side * rng.uniform(math.radians(40), math.radians(85))  # across, leaning forward
     length = rng.uniform(0.9, 1.3) * spacing
     stem = leaves_from(
         np.array([x]), np.array([side * 0.5 * spacing]), np.array([angle]), np.array([length])
     )
-    n = int(rng.integers(6, 14))
+    n = int(rng.integers(10, 20))
     along = rng.uniform(0.1, 1.0, n) * length
     leaves = leaves_from(
         x + along * math.cos(angle),
@@ -167,6 +212,30 @@ def lodged_plant(rng: np.random.Generator, x: float, spacing: float) -> Primitiv
     )
     segments = np.concatenate([stem[rng.random(1) < 0.85], leaves[rng.random(n) < 0.7]])
     return Primitives(np.zeros((0, 3)), segments)
+
+
+def pressed_plants(rng: np.random.Generator, robot: Robot, side: int) -> Primitives:
+    """The plants of the row a front corner crashes into, as they lie against the robot (world
+    frame): leaves across part of its front, a few cm ahead, from the corner toward the middle,
+    and stems and leaves pressed along its side (the canopy the body pushes aside is dropped)."""
+    body = robot.robot.body
+    n = int(rng.integers(3, 9))
+    x = 0.5 * body.length_m + rng.uniform(0.01, 0.1, n)
+    y = side * (0.5 * body.width_m + rng.uniform(-0.03, 0.08, n))
+    angle = -side * (math.pi / 2 - rng.uniform(0.0, 0.7, n))
+    front = leaves_from(x, y, angle, rng.uniform(0.12, 0.4, n))
+    m = int(rng.integers(3, 8))
+    along = rng.uniform(-0.3, 0.5, m) * body.length_m
+    beside = side * (0.5 * body.width_m + rng.uniform(0.03, 0.08, m))
+    alongside = leaves_from(along, beside, rng.normal(0.0, 0.25, m), rng.uniform(0.1, 0.25, m))
+    local = np.concatenate([front, alongside])
+    local = local[rng.random(len(local)) < 0.85]
+    c, s = math.cos(robot.heading), math.sin(robot.heading)
+    world = np.empty_like(local)
+    for k in (0, 2):
+        world[:, k] = robot.x + c * local[:, k] - s * local[:, k + 1]
+        world[:, k + 1] = robot.y + s * local[:, k] + c * local[:, k + 1]
+    return Primitives(np.zeros((0, 3)), world)
 
 
 def small_obstacle(

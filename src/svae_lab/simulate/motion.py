@@ -2,9 +2,10 @@
 
 Motors follow the commanded wheel speeds with a first-order lag; the ground moves the body by the
 wheel speed less slip, and not at all where the body is blocked (pushed into a row or a weed
-mass). Encoders count the *wheel's* rotation, so a blocked robot whose wheels spin reports speed
-while standing still, and one whose wheels stall reports zero. Measured speeds are the tick count
-over one system period: multiples of 2πr / (counts_per_rev · dt).
+mass). A blocked body loads the motors, which slow down (torque-limited: `load` 1 stalls them)
+while the loaded wheels chatter and slip in the soil. Encoders count the *wheel's* rotation, so a
+blocked robot whose wheels still turn reports some speed while standing still. Measured speeds
+are the tick count over one system period: multiples of 2πr / (counts_per_rev · dt).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ class Command:
     centre_offset: float = 0.0  # m, added to the controller's idea of the centre line
     max_heading: float | None = None  # rad; None: the controller's own limit
     blocked: float = 0.0  # 0 free … 1 the body cannot move at all
-    stalled: bool = False  # blocked wheels stall (else they spin and slip)
+    load: float = 1.0  # how much a fully blocked body slows the motors (1: they stall)
     left_drag: float = 0.0  # extra slip on one wheel (climbing an obstacle), fraction
     right_drag: float = 0.0
 
@@ -77,15 +78,16 @@ class Robot:
         self.heading_error = decay * self.heading_error + spread * rng.normal(0, heading_std)
 
         target = self._controller(command)
-        if command.blocked > 0 and command.stalled:
-            target = target * (1.0 - command.blocked)  # torque-limited motors stall
+        # Torque-limited motors slow down against a blocked body; wheels that still turn slip.
+        target = target * (1.0 - command.blocked * command.load)
+        chatter = 1.0 + cfg.blocked_chatter * command.blocked * (1.0 - command.load)
         h = dt / cfg.substeps
         lag = 1.0 - math.exp(-h / cfg.motor_time_constant_s)
         width = self.robot.body.width_m
         drag = np.array([command.left_drag, command.right_drag])
         for _ in range(cfg.substeps):
             self.motor += lag * (target - self.motor)
-            wheel = self.motor + rng.normal(0.0, cfg.wheel_noise_mps, 2)
+            wheel = self.motor + rng.normal(0.0, cfg.wheel_noise_mps * chatter, 2)
             ground = wheel * (1.0 - self.slip) * (1.0 - drag) * (1.0 - command.blocked)
             speed, omega = 0.5 * (ground[0] + ground[1]), (ground[1] - ground[0]) / width
             self.heading += omega * h
