@@ -113,12 +113,12 @@ def print_beside_paper(percent: np.ndarray, class_names: list[str]) -> None:
     """Ours beside the paper's PCA+MLR matrix, in the paper's layout (columns actual)."""
     ours = percent.T  # rows predicted, columns actual
     paper = PAPER_PCA_MLR if class_names == PAPER_CLASSES else None
-    head = "".join(f"{SHORT.get(c, c)[:9]:>9s}" for c in class_names)
+    head = "".join(f"{SHORT.get(c, c)[:9]:>10s}" for c in class_names)
     print("(b) confusion, % of actual: columns actual, rows predicted")
     print(f"  {'predicted':11s}{head}   |  paper (field data, appendix A)" if paper is not None
           else f"  {'predicted':11s}{head}")  # fmt: skip
     for r, name in enumerate(class_names):
-        row = "".join(f"{v:9.1f}" for v in ours[r])
+        row = "".join(f"{v:10.1f}" for v in ours[r])
         side = "   | " + "".join(f"{v:9.2f}" for v in paper[r]) if paper is not None else ""
         print(f"  {SHORT.get(name, name)[:11]:11s}{row}{side}")
 
