@@ -254,6 +254,16 @@ def test_table1_mean_std_bold_and_n_are_computed_over_finished_seeds(paper_repor
     assert r"$\mathbf{97.00 \pm 1.41}$" in latex
 
 
+def test_table1_beside_the_paper_has_its_figures_and_the_differences(paper_report):
+    rows = _read_csv(paper_report / "tables" / "table1_beside_paper.csv")
+    assert list(rows) == ["mlp", "MLP, paper", "mlp − paper", "svae", "SVAE, paper", "svae − paper"]
+    assert float(rows["SVAE, paper"]["average mean"]) == pytest.approx(82.00)
+    assert float(rows["svae"]["average mean"]) == pytest.approx(75.25)
+    assert float(rows["svae − paper"]["average mean"]) == pytest.approx(75.25 - 82.00)
+    assert float(rows["mlp − paper"]["kappa mean"]) == pytest.approx(0.62 - 0.63)
+    assert "Beside the paper's Table 1" in (paper_report / "report.md").read_text()
+
+
 def test_cost_table_has_time_per_run_and_recon_error_where_there_is_one(paper_report):
     rows = _read_csv(paper_report / "tables" / "cost.csv")
     seeds = {"mlp": [10.0, 20.0, 30.0], "svae": [10.0, 20.0]}

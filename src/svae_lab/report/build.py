@@ -25,6 +25,7 @@ from mlflow.tracking import MlflowClient
 from svae_lab import tracking
 from svae_lab.report import figures
 from svae_lab.report.evaluation import add_event_sections
+from svae_lab.report.paper import beside_paper
 from svae_lab.report.robustness import add_robustness_section
 from svae_lab.report.runs import Group, Sweep, group_runs, load_sweep, sweep_class_names
 from svae_lab.report.stats import (
@@ -319,6 +320,9 @@ def write_report(
     table = results_table(groups, class_names, ddof, corner=group_by)
     doc.add("## Table 1: classification results", "", to_markdown(table))
     doc.files(write_table(table, report_dir / "tables", "table1"))
+    if group_by == "method" and (paper := beside_paper(table, class_names)) is not None:
+        doc.add("### Beside the paper's Table 1 (field data)", "", to_markdown(paper))
+        doc.files(write_table(paper, report_dir / "tables", "table1_beside_paper"))
     doc.add("Seeds per row:", "", *(f"- {group.status_line()}" for group in groups))
     cost = cost_table(groups, ddof, corner=group_by)
     doc.add("## Training time and reconstruction error", "", to_markdown(cost))
