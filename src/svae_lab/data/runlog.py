@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,7 @@ FORMAT_VERSION = 1
 COLUMNS = ("t", "ranges", "v_left", "v_right", "label", "reset")
 UNLABELLED = -1
 _RANGE_SCALE = {"m": 1.0, "mm": 1e-3}
+RUN_ID_PATTERN = re.compile(r"[A-Za-z0-9_\-][A-Za-z0-9_.\-]*")
 
 
 class RunLogError(ValueError):
@@ -99,13 +101,15 @@ def write_dataset(root: str | Path, info: DatasetInfo, runs: list[RunLog]) -> Pa
     (root / "runs").mkdir(parents=True, exist_ok=True)
     info.runs = {}
     for run in runs:
-        _write_run(root / "runs" / f"{run.run_id}.parquet", run, info.n_beams)
+        check_run_id(run.run_id, str(root / "runs"))
+        write_run(root / "runs" / f"{run.run_id}.parquet", run, info.n_beams)
         info.runs[run.run_id] = run.n_steps
     (root / "dataset.json").write_text(json.dumps(asdict(info), indent=2) + "\n")
     return root
 
 
-def _write_run(path: Path, run: RunLog, n_beams: int) -> None:
+def write_run(path: Path, run: RunLog, n_beams: int) -> None:
+    """Write one run as `runs/<run_id>.parquet` (t, ranges as a fixed-size list, …, reset)."""
     ranges = np.ascontiguousarray(run.ranges, dtype=np.float32)
     if ranges.ndim != 2 or ranges.shape[1] != n_beams:
         raise RunLogError(f"{path}: ranges has shape {ranges.shape}, expected (T, {n_beams})")
@@ -122,8 +126,23 @@ def _write_run(path: Path, run: RunLog, n_beams: int) -> None:
     pq.write_table(table, path, compression="zstd")
 
 
+# field of dataset.json -> (accepted JSON types, what the message says is expected)
+_INFO_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
+    "robot": ((str,), "a string"),
+    "n_beams": ((int,), "a positive integer"),
+    "angle_min_deg": ((int, float), "a number"),
+    "angle_increment_deg": ((int, float), "a number"),
+    "class_names": ((list,), "a list of strings"),
+    "system_rate_hz": ((int, float), "a positive number"),
+    "runs": ((dict,), "an object mapping run ids to step counts"),
+    "range_units": ((str,), "'m' or 'mm'"),
+    "format_version": ((int,), "an integer"),
+    "source": ((dict,), "an object"),
+}
+
+
 def read_info(root: str | Path) -> DatasetInfo:
-    """Read and check `dataset.json`."""
+    """Read and check `dataset.json`: every field present, of its type, and sensible."""
     path = Path(root) / "dataset.json"
     if not path.is_file():
         raise RunLogError(f"{path}: missing; a run-log dataset needs a dataset.json")
@@ -140,30 +159,50 @@ def read_info(root: str | Path) -> DatasetInfo:
     unknown = set(raw) - set(DatasetInfo.__dataclass_fields__)
     if unknown:
         raise RunLogError(f"{path}: unknown field(s) {sorted(unknown)}")
+    for key, value in raw.items():
+        types, expected = _INFO_TYPES[key]
+        if isinstance(value, bool) or not isinstance(value, types):
+            raise RunLogError(f"{path}: field '{key}' is {value!r}, expected {expected}")
     info = DatasetInfo(**raw)
     if info.format_version != FORMAT_VERSION:
         raise RunLogError(
             f"{path}: field 'format_version' is {info.format_version}, "
             f"this svae_lab reads version {FORMAT_VERSION}"
         )
-    if not isinstance(info.n_beams, int) or info.n_beams <= 0:
+    if info.n_beams <= 0:
         raise RunLogError(f"{path}: field 'n_beams' must be a positive integer, got {info.n_beams}")
+    if not math.isfinite(info.system_rate_hz) or info.system_rate_hz <= 0:
+        raise RunLogError(
+            f"{path}: field 'system_rate_hz' must be a positive number, got {info.system_rate_hz}"
+        )
+    if not info.class_names or not all(isinstance(name, str) for name in info.class_names):
+        raise RunLogError(
+            f"{path}: field 'class_names' is {info.class_names!r}, expected a list of strings"
+        )
     if info.range_units not in _RANGE_SCALE:
         raise RunLogError(
             f"{path}: field 'range_units' must be 'm' or 'mm', got {info.range_units}"
         )
-    if not isinstance(info.runs, dict) or not info.runs:
+    if not info.runs:
         raise RunLogError(f"{path}: field 'runs' must map run ids to step counts, and not be empty")
+    for run_id, n_steps in info.runs.items():
+        check_run_id(run_id, f"{path}: field 'runs'")
+        if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 0:
+            raise RunLogError(
+                f"{path}: field 'runs', run {run_id!r}: {n_steps!r} steps, "
+                "expected a number of steps"
+            )
     return info
 
 
 def check_robot_matches(info: DatasetInfo, robot: RobotConfig, where: str) -> None:
-    """A dataset can only be used with the robot whose beams and classes it was recorded with."""
+    """A dataset is only used with the robot whose beams, classes and rate it was recorded with."""
     expected = {
         "n_beams": robot.lidar.n_beams,
         "angle_min_deg": robot.lidar.angle_min_deg,
         "angle_increment_deg": robot.lidar.angle_increment_deg,
         "class_names": list(robot.class_names),
+        "system_rate_hz": float(robot.system_rate_hz),
     }
     for key, value in expected.items():
         actual = getattr(info, key)
@@ -219,10 +258,11 @@ def _read_run(path: Path, run_id: str, info: DatasetInfo) -> RunLog:
         ranges=ranges,
         v_left=_numeric(path, table, "v_left", np.float32),
         v_right=_numeric(path, table, "v_right", np.float32),
-        label=_numeric(path, table, "label", np.int64),
-        reset=_numeric(path, table, "reset", bool),
+        label=_labels(path, table),
+        reset=_resets(path, table),
     )
-    _check_run(path, run, len(info.class_names))
+    if (problem := find_problem(run, len(info.class_names))) is not None:
+        raise RunLogError(f"{path}: row {problem.row}, field '{problem.field}': {problem.message}")
     run.label = run.label.astype(np.int8)
     return run
 
@@ -261,9 +301,36 @@ def _numeric(path: Path, table: pa.Table, name: str, dtype: type) -> np.ndarray:
         row = int(np.flatnonzero(column.is_null().to_numpy(zero_copy_only=False))[0])
         raise RunLogError(f"{path}: row {row}, field '{name}': null")
     values = column.to_numpy()
-    if dtype is not bool and not np.issubdtype(values.dtype, np.number):
+    if not np.issubdtype(values.dtype, np.number) or values.dtype == bool:
         raise RunLogError(f"{path}: field '{name}' has type {column.type}, expected a number")
     return values.astype(dtype, copy=False)
+
+
+def _labels(path: Path, table: pa.Table) -> np.ndarray:
+    column = table.column("label")
+    if not pa.types.is_integer(column.type):
+        raise RunLogError(
+            f"{path}: field 'label' has type {column.type}, expected integers (class indices); "
+            "a float label would be truncated"
+        )
+    return _numeric(path, table, "label", np.int64)
+
+
+def _resets(path: Path, table: pa.Table) -> np.ndarray:
+    column = table.column("reset")
+    if column.null_count:
+        row = int(np.flatnonzero(column.is_null().to_numpy(zero_copy_only=False))[0])
+        raise RunLogError(f"{path}: row {row}, field 'reset': null")
+    if pa.types.is_boolean(column.type):
+        return column.to_numpy(zero_copy_only=False).astype(bool)
+    if not pa.types.is_integer(column.type):
+        raise RunLogError(
+            f"{path}: field 'reset' has type {column.type}, expected booleans (or integers 0/1)"
+        )
+    values = column.to_numpy()
+    if (row := _first((values != 0) & (values != 1))) is not None:
+        raise RunLogError(f"{path}: row {row}, field 'reset': {values[row]}, expected 0 or 1")
+    return values.astype(bool)
 
 
 def _first(mask: np.ndarray) -> int | None:
@@ -271,29 +338,49 @@ def _first(mask: np.ndarray) -> int | None:
     return int(rows[0]) if rows.size else None
 
 
-def _check_run(path: Path, run: RunLog, n_classes: int) -> None:
+@dataclass(frozen=True)
+class RunProblem:
+    """What is wrong with one run: the row (time step), the field and what was found."""
+
+    row: int
+    field: str
+    message: str
+
+
+def find_problem(run: RunLog, n_classes: int) -> RunProblem | None:
+    """The first problem of a run, or None: the checks every reader and writer applies."""
     nan_rows = np.isnan(run.ranges).any(axis=1)
     if (row := _first(nan_rows)) is not None:
         beam = int(np.flatnonzero(np.isnan(run.ranges[row]))[0])
-        raise RunLogError(f"{path}: row {row}, field 'ranges': NaN at beam {beam}")
+        return RunProblem(row, "ranges", f"NaN at beam {beam}")
     negative = (run.ranges < 0).any(axis=1)
     if (row := _first(negative)) is not None:
         beam = int(np.flatnonzero(run.ranges[row] < 0)[0])
-        raise RunLogError(
-            f"{path}: row {row}, field 'ranges': negative range {run.ranges[row, beam]} "
-            f"at beam {beam}"
-        )
+        return RunProblem(row, "ranges", f"negative range {run.ranges[row, beam]:g} at beam {beam}")
     for name in ("t", "v_left", "v_right"):
         if (row := _first(~np.isfinite(getattr(run, name)))) is not None:
-            raise RunLogError(f"{path}: row {row}, field '{name}': not a finite number")
+            return RunProblem(row, name, "not a finite number")
     if (row := _first(np.diff(run.t) <= 0)) is not None:
-        raise RunLogError(
-            f"{path}: row {row + 1}, field 't': time {run.t[row + 1]} does not increase "
-            f"(previous row: {run.t[row]})"
+        return RunProblem(
+            row + 1,
+            "t",
+            f"time {run.t[row + 1]} does not increase (previous row: {run.t[row]})",
         )
     bad_label = (run.label < UNLABELLED) | (run.label >= n_classes)
     if (row := _first(bad_label)) is not None:
+        return RunProblem(
+            row,
+            "label",
+            f"{run.label[row]} is outside the class list "
+            f"(0..{n_classes - 1}, or -1 for unlabelled)",
+        )
+    return None
+
+
+def check_run_id(run_id: object, where: str) -> None:
+    """A run id becomes a file name: letters, digits, `_`, `-`, `.`, not starting with a dot."""
+    if not isinstance(run_id, str) or not RUN_ID_PATTERN.fullmatch(run_id):
         raise RunLogError(
-            f"{path}: row {row}, field 'label': {run.label[row]} is outside the class list "
-            f"(0..{n_classes - 1}, or -1 for unlabelled)"
+            f"{where}: run id {run_id!r} is not a plain file name "
+            "(letters, digits, '_', '-', '.'; not starting with '.')"
         )
