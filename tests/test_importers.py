@@ -1,31 +1,10 @@
 import numpy as np
 import pytest
 
-from svae_lab.data.importers import import_authors_csv
+from authors_factory import write_authors_run
+from svae_lab.data.importers.authors import import_authors_csv
 from svae_lab.data.runlog import RunLogError, read_dataset
 from svae_lab.robot import load_robot
-
-N_RANGES = 1081  # the authors' files carry r_0 … r_1080
-
-
-def write_authors_run(root, name, authors_labels, t0=100.0, gap_at=None):
-    """One run in the authors' layout: LiDAR at 40 Hz in mm, system lines at 5 Hz."""
-    (root / "lidar").mkdir(parents=True, exist_ok=True)
-    (root / "system").mkdir(parents=True, exist_ok=True)
-    n_system = len(authors_labels)
-    lidar_lines = []
-    for j in range(8 * n_system):
-        t = t0 + j / 40 + (30.0 if gap_at is not None and j >= 8 * gap_at else 0.0)
-        ranges = [1000 + j + k for k in range(N_RANGES)]
-        ranges[5] = 0  # no return
-        lidar_lines.append(",".join([f"{t:.3f}"] + [str(r) for r in ranges]))
-    (root / "lidar" / f"{name}.csv").write_text("\n".join(lidar_lines) + "\n")
-    system_lines = []
-    for i, label in enumerate(authors_labels):
-        columns = ["0"] * 45
-        columns[40], columns[41] = f"{0.1 * i:.2f}", f"{-0.1 * i:.2f}"
-        system_lines.append(",".join(columns + [str(label)]))
-    (root / "system" / f"{name}.csv").write_text("\n".join(system_lines) + "\n")
 
 
 def test_import_pairs_lines_remaps_labels_and_converts_units(tmp_path):
@@ -69,3 +48,44 @@ def test_import_errors_name_file_and_line(tmp_path):
     (source / "system" / "other.csv").write_text("0\n")
     with pytest.raises(RunLogError, match=r"1 LiDAR files in lidar/ but 2 system files"):
         import_authors_csv(source, tmp_path / "out")
+
+
+def test_a_header_of_column_names_is_skipped_and_nothing_else(tmp_path):
+    source = tmp_path / "authors"
+    header = ",".join(["timestamp"] + [f"r_{k}" for k in range(1081)])
+    write_authors_run(source, "run", [0, 1, 2, 3], lidar_header=header)
+    run = read_dataset(import_authors_csv(source, tmp_path / "out")).runs[0]
+    np.testing.assert_array_equal(run.label, [0, 2, 3, 1])
+    np.testing.assert_allclose(run.t, 100.0 + 8 * np.arange(4) / 40, atol=1e-6)
+
+
+def test_overwrite_replaces_the_whole_dataset_and_a_failure_leaves_it_as_it_was(tmp_path):
+    first, second = tmp_path / "first", tmp_path / "second"
+    write_authors_run(first, "old_a", [0, 1, 0])
+    write_authors_run(first, "old_b", [0, 0, 2])
+    write_authors_run(second, "new", [0, 3, 0, 0])
+    destination = tmp_path / "out"
+    import_authors_csv(first, destination)
+    import_authors_csv(second, destination, overwrite=True)
+    assert [run.run_id for run in read_dataset(destination).runs] == ["new"]  # old runs gone
+    write_authors_run(second, "z_bad", [0, 9])  # the second run fails, after the first is done
+    with pytest.raises(RunLogError, match="z_bad.csv: line 2"):
+        import_authors_csv(second, destination, overwrite=True)
+    assert [run.run_id for run in read_dataset(destination).runs] == ["new"]
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["first", "out", "second"]
+
+
+def test_cli_refuses_a_non_empty_destination_with_exit_status_1(tmp_path, capsys):
+    from svae_lab.data.importers.__main__ import main
+
+    source = tmp_path / "authors"
+    write_authors_run(source, "run", [0, 1, 0])
+    destination = tmp_path / "out"
+    destination.mkdir()
+    (destination / "notes.txt").write_text("mine")
+    assert main(["authors", str(source), str(destination)]) == 1
+    assert "not empty" in capsys.readouterr().err
+    assert main(["authors", str(source), str(destination), "--overwrite"]) == 1
+    assert (destination / "notes.txt").read_text() == "mine"
+    assert main(["authors", str(source), str(tmp_path / "new")]) == 0
+    assert read_dataset(tmp_path / "new").n_steps == 3

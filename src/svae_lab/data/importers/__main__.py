@@ -1,0 +1,48 @@
+"""python -m svae_lab.data.importers LAYOUT SOURCE… DEST [--robot NAME] [--overwrite]"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from pathlib import Path
+
+from svae_lab.data.importers import IMPORTERS
+from svae_lab.data.runlog import RunLogError
+from svae_lab.robot import ConfigError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m svae_lab.data.importers",
+        description="Convert logs of another layout into a run-log dataset.",
+    )
+    layouts = parser.add_subparsers(dest="layout", required=True, metavar="LAYOUT")
+    for module_name in IMPORTERS:
+        module = importlib.import_module(f"svae_lab.data.importers.{module_name}")
+        command = layouts.add_parser(module.NAME, help=module.HELP, description=module.HELP)
+        module.add_arguments(command)
+        command.add_argument("destination", type=Path, help="the dataset folder to write")
+        command.add_argument("--robot", default="terrasentia", help="a conf/robot name or file")
+        command.add_argument(
+            "--overwrite",
+            action="store_true",
+            help="replace the run-log dataset already at DEST (nothing else is ever replaced)",
+        )
+        command.set_defaults(run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        path = args.run(args)
+    except (RunLogError, ConfigError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,220 @@
+"""Every bad input the platform must refuse, beside the message it must give (issue 11).
+
+Each case builds its input under `tmp_path` and returns the call that must fail; the table says
+what the error must say. A case that stops raising, or raises something vaguer, fails here.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from authors_factory import edit_line, write_authors_run
+from runlog_factory import make_dataset
+from svae_lab.data.importers.authors import import_authors_csv
+from svae_lab.data.runlog import read_dataset
+from svae_lab.robot import load_robot
+
+TERRASENTIA = load_robot("terrasentia")
+
+
+# ---- the authors' CSV importer ------------------------------------------------------------
+
+
+def _import(source, destination, **options):
+    return lambda: import_authors_csv(source, destination, **options)
+
+
+def non_empty_destination(tmp_path):
+    write_authors_run(tmp_path / "src", "run", [0, 1, 0])
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "notes.txt").write_text("not a dataset")
+    return _import(tmp_path / "src", tmp_path / "out")
+
+
+def overwrite_of_a_folder_that_is_no_dataset(tmp_path):
+    write_authors_run(tmp_path / "src", "run", [0, 1, 0])
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "notes.txt").write_text("not a dataset")
+    return _import(tmp_path / "src", tmp_path / "out", overwrite=True)
+
+
+def existing_dataset_without_overwrite(tmp_path):
+    write_authors_run(tmp_path / "src", "run", [0, 1, 0])
+    import_authors_csv(tmp_path / "src", tmp_path / "out")
+    return _import(tmp_path / "src", tmp_path / "out")
+
+
+def first_cell_not_a_number(tmp_path):
+    lidar, _ = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
+    edit_line(lidar, 0, lambda line: "oops" + line[line.index(",") :])
+    return _import(tmp_path / "src", tmp_path / "out")
+
+
+def time_going_back(tmp_path):
+    lidar, _ = write_authors_run(tmp_path / "src", "run", [0, 1, 0, 0])
+    edit_line(lidar, 16, lambda line: "99.000" + line[line.index(",") :])
+    return _import(tmp_path / "src", tmp_path / "out")
+
+
+def negative_range(tmp_path):
+    lidar, _ = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
+    edit_line(lidar, 8, lambda line: line.replace(",1010,", ",-1010,", 1))
+    return _import(tmp_path / "src", tmp_path / "out")
+
+
+def nan_wheel_velocity(tmp_path):
+    _, system = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
+    edit_line(
+        system,
+        2,
+        lambda line: ",".join("inf" if k == 41 else c for k, c in enumerate(line.split(","))),
+    )
+    return _import(tmp_path / "src", tmp_path / "out")
+
+
+def float_label_in_csv(tmp_path):
+    _, system = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
+    edit_line(system, 1, lambda line: line.rsplit(",", 1)[0] + ",0.7")
+    return _import(tmp_path / "src", tmp_path / "out")
+
+
+def short_lidar_line(tmp_path):
+    lidar, _ = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
+    edit_line(lidar, 16, lambda line: line.rsplit(",", 3)[0])
+    return _import(tmp_path / "src", tmp_path / "out")
+
+
+def empty_lidar_line(tmp_path):
+    lidar, _ = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
+    edit_line(lidar, 8, lambda line: "")
+    return _import(tmp_path / "src", tmp_path / "out")
+
+
+def extra_lidar_lines(tmp_path):
+    lidar, _ = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
+    longer, _ = write_authors_run(tmp_path / "longer", "run", [0, 1, 0, 0])
+    lidar.write_text(longer.read_text())
+    return _import(tmp_path / "src", tmp_path / "out")
+
+
+def files_named_differently(tmp_path):
+    write_authors_run(tmp_path / "src", "run_a", [0, 1, 0])
+    _, system = write_authors_run(tmp_path / "src", "run_b", [0, 1, 0])
+    (tmp_path / "src" / "lidar" / "run_b.csv").rename(tmp_path / "src" / "lidar" / "run_c.csv")
+    return _import(tmp_path / "src", tmp_path / "out")
+
+
+def run_id_with_path_characters(tmp_path):
+    write_authors_run(tmp_path / "src", "..hidden", [0, 1, 0])
+    return _import(tmp_path / "src", tmp_path / "out")
+
+
+# ---- the run-log reader -------------------------------------------------------------------
+
+
+def _dataset_with(tmp_path, **columns):
+    """A small dataset whose run_001 has `columns` replaced (Arrow arrays)."""
+    root, _ = make_dataset(tmp_path / "ds", TERRASENTIA, n_runs=2, n_steps=20)
+    path = root / "runs" / "run_001.parquet"
+    table = pq.read_table(path)
+    for name, values in columns.items():
+        index = table.column_names.index(name)
+        table = table.remove_column(index).add_column(index, name, values)
+    pq.write_table(table, path)
+    return lambda: read_dataset(root, TERRASENTIA)
+
+
+def float_label(tmp_path):
+    labels = np.zeros(27)
+    labels[4] = 0.7
+    return _dataset_with(tmp_path, label=pa.array(labels))
+
+
+def reset_of_two(tmp_path):
+    reset = np.zeros(27, dtype=np.int64)
+    reset[3] = 2
+    return _dataset_with(tmp_path, reset=pa.array(reset))
+
+
+def reset_of_minus_five(tmp_path):
+    reset = np.zeros(27, dtype=np.int64)
+    reset[8] = -5
+    return _dataset_with(tmp_path, reset=pa.array(reset))
+
+
+def float_reset(tmp_path):
+    return _dataset_with(tmp_path, reset=pa.array(np.zeros(27)))
+
+
+def _info_with(tmp_path, **fields):
+    root, _ = make_dataset(tmp_path / "ds", TERRASENTIA, n_runs=2, n_steps=20)
+    info = json.loads((root / "dataset.json").read_text()) | fields
+    (root / "dataset.json").write_text(json.dumps(info))
+    return lambda: read_dataset(root, TERRASENTIA)
+
+
+def angle_as_string(tmp_path):
+    return _info_with(tmp_path, angle_min_deg="-135")
+
+
+def beams_as_float(tmp_path):
+    return _info_with(tmp_path, n_beams=1080.0)
+
+
+def class_names_not_strings(tmp_path):
+    return _info_with(tmp_path, class_names=[0, 1, 2, 3])
+
+
+def step_count_as_string(tmp_path):
+    return _info_with(tmp_path, runs={"run_000": "20", "run_001": 27})
+
+
+def run_id_escaping_the_folder(tmp_path):
+    return _info_with(tmp_path, runs={"../run_000": 20, "run_001": 27})
+
+
+def system_rate_other_than_the_robot(tmp_path):
+    return _info_with(tmp_path, system_rate_hz=10.0)
+
+
+CASES = [
+    # item 2: the destination of an import
+    (non_empty_destination, r"out: not empty; importing into it would mix old and new files"),
+    (overwrite_of_a_folder_that_is_no_dataset, r"out: not empty and not a run-log dataset"),
+    (existing_dataset_without_overwrite, r"out: not empty.*pass --overwrite"),
+    # item 3: no line is taken for a header unless it is made of column names
+    (first_cell_not_a_number, r"lidar/run.csv: line 1, column 0 \(timestamp\): 'oops' is not a"),
+    # item 4: the reader's checks, naming the CSV file and line
+    (time_going_back, r"lidar/run.csv: line 17, field 't': time 99.0 does not increase"),
+    (negative_range, r"lidar/run.csv: line 9, field 'ranges': negative range -1.01"),
+    (nan_wheel_velocity, r"system/run.csv: line 3, field 'v_right': not a finite number"),
+    (float_label_in_csv, r"system/run.csv: line 2, last column \(label\): '0.7', expected one"),
+    (short_lidar_line, r"lidar/run.csv: line 17: 1079 columns, the lines before have 1082"),
+    (empty_lidar_line, r"lidar/run.csv: line 9: 1 columns, .* \(an empty line\)"),
+    (extra_lidar_lines, r"lidar/run.csv: 32 LiDAR lines, .* the 8 lines from line 25 on would"),
+    (files_named_differently, r"do not pair up by name \(without a partner: \['run_b.csv', 'run"),
+    (run_id_with_path_characters, r"run '..hidden': run id '..hidden' is not a plain file name"),
+    # item 5: labels, resets and dataset.json fields of the wrong type
+    (float_label, r"run_001.parquet: field 'label' has type double, expected integers"),
+    (reset_of_two, r"run_001.parquet: row 3, field 'reset': 2, expected 0 or 1"),
+    (reset_of_minus_five, r"run_001.parquet: row 8, field 'reset': -5, expected 0 or 1"),
+    (float_reset, r"run_001.parquet: field 'reset' has type double, expected booleans"),
+    (angle_as_string, r"dataset.json: field 'angle_min_deg' is '-135', expected a number"),
+    (beams_as_float, r"dataset.json: field 'n_beams' is 1080.0, expected a positive integer"),
+    (class_names_not_strings, r"dataset.json: field 'class_names' is \[0, 1, 2, 3\], expected a"),
+    (step_count_as_string, r"dataset.json: field 'runs', run 'run_000': '20' steps"),
+    (run_id_escaping_the_folder, r"dataset.json: field 'runs': run id '../run_000' is not a plain"),
+    (system_rate_other_than_the_robot, r"field 'system_rate_hz' is 10.0 but robot 'terrasentia'"),
+]
+
+
+@pytest.mark.parametrize(("make_input", "message"), CASES, ids=[case.__name__ for case, _ in CASES])
+def test_bad_input_is_refused_with_a_message_naming_it(tmp_path, make_input, message):
+    action = make_input(tmp_path)
+    with pytest.raises(ValueError, match=message):
+        action()
