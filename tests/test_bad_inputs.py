@@ -17,6 +17,7 @@ from authors_factory import edit_line, write_authors_run
 from runlog_factory import make_dataset
 from svae_lab.data.importers.authors import import_authors_csv
 from svae_lab.data.runlog import read_dataset
+from svae_lab.report import write_report
 from svae_lab.robot import load_robot
 
 TERRASENTIA = load_robot("terrasentia")
@@ -182,6 +183,14 @@ def system_rate_other_than_the_robot(tmp_path):
     return _info_with(tmp_path, system_rate_hz=10.0)
 
 
+# ---- the report ------------------------------------------------------------------------------
+
+
+def report_name_that_is_a_path(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    return lambda: write_report("paper", name="../elsewhere", tracking_uri=uri, out=tmp_path)
+
+
 CASES = [
     # item 2: the destination of an import
     (non_empty_destination, r"out: not empty; importing into it would mix old and new files"),
@@ -210,6 +219,8 @@ CASES = [
     (step_count_as_string, r"dataset.json: field 'runs', run 'run_000': '20' steps"),
     (run_id_escaping_the_folder, r"dataset.json: field 'runs': run id '../run_000' is not a plain"),
     (system_rate_other_than_the_robot, r"field 'system_rate_hz' is 10.0 but robot 'terrasentia'"),
+    # item 6: nothing that becomes a path may leave the report folder
+    (report_name_that_is_a_path, r"report name '../elsewhere' is not a plain folder name"),
 ]
 
 

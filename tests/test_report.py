@@ -383,3 +383,27 @@ def test_missing_sweep_or_experiment_is_a_clear_error(store, tmp_path, capsys):
         write_report(experiment="other", tracking_uri=uri, out=tmp_path)
     assert main(["--sweep", "nope", "--tracking-uri", uri, "--out", str(tmp_path)]) == 2
     assert "no sweep 'nope' in experiment 'svae_lab'" in capsys.readouterr().err
+
+
+def test_a_sweep_id_that_is_a_path_writes_only_inside_its_report_folder(tmp_path):
+    """A shared store's sweep id `..` must not make the report delete or write outside `out/`."""
+    uri = f"sqlite:///{tmp_path / 'store' / 'mlflow.db'}"
+    (tmp_path / "store").mkdir()
+    client = MlflowClient(uri)
+    experiment_id = client.create_experiment("svae_lab", (tmp_path / "store" / "art").as_uri())
+    tags = {"svae_lab.role": "sweep", "svae_lab.sweep_id": "..", "svae_lab.sweep_key": ".."}
+    parent = client.create_run(experiment_id, 1_000, tags, run_name="sweep-..")
+    files = tmp_path / "store" / "files"
+    files.mkdir()
+    _run(client, experiment_id, parent, "mlp", 0, 1_001, tmp=files, metrics=_metrics("mlp", 0),
+         counts=MLP_COUNTS)  # fmt: skip
+    client.set_terminated(parent.info.run_id, "FINISHED")
+    out = tmp_path / "reports"
+    (tmp_path / "report.md").write_text("mine")
+    (tmp_path / "tables").mkdir()
+    (tmp_path / "tables" / "keep.csv").write_text("mine")
+    report_dir = write_report("..", tracking_uri=uri, out=out, log_to_mlflow=False)
+    assert report_dir.parent == out and report_dir.name == parent.info.run_id
+    assert (report_dir / "report.md").is_file()
+    assert (tmp_path / "report.md").read_text() == "mine"
+    assert (tmp_path / "tables" / "keep.csv").read_text() == "mine"

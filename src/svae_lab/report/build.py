@@ -80,8 +80,8 @@ def report_name(sweep: Sweep) -> str:
         overrides.group(1) if overrides else None,
         child_names.pop() if len(child_names) == 1 else None,
     ]
-    name = next((c for c in candidates if c and c != "None"), sweep.sweep_id)
-    return figures.slug(name)
+    names = [figures.slug(c) for c in (*candidates, sweep.sweep_id) if c and c != "None"]
+    return next((name for name in names if name), figures.slug(sweep.parent.run_id))
 
 
 SECTOR_READINGS = {
@@ -260,6 +260,16 @@ def _write_runs_csv(groups: list[Group], path: Path) -> None:
                 writer.writerow([group.label, seed, status, counted, run.run_id, run.name, *values])
 
 
+def report_folder(out: str | Path, name: str) -> Path:
+    """`out/name`, where `name` must be a plain folder name (it is never a path)."""
+    if not name or figures.slug(name) != name:
+        raise ValueError(
+            f"report name {name!r} is not a plain folder name (letters, digits, '.', '_', '-'; "
+            f"not starting with '.'), e.g. {figures.slug(name) or 'paper'!r}"
+        )
+    return Path(out) / name
+
+
 def _clear(report_dir: Path) -> None:
     """Remove what an earlier report wrote here, so no stale table or figure survives."""
     for name in ("tables", "figures"):
@@ -301,6 +311,8 @@ def write_report(
     """
     if ddof not in STD_NOTE:
         raise ValueError(f"write_report: ddof must be 0 or 1, got {ddof}")
+    if name is not None:
+        report_folder(out, name)  # a bad name fails before anything is read
     client = MlflowClient(tracking.tracking_uri(tracking_uri))
     sweep = load_sweep(client, experiment, sweep_id)
     if not sweep.runs:
@@ -312,7 +324,7 @@ def write_report(
         raise ValueError(f"sweep {sweep.sweep_id!r} has no finished run to report: {lines}")
 
     name = name or report_name(sweep)
-    report_dir = Path(out) / name
+    report_dir = report_folder(out, name)
     _clear(report_dir)
     doc = Markdown(report_dir)
     doc.add(*_header(sweep, groups, name, group_by, ddof))

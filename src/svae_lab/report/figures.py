@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 from dataclasses import dataclass
@@ -39,7 +40,8 @@ class Artifacts:
     def fetch(self, run: RunRecord, name: str) -> Path:
         if name not in self.names(run):
             raise FileNotFoundError(f"run {run.name} ({run.run_id}) has no artefact {name!r}")
-        target = self.scratch / run.run_id
+        # a run id from a shared store is no path: the folder is named by its digest
+        target = self.scratch / hashlib.sha256(run.run_id.encode()).hexdigest()[:16]
         target.mkdir(parents=True, exist_ok=True)
         return Path(self.client.download_artifacts(run.run_id, name, str(target)))
 
@@ -143,6 +145,13 @@ def sensitivity_figure(
 
 
 def slug(label: str) -> str:
-    """A group label as a file-name part: `loss.alpha_factor=0.1` → `loss.alpha_factor-0.1`."""
-    kept = "".join(char if char.isalnum() or char in "._-" else "-" for char in label)
-    return "-".join(part for part in kept.split("-") if part)
+    """A label as a file-name part: `loss.alpha_factor=0.1` → `loss.alpha_factor-0.1`.
+
+    Only ASCII letters, digits, `.`, `_` and `-` are kept, and never a leading dot, so no label
+    (a sweep id from a shared store, say `..`) can name a hidden file or a folder above. The
+    result may be empty; callers that need a name fall back to something else.
+    """
+    kept = "".join(
+        char if char.isascii() and (char.isalnum() or char in "._") else "-" for char in label
+    )
+    return "-".join(part for part in kept.split("-") if part).lstrip(".")
