@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -103,13 +104,17 @@ def old_importer(rev: str | None, folder: Path) -> Path:
     return folder / "old_importers.py"
 
 
-def timed(command: list[str]) -> tuple[float, str]:
+def timed(command: list[str]) -> tuple[float, float, str]:
+    """Wall and CPU (user + system, all threads) seconds of a whole process, and its stdout."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     done = subprocess.run(command, capture_output=True, text=True)
     seconds = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if done.returncode != 0:
         raise RuntimeError(f"{' '.join(command)} failed:\n{done.stderr[-2000:]}")
-    return seconds, done.stdout
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return seconds, cpu, done.stdout
 
 
 def same_datasets(ours: Path, theirs: Path) -> None:
@@ -154,24 +159,29 @@ def main() -> None:
         else:
             print("authors' reader: not measured (no --authors-reader given)")
         seconds: dict[str, list[float]] = {name: [] for name in commands}
+        cpu: dict[str, list[float]] = {name: [] for name in commands}
         in_process: list[float] = []
         for _ in tqdm(range(args.repeats), desc="timing, taking turns", unit="round"):
             for name, command in commands.items():
                 if name == "old importer":
                     shutil.rmtree(work / "old", ignore_errors=True)
-                elapsed, out = timed(command)
+                elapsed, used, out = timed(command)
                 seconds[name].append(elapsed)
+                cpu[name].append(used)
                 if name == "authors' reader":
                     n_samples, reading = out.split()
                     assert int(n_samples) == dataset.n_steps, (n_samples, dataset.n_steps)
                     in_process.append(float(reading))
         same_datasets(work / "ours", work / "old")
         print("ours and the old importer wrote identical datasets")
-    median = {name: statistics.median(values) for name, values in seconds.items()}
-    for name, value in median.items():
+    wall = {name: statistics.median(values) for name, values in seconds.items()}
+    used = {name: statistics.median(values) for name, values in cpu.items()}
+    print(f"whole processes, median of {args.repeats}; ratio = its time / ours")
+    for name in commands:
         print(
-            f"{name:>16}: {value:6.2f} s whole process (median of {args.repeats}), "
-            f"{dataset.n_steps / value:,.0f} steps/s, ours is {value / median['ours']:.1f}× faster"
+            f"{name:>16}: wall {wall[name]:6.2f} s ({wall[name] / wall['ours']:4.1f}×), "
+            f"CPU {used[name]:6.2f} s ({used[name] / used['ours']:4.1f}×), "
+            f"{dataset.n_steps / wall[name]:,.0f} steps/s"
         )
     if in_process:
         print(

@@ -40,7 +40,7 @@ import pyarrow.csv as pa_csv
 from tqdm import tqdm
 
 from svae_lab.data.importers.writer import DatasetWriter, Locate
-from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, RunProblem
+from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, RunProblem, numeric_array
 from svae_lab.robot import RobotConfig, load_robot
 
 NAME = "authors"
@@ -61,7 +61,7 @@ class CsvLines:
     """The data lines of one CSV file, located by their newlines and not parsed."""
 
     path: Path
-    data: memoryview
+    data: bytes
     starts: list[int]  # offset of each data line, then one past the end of the last
     first_line: int  # line number (1-based) of the first data line: 2 after a header
 
@@ -72,20 +72,23 @@ class CsvLines:
         return self.first_line + index
 
     def text(self, index: int) -> str:
-        return bytes(self.data[self.starts[index] : self.starts[index + 1] - 1]).decode(
-            errors="replace"
-        )
+        return self.data[self.starts[index] : self.starts[index + 1] - 1].decode(errors="replace")
+
+    def n_cells(self, index: int) -> int:
+        return self.data.count(b",", self.starts[index], self.starts[index + 1] - 1) + 1
 
     def join(self, indices: range) -> bytes:
-        """The lines at `indices`, one per line, for the CSV reader."""
-        data, starts = self.data, self.starts
-        return b"\n".join([data[starts[i] : starts[i + 1] - 1] for i in indices]) + b"\n"
+        """The lines at `indices`, one per line."""
+        view, starts = memoryview(self.data), self.starts
+        return b"\n".join([view[starts[i] : starts[i + 1] - 1] for i in indices]) + b"\n"
 
 
 def read_lines(path: Path) -> CsvLines:
     """Find the lines of `path` (trailing blank lines are none); skip a header of column names."""
     data = path.read_bytes()
-    end = len(data.rstrip())
+    end = len(data)
+    while end and data[end - 1] in b" \t\r\n":
+        end -= 1
     if end == 0:
         raise RunLogError(f"{path}: no data lines")
     starts = [0]
@@ -95,7 +98,7 @@ def read_lines(path: Path) -> CsvLines:
         starts.append(position + 1)
         position = find(b"\n", position + 1, end)
     starts.append(end + 1)  # as if the last line ended in a newline
-    lines = CsvLines(path, memoryview(data), starts, first_line=1)
+    lines = CsvLines(path, data, starts, first_line=1)
     cells = lines.text(0).split(",")
     if all(_COLUMN_NAME.fullmatch(cell) for cell in cells):
         lines.starts, lines.first_line = starts[1:], 2
@@ -104,55 +107,59 @@ def read_lines(path: Path) -> CsvLines:
     return lines
 
 
-def _parse_columns(
-    lines: CsvLines, indices: range, columns: dict[int, str]
-) -> dict[int, np.ndarray]:
-    """Parse the lines at `indices` and return the `columns` (index → field name) as float64."""
-    n_columns = lines.text(indices[0]).count(",") + 1
-    names = [f"c{k}" for k in range(n_columns)]
+def parse_lines(lines: CsvLines, indices: range, columns: dict[int, str]) -> np.ndarray:
+    """Parse the lines at `indices` into a (lines, cells) float64 table.
+
+    `columns` names the cells that are used (index → field name), for the messages; a cell
+    that is not a number is an error wherever it is.
+
+    Every line must have as many cells as the first. The cells of all lines are parsed as one
+    column of numbers (each comma becomes a line break), which is several times faster for
+    pyarrow than a table of a thousand columns.
+    """
+    n_columns = lines.n_cells(indices[0])
     missing = [k for k in columns if k >= n_columns]
     if missing:
         raise RunLogError(
             f"{lines.path}: line {lines.line_number(indices[0])}: {n_columns} columns, "
             f"expected column {missing[0]} ({columns[missing[0]]})"
         )
-    try:
-        table = pa_csv.read_csv(
-            pa.py_buffer(lines.join(indices)),
-            read_options=pa_csv.ReadOptions(column_names=names, use_threads=False),
-            parse_options=pa_csv.ParseOptions(ignore_empty_lines=False),
-            convert_options=pa_csv.ConvertOptions(
-                include_columns=[names[k] for k in columns],
-                column_types={names[k]: pa.float64() for k in columns},
-                null_values=[""],
-                strings_can_be_null=False,
-            ),
-        )
-    except pa.ArrowInvalid as error:
-        _diagnose(lines, indices, columns, n_columns)
-        raise RunLogError(f"{lines.path}: {error}") from None
-    values = {k: table.column(names[k]).to_numpy() for k in columns}
-    if any(table.column(names[k]).null_count for k in columns):
-        _diagnose(lines, indices, columns, n_columns)
-    return values
-
-
-def _diagnose(lines: CsvLines, indices: range, columns: dict[int, str], n_columns: int) -> None:
-    """Find the first bad line among `indices` and raise an error naming its line and column."""
     for index in indices:
-        cells = lines.text(index).split(",")
-        where = f"{lines.path}: line {lines.line_number(index)}"
-        if len(cells) != n_columns:
+        if (n_cells := lines.n_cells(index)) != n_columns:
+            empty = " (an empty line)" if not lines.text(index).strip() else ""
             raise RunLogError(
-                f"{where}: {len(cells)} columns, the lines before have {n_columns}"
-                + (" (an empty line)" if cells == [""] else "")
+                f"{lines.path}: line {lines.line_number(index)}: {n_cells} columns, "
+                f"the lines before have {n_columns}{empty}"
             )
-        for column, field in columns.items():
+    try:
+        cells = pa_csv.read_csv(
+            pa.py_buffer(lines.join(indices).replace(b",", b"\n")),
+            read_options=pa_csv.ReadOptions(column_names=["cell"], block_size=1 << 26),
+            parse_options=pa_csv.ParseOptions(quote_char=False, ignore_empty_lines=False),
+            convert_options=pa_csv.ConvertOptions(
+                column_types={"cell": pa.float64()}, null_values=[""], strings_can_be_null=False
+            ),
+        ).column(0)
+    except pa.ArrowInvalid as error:
+        _raise_first_bad_cell(lines, indices, columns)
+        raise RunLogError(f"{lines.path}: {error}") from None
+    if cells.null_count:
+        cell = int(np.flatnonzero(cells.is_null().to_numpy(zero_copy_only=False))[0])
+        _raise_first_bad_cell(lines, [indices[cell // n_columns]], columns)
+    return numeric_array(cells).reshape(len(indices), n_columns)
+
+
+def _raise_first_bad_cell(lines: CsvLines, indices, columns: dict[int, str]) -> None:
+    """Raise an error naming the first cell among `indices` that is not a number."""
+    for index in indices:
+        for column, cell in enumerate(lines.text(index).split(",")):
             try:
-                float(cells[column])
+                float(cell)
             except ValueError:
+                field = columns.get(column, "unused")
                 raise RunLogError(
-                    f"{where}, column {column} ({field}): {cells[column]!r} is not a number"
+                    f"{lines.path}: line {lines.line_number(index)}, column {column} ({field}): "
+                    f"{cell!r} is not a number"
                 ) from None
 
 
@@ -209,15 +216,15 @@ def import_run(
             "together. Pass --drop-trailing-lidar if they only end apart"
         )
     system_last = system.text(0).count(",")
-    system_columns = _parse_columns(
+    system_table = parse_lines(
         system,
         range(n_steps),
         {SYSTEM_LEFT_COLUMN: "v_left", SYSTEM_RIGHT_COLUMN: "v_right", system_last: "label"},
     )
     lidar_fields = {0: "timestamp"} | {1 + k: f"range r_{k}" for k in range(n_beams)}
-    lidar_columns = _parse_columns(lidar, range(0, stride * n_steps, stride), lidar_fields)
+    lidar_table = parse_lines(lidar, range(0, stride * n_steps, stride), lidar_fields)
 
-    raw_label = system_columns[system_last]
+    raw_label = system_table[:, system_last]
     known = np.isin(raw_label, list(AUTHORS_TO_PAPER_LABEL))
     if not known.all():
         row = int(np.flatnonzero(~known)[0])
@@ -229,16 +236,16 @@ def import_run(
     remap = np.zeros(max(AUTHORS_TO_PAPER_LABEL) + 1, dtype=np.int8)
     for authors, paper in AUTHORS_TO_PAPER_LABEL.items():
         remap[authors] = paper
-    millimetres = np.stack([lidar_columns[1 + k] for k in range(n_beams)], axis=1)  # (T, H)
+    millimetres = lidar_table[:, 1 : 1 + n_beams]  # (T, H)
     ranges = np.where(millimetres == 0, np.inf, millimetres / 1000.0).astype(np.float32)
-    t = lidar_columns[0]
+    t = lidar_table[:, 0].copy()
     gaps = np.diff(t, prepend=t[0])
     run = RunLog(
         run_id=lidar_path.stem,
         t=t,
         ranges=ranges,
-        v_left=system_columns[SYSTEM_LEFT_COLUMN].astype(np.float32),
-        v_right=system_columns[SYSTEM_RIGHT_COLUMN].astype(np.float32),
+        v_left=system_table[:, SYSTEM_LEFT_COLUMN].astype(np.float32),
+        v_right=system_table[:, SYSTEM_RIGHT_COLUMN].astype(np.float32),
         label=remap[raw_label.astype(np.int64)],
         reset=gaps > RESET_GAP_PERIODS / robot.system_rate_hz,
     )
@@ -274,7 +281,9 @@ def import_authors_csv(
 
         with ThreadPoolExecutor(max_workers=os.cpu_count()) as pool:
             done = pool.map(convert, pairs)
-            for _ in tqdm(done, total=len(pairs), desc="importing runs", unit="run", leave=False):
+            for _ in tqdm(
+                done, total=len(pairs), desc="importing runs", unit="run", leave=False, disable=None
+            ):
                 pass
     return writer.destination
 
