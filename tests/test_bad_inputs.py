@@ -12,13 +12,16 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from hydra import compose, initialize_config_dir
 
 from authors_factory import edit_line, write_authors_run
 from runlog_factory import make_dataset
+from svae_lab.config import register_schemas
+from svae_lab.config_checks import check_config
 from svae_lab.data.importers.authors import import_authors_csv
 from svae_lab.data.runlog import read_dataset
 from svae_lab.report import write_report
-from svae_lab.robot import load_robot
+from svae_lab.robot import CONF_DIR, load_robot
 
 TERRASENTIA = load_robot("terrasentia")
 
@@ -191,6 +194,40 @@ def report_name_that_is_a_path(tmp_path):
     return lambda: write_report("paper", name="../elsewhere", tracking_uri=uri, out=tmp_path)
 
 
+# ---- the training config, checked when composed ------------------------------------------------
+
+
+def _composed(*overrides):
+    register_schemas()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("train", overrides=list(overrides))
+    return lambda: check_config(cfg)
+
+
+def negative_learning_rate(tmp_path):
+    return _composed("model=svae", "model.optimizer.lr=-0.001")
+
+
+def zero_eval_batch_size(tmp_path):
+    return _composed("data.eval_batch_size=0")
+
+
+def misspelt_select_metric(tmp_path):
+    return _composed("select_metric=val/avg_ac")
+
+
+def seed_not_a_number(tmp_path):
+    return _composed("seed=abc")
+
+
+def zero_epochs(tmp_path):
+    return _composed("trainer.max_epochs=0")
+
+
+def test_fraction_of_one(tmp_path):
+    return _composed("data.test_fraction=1.0")
+
+
 CASES = [
     # item 2: the destination of an import
     (non_empty_destination, r"out: not empty; importing into it would mix old and new files"),
@@ -221,6 +258,13 @@ CASES = [
     (system_rate_other_than_the_robot, r"field 'system_rate_hz' is 10.0 but robot 'terrasentia'"),
     # item 6: nothing that becomes a path may leave the report folder
     (report_name_that_is_a_path, r"report name '../elsewhere' is not a plain folder name"),
+    # item 10: values that would fail late fail when composed, naming the key
+    (negative_learning_rate, r"model.optimizer.lr: -0.001, expected a positive learning rate"),
+    (zero_eval_batch_size, r"data.eval_batch_size: 0, expected a positive integer"),
+    (misspelt_select_metric, r"select_metric: 'val/avg_ac' is not a validation metric"),
+    (seed_not_a_number, r"seed: 'abc' is not an integer"),
+    (zero_epochs, r"trainer.max_epochs: 0, expected a positive integer"),
+    (test_fraction_of_one, r"data.test_fraction: 1.0, expected a fraction strictly between"),
 ]
 
 

@@ -407,3 +407,29 @@ def test_a_sweep_id_that_is_a_path_writes_only_inside_its_report_folder(tmp_path
     assert (report_dir / "report.md").is_file()
     assert (tmp_path / "report.md").read_text() == "mine"
     assert (tmp_path / "tables" / "keep.csv").read_text() == "mine"
+
+
+def test_methods_a_killed_sweep_never_started_are_listed_as_missing(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    client = MlflowClient(uri)
+    experiment_id = client.create_experiment("svae_lab", (tmp_path / "art").as_uri())
+    tags = {
+        "svae_lab.role": "sweep",
+        "svae_lab.sweep_id": "cut",
+        "svae_lab.jobs": '{"mlp": 1, "svae": 1}',
+    }
+    parent = client.create_run(experiment_id, 1_000, tags, run_name="sweep-cut")
+    files = tmp_path / "files"
+    files.mkdir()
+    _run(client, experiment_id, parent, "mlp", 0, 1_001, tmp=files, metrics=_metrics("mlp", 0),
+         counts=MLP_COUNTS)  # fmt: skip
+    report_dir = write_report(
+        "cut", tracking_uri=uri, out=tmp_path / "reports", log_to_mlflow=False
+    )
+    text = (report_dir / "report.md").read_text()
+    assert "svae: 0 of 1 seeds finished; seed 0 missing" in text
+    rows = list(csv.DictReader((report_dir / "runs.csv").open()))
+    assert [(row["row"], row["status"]) for row in rows] == [
+        ("mlp", "FINISHED"),
+        ("svae", "missing"),
+    ]

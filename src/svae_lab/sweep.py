@@ -15,7 +15,10 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -28,11 +31,12 @@ from mlflow.entities import Metric, RunTag
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
 
+from svae_lab import tracking
 from svae_lab.builders import build_model, dataset_path, parallel_jobs, planned_epochs
 from svae_lab.models.base import TaskSpec
 from svae_lab.models.components import dense_weights
 from svae_lab.robot import load_robot
-from svae_lab.tracking import get_experiment_id, git_commit, retry, tracking_uri
+from svae_lab.tracking import get_experiment_id, git_commit, retry
 
 SWEEP_FILE = "mlflow_sweep.json"
 
@@ -136,26 +140,64 @@ def _find_parent(client: MlflowClient, experiment_id: str, sweep_key: str):
     return runs[0] if runs else None
 
 
+@contextmanager
+def bookkeeping(what: str) -> Iterator[None]:
+    """Fail the whole command when the sweep's own records fail.
+
+    Hydra turns an exception in a callback into a warning and carries on, so a sweep whose
+    parent run could not be made ran anyway with its runs filed under no sweep, and exited 0.
+    """
+    try:
+        yield
+    except Exception as error:
+        print(
+            f"[svae_lab] error: the sweep could not {what}: {type(error).__name__}: {error}",
+            file=sys.stderr,
+            flush=True,
+        )
+        raise SystemExit(1) from error
+
+
 class SweepCallback(Callback):
-    """Hydra callback: the MLflow parent run of a multirun, progress and the closing summary."""
+    """Hydra callback: the MLflow parent run of a multirun, progress and the closing summary.
+
+    A failure of either step ends the command with status 1 and a message (`bookkeeping`).
+    """
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        with bookkeeping("record its start in MLflow"):
+            self._start(config)
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        with bookkeeping("record its end in MLflow"):
+            self._end(config)
+
+    def _start(self, config: DictConfig) -> None:
         data_keys = {"robot", "data", "data.path", "data.simulator", "data.cache_dir"}
         if config.data.path is None and not data_keys & set(swept_keys(config)):
             # Once here, not once per parallel job racing to write the same cache entry (a sweep
             # over the robot or the data leaves it to its jobs: this config may not be one).
             dataset_path(config.data, load_robot(config.robot))
         logger = config.logger
-        client = MlflowClient(tracking_uri(logger.tracking_uri))
+        client = tracking.open_client(logger.tracking_uri)
         experiment_id = get_experiment_id(client, logger.experiment_name, logger.artifact_location)
+        stale = tracking.stale_runs(client, experiment_id)
+        if stale:
+            names = ", ".join(run.info.run_name or run.info.run_id for run in stale)
+            tracking.mark_killed(client, stale, "its process was gone when a later sweep started")
+            print(f"[svae_lab] marked KILLED {len(stale)} RUNNING runs whose process is gone: "
+                  f"{names}", flush=True)  # fmt: skip
         sweep_dir = Path(config.hydra.sweep.dir)
         key = config.get("sweep_key")
         parent = _find_parent(client, experiment_id, key) if key else None
+        jobs = count_jobs(config)
         tags = {
             "svae_lab.role": "sweep",
             "git_commit": git_commit(),
             "svae_lab.overrides": " ".join(config.hydra.overrides.task),
             "svae_lab.profile": str(config.get("profile") or ""),
+            "svae_lab.jobs": json.dumps(jobs),
+            **tracking.process_tags(),
         }
         if parent is None:
             sweep_id = key or f"{sweep_dir.name}-{os.getpid()}"
@@ -174,7 +216,7 @@ class SweepCallback(Callback):
             "experiment_id": experiment_id,
             "sweep_id": parent.data.tags.get("svae_lab.sweep_id") or tags.get("svae_lab.sweep_id"),
             "tracking_uri": client.tracking_uri,
-            "jobs": count_jobs(config),
+            "jobs": jobs,
             "work": method_work(config),
             "swept": swept_keys(config),
             "parallel": parallel_jobs(
@@ -190,11 +232,11 @@ class SweepCallback(Callback):
             flush=True,
         )
 
-    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+    def _end(self, config: DictConfig) -> None:
         record = sweep_record(config.hydra.sweep.dir)
         if record is None:
             return
-        client = MlflowClient(record["tracking_uri"])
+        client = tracking.open_client(record["tracking_uri"])
         runs = children(client, record)
         finished = [run for run in runs if run.info.status == "FINISHED"]
         now = int(time.time() * 1000)

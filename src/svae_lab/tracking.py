@@ -7,14 +7,21 @@
 
 The default store is SQLite under the project's `mlruns/` (`sqlite:///…/mlruns/mlflow.db`,
 artefacts in `mlruns/artifacts`); `MLFLOW_TRACKING_URI` or `logger.tracking_uri` override it.
+A SQLite store's artefacts go to `artifacts/` beside its database file, whatever the current
+directory; a tracking server's go to its artefact store. `open_client` creates a new SQLite
+store under a file lock, so processes started together never migrate its schema at once.
+Every run records the host and process that run it (`process_tags`), so a later sweep can tell
+a run whose process was killed from one still going (`stale_runs`).
 Sweeps (one parent run, jobs nested under it) are in `svae_lab.sweep`.
 """
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
+import socket
 import subprocess
 import tempfile
 import time
@@ -62,6 +69,24 @@ def tracking_uri(configured: str | None = None) -> str:
     return uri
 
 
+def open_client(uri: str | None = None) -> MlflowClient:
+    """A client of the store `uri` (resolved by `tracking_uri`), safe to open from many processes.
+
+    MLflow creates and migrates a SQLite store's schema when the first client opens it; two
+    processes doing that at once fail (`duplicate column name`). Opening under an exclusive lock
+    on `<database>.lock` lets the first create it while the others wait for it.
+    """
+    uri = tracking_uri(uri)
+    if not uri.startswith("sqlite:///"):
+        return MlflowClient(uri)
+    with open(uri.removeprefix("sqlite:///") + ".lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            return MlflowClient(uri)
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
 def retry(call: Callable[[], T], attempts: int = 8) -> T:
     """Retry a store call that SQLite refused because another job held the lock."""
     for attempt in range(attempts):
@@ -74,13 +99,32 @@ def retry(call: Callable[[], T], attempts: int = 8) -> T:
     raise AssertionError("unreachable")
 
 
+def default_artifact_root(uri: str) -> str | None:
+    """Where a new experiment of the store `uri` keeps its artefacts, unless configured.
+
+    SQLite: `artifacts/` beside the database file (MLflow's own default is `./mlruns` of the
+    current directory, so stores elsewhere wrote into whichever folder a command started in).
+    None lets a tracking server (its artefact proxy) or a file store choose. A database server
+    URI has no folder of its own: `logger.artifact_location` must say where artefacts go.
+    """
+    if uri.startswith("sqlite:///"):
+        return (Path(uri.removeprefix("sqlite:///")).parent / "artifacts").absolute().as_uri()
+    scheme = uri.split(":", 1)[0].split("+", 1)[0]
+    if scheme in ("postgresql", "mysql", "mssql"):
+        raise ValueError(
+            f"tracking store {uri.split('@')[-1]!r} is a database with no folder for artefacts; "
+            "set logger.artifact_location (or use a tracking server with an artefact store)"
+        )
+    return None
+
+
 def get_experiment_id(client: MlflowClient, name: str, artifact_root: str | None = None) -> str:
-    """The experiment's id, creating it (with artefacts under `mlruns/artifacts`) if needed."""
+    """The experiment's id, creating it (artefacts per `default_artifact_root`) if needed."""
     experiment = client.get_experiment_by_name(name)
     if experiment is not None:
         return experiment.experiment_id
-    if artifact_root is None and client.tracking_uri == default_tracking_uri():
-        artifact_root = (PROJECT_DIR / "mlruns" / "artifacts").as_uri()
+    if artifact_root is None:
+        artifact_root = default_artifact_root(client.tracking_uri)
     try:
         return client.create_experiment(name, artifact_location=artifact_root)
     except MlflowException:  # created meanwhile by a parallel job
@@ -185,7 +229,7 @@ class RunRecord:
         sweep: Mapping[str, Any] | None = None,
     ) -> None:
         self.cfg, self.method, self.sweep = cfg, method, sweep
-        self.client = MlflowClient(tracking_uri(cfg.logger.tracking_uri))
+        self.client = open_client(cfg.logger.tracking_uri)
         self.experiment_id = (
             sweep["experiment_id"]
             if sweep
@@ -202,6 +246,7 @@ class RunRecord:
             "git_commit": git_commit(),
             "svae_lab.sweep_id": sweep["sweep_id"] if sweep else "none",
             "svae_lab.config_hash": self.identity,
+            **process_tags(),
         }
         if sweep:
             self.tags["mlflow.parentRunId"] = sweep["run_id"]
@@ -253,3 +298,65 @@ class RunRecord:
 
     def log_artifacts(self, folder: Path) -> None:
         self.client.log_artifacts(self.run_id, str(folder))
+
+
+def _process_start(pid: int) -> str | None:
+    """When process `pid` started (clock ticks since boot, Linux), to tell it from a later one;
+    None where there is no such process, or it is a zombie (it ended, unreaped)."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            fields = stat.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return None if fields[0] in ("Z", "X") else fields[19]
+
+
+def process_tags() -> dict[str, str]:
+    """Tags naming the host and process that run a run (see `stale_runs`)."""
+    pid = os.getpid()
+    return {
+        "svae_lab.host": socket.gethostname(),
+        "svae_lab.pid": str(pid),
+        "svae_lab.process_start": _process_start(pid) or "",
+    }
+
+
+def process_gone(tags: Mapping[str, str]) -> bool:
+    """Whether the process that `process_tags` recorded is certainly gone (on this host).
+
+    A run from another host, or without the tags, cannot be checked here: never gone.
+    """
+    if tags.get("svae_lab.host") != socket.gethostname() or not tags.get("svae_lab.pid"):
+        return False
+    pid = int(tags["svae_lab.pid"])
+    started = _process_start(pid)
+    if started is not None:  # alive, unless its pid now belongs to another process
+        return (
+            bool(tags.get("svae_lab.process_start")) and started != tags["svae_lab.process_start"]
+        )
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        return False
+    return False
+
+
+def stale_runs(client: MlflowClient, experiment_id: str) -> list:
+    """RUNNING runs of the experiment whose process is gone (killed, or its machine rebooted)."""
+    running = client.search_runs(
+        [experiment_id],
+        filter_string=(
+            f"attributes.status = 'RUNNING' and tags.`svae_lab.host` = '{socket.gethostname()}'"
+        ),
+        max_results=50000,
+    )
+    return [run for run in running if process_gone(run.data.tags)]
+
+
+def mark_killed(client: MlflowClient, runs: list, reason: str) -> None:
+    """Close `runs` as KILLED, saying why in their `svae_lab.killed` tag."""
+    for run in runs:
+        retry(lambda r=run: client.set_tag(r.info.run_id, "svae_lab.killed", reason))
+        retry(lambda r=run: client.set_terminated(r.info.run_id, "KILLED"))

@@ -35,6 +35,7 @@ from svae_lab.builders import (
     method_name,
     thread_count,
 )
+from svae_lab.config_checks import check_config
 from svae_lab.paths import CONF_DIR
 from svae_lab.robot import load_robot
 from svae_lab.tracking import RunRecord
@@ -42,6 +43,7 @@ from svae_lab.tracking import RunRecord
 
 def train(cfg: DictConfig) -> dict[str, float]:
     """Train one method as `cfg` says, select on validation, test once; return the metrics."""
+    check_config(cfg)  # before any data, model or MLflow run: a bad value fails naming its key
     started = time.perf_counter()
     torch.set_num_threads(thread_count(cfg))
     robot = load_robot(cfg.robot)

@@ -20,7 +20,6 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
-from mlflow.tracking import MlflowClient
 
 from svae_lab import tracking
 from svae_lab.report import figures
@@ -313,12 +312,12 @@ def write_report(
         raise ValueError(f"write_report: ddof must be 0 or 1, got {ddof}")
     if name is not None:
         report_folder(out, name)  # a bad name fails before anything is read
-    client = MlflowClient(tracking.tracking_uri(tracking_uri))
+    client = tracking.open_client(tracking_uri)
     sweep = load_sweep(client, experiment, sweep_id)
     if not sweep.runs:
         raise ValueError(f"sweep {sweep.sweep_id!r} in experiment {experiment!r} has no runs")
     class_names = sweep_class_names(sweep.runs)
-    groups = group_runs(sweep.runs, group_by, class_names)
+    groups = group_runs(sweep.runs, group_by, class_names, sweep.planned_methods)
     if not any(group.counted for group in groups):
         lines = "; ".join(group.status_line() for group in groups)
         raise ValueError(f"sweep {sweep.sweep_id!r} has no finished run to report: {lines}")

@@ -11,6 +11,7 @@ run, and every seed a group lacks, is kept so the report can say so.
 from __future__ import annotations
 
 import ast
+import json
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
@@ -85,6 +86,15 @@ class Sweep:
     @property
     def sweep_id(self) -> str:
         return self.parent.tags.get("svae_lab.sweep_id", self.parent.run_id)
+
+    @property
+    def planned_methods(self) -> list[str]:
+        """The methods the sweep was launched with (its `svae_lab.jobs` tag), run or not."""
+        try:
+            jobs = json.loads(self.parent.tags.get("svae_lab.jobs") or "{}")
+        except json.JSONDecodeError:
+            return []
+        return [str(method) for method in jobs] if isinstance(jobs, dict) else []
 
 
 @dataclass
@@ -197,12 +207,18 @@ def _method_order(method: str) -> tuple[int, str]:
     return (PAPER_ORDER.index(method), "") if method in PAPER_ORDER else (len(PAPER_ORDER), method)
 
 
-def group_runs(runs: list[RunRecord], group_by: str, class_names: list[str]) -> list[Group]:
+def group_runs(
+    runs: list[RunRecord],
+    group_by: str,
+    class_names: list[str],
+    planned_methods: list[str] | tuple[str, ...] = (),
+) -> list[Group]:
     """Rows of Table 1, in the paper's order; `group_by` is "method" or a param key.
 
     Grouping by a param keeps the method in the key when the sweep has several methods. Every
     group expects every seed seen anywhere in the sweep. Where a seed ran more than once, its
-    latest complete run counts (else its latest run is reported).
+    latest complete run counts (else its latest run is reported). By method, a planned method
+    with no run at all (a sweep killed before it started) is a row whose seeds are all missing.
     """
     if group_by != "method" and not any(group_by in run.params for run in runs):
         leaf = group_by.rsplit(".", 1)[-1]
@@ -221,6 +237,9 @@ def group_runs(runs: list[RunRecord], group_by: str, class_names: list[str]) -> 
             method_key = _method_order(run.method) if several_methods else (0, "")
             key = (method_key, run.method if several_methods else "", _natural_order(value), value)
         keyed.setdefault(key, []).append(run)
+    if group_by == "method":
+        for method in planned_methods:
+            keyed.setdefault((_method_order(method), method), [])
 
     seeds = sorted({run.seed for run in runs}, key=_natural_order)
     groups = []

@@ -7,9 +7,9 @@ import importlib
 import sys
 from pathlib import Path
 
+from svae_lab.config import ConfigError
 from svae_lab.data.importers import IMPORTERS
 from svae_lab.data.runlog import RunLogError
-from svae_lab.robot import ConfigError
 
 
 def build_parser() -> argparse.ArgumentParser:
