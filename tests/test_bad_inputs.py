@@ -12,16 +12,15 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from hydra import compose, initialize_config_dir
 
 from authors_factory import edit_line, write_authors_run
 from runlog_factory import make_dataset
-from svae_lab.config import register_schemas
+from svae_lab.config import compose_config
 from svae_lab.config_checks import check_config
 from svae_lab.data.importers.authors import import_authors_csv
 from svae_lab.data.runlog import read_dataset
 from svae_lab.report import write_report
-from svae_lab.robot import CONF_DIR, load_robot
+from svae_lab.robot import load_robot
 
 TERRASENTIA = load_robot("terrasentia")
 
@@ -198,9 +197,7 @@ def report_name_that_is_a_path(tmp_path):
 
 
 def _composed(*overrides):
-    register_schemas()
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("train", overrides=list(overrides))
+    cfg = compose_config(overrides)
     return lambda: check_config(cfg)
 
 
@@ -224,7 +221,7 @@ def zero_epochs(tmp_path):
     return _composed("trainer.max_epochs=0")
 
 
-def test_fraction_of_one(tmp_path):
+def all_steps_as_test_fraction(tmp_path):
     return _composed("data.test_fraction=1.0")
 
 
@@ -264,7 +261,7 @@ CASES = [
     (misspelt_select_metric, r"select_metric: 'val/avg_ac' is not a validation metric"),
     (seed_not_a_number, r"seed: 'abc' is not an integer"),
     (zero_epochs, r"trainer.max_epochs: 0, expected a positive integer"),
-    (test_fraction_of_one, r"data.test_fraction: 1.0, expected a fraction strictly between"),
+    (all_steps_as_test_fraction, r"data.test_fraction: 1.0, expected a fraction strictly between"),
 ]
 
 

@@ -9,12 +9,10 @@ import sys
 from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
 from mlflow.tracking import MlflowClient
 
 from svae_lab import tracking
-from svae_lab.config import register_schemas
-from svae_lab.robot import CONF_DIR
+from svae_lab.config import compose_config
 from svae_lab.sweep import SweepCallback
 
 
@@ -84,12 +82,9 @@ def test_two_sweeps_started_together_on_a_new_store(tiny_dataset, tmp_path):
 
 def _sweep_start(uri: str, dataset: Path, sweep_dir: Path) -> None:
     """What the launching process of `python -m svae_lab.train -m …` does before any job."""
-    register_schemas()
     overrides = ["model=pca_mlr", f"data.path={dataset}", f"logger.tracking_uri={uri}",
                  f"hydra.sweep.dir={sweep_dir}"]  # fmt: skip
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("train", overrides=overrides, return_hydra_config=True)
-        SweepCallback().on_multirun_start(cfg)
+    SweepCallback().on_multirun_start(compose_config(overrides, return_hydra_config=True))
 
 
 def test_a_later_sweep_closes_runs_whose_process_is_gone(tiny_dataset, tmp_path):
