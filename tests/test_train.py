@@ -124,14 +124,29 @@ def test_same_seed_gives_the_same_test_metrics(tiny_dataset, store):
         assert first[key] == second[key]
 
 
-def test_a_failing_run_is_marked_failed_with_its_error(tiny_dataset, store):
+def test_a_failing_run_is_marked_failed_with_its_error(tiny_dataset, store, monkeypatch):
+    import svae_lab.train as training
+
+    def write_artifacts(*args, **kwargs):
+        raise OSError("no space left for the artefacts")
+
     uri, artifacts = store
-    cfg = make_cfg(tiny_dataset, artifacts, "model=mlp", "select_metric=val/no_such_metric")
-    with pytest.raises(Exception, match="no_such_metric"):
-        train(cfg)
+    monkeypatch.setattr(training, "write_artifacts", write_artifacts)
+    with pytest.raises(OSError, match="no space left"):
+        train(make_cfg(tiny_dataset, artifacts, "model=mlp"))
     _, run = the_run(uri)
     assert run.info.status == "FAILED"
-    assert "no_such_metric" in run.data.tags["error"]
+    assert "no space left for the artefacts" in run.data.tags["error"]
+
+
+def test_a_bad_config_value_fails_before_any_run(tiny_dataset, store):
+    uri, artifacts = store
+    cfg = make_cfg(tiny_dataset, artifacts, "model=mlp", "select_metric=val/no_such_metric")
+    with pytest.raises(ValueError, match="select_metric: 'val/no_such_metric' is not a"):
+        train(cfg)
+    client = MlflowClient(uri)
+    experiment = client.get_experiment_by_name("svae_lab")
+    assert experiment is None or not client.search_runs([experiment.experiment_id])
 
 
 def test_a_run_is_not_finished_before_its_artefacts_are_written(tiny_dataset, store, monkeypatch):
