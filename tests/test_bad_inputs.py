@@ -15,12 +15,12 @@ import pytest
 
 from authors_factory import edit_line, write_authors_run
 from runlog_factory import make_dataset
-from svae_lab.config import compose_config
 from svae_lab.config_checks import check_config
 from svae_lab.data.importers.authors import import_authors_csv
 from svae_lab.data.runlog import read_dataset
 from svae_lab.report import write_report
 from svae_lab.robot import load_robot
+from svae_lab.train import compose_config
 
 TERRASENTIA = load_robot("terrasentia")
 

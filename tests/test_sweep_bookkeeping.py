@@ -12,8 +12,8 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from svae_lab import tracking
-from svae_lab.config import compose_config
 from svae_lab.sweep import SweepCallback
+from svae_lab.train import compose_config
 
 
 def _sweep_command(dataset: Path, seeds: str, sweep_dir: Path) -> list[str]:
