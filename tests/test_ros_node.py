@@ -117,11 +117,12 @@ def test_stream_wheels_resets_gaps_and_refused_scans(toy_bundle):
 
 @pytest.mark.integration
 def test_node_against_a_real_master_answers_every_scan_like_predict(
-    played_run, toy_bundle, tmp_path
+    played_run, toy_bundle, tmp_path, capsys
 ):
     if reason := ros_unavailable():
         pytest.skip(reason)
     result = run_demo(toy_bundle, played_run["bag"], tmp_path)
     assert result.mismatches() == [], (result.logs / "node.log").read_text()[-3000:]
     assert len(result.latency_ms) == played_run["run"].n_steps
-    print(f"\nROS node against roscore, the bag played in real time: {result.summary()}")
+    with capsys.disabled():  # the latency figures show in the suite's output
+        print(f"\nROS node against roscore, the bag played in real time: {result.summary()}")
