@@ -1,6 +1,7 @@
 """Importers: other log layouts → run-log datasets (DESIGN.md §3).
 
     python -m svae_lab.data.importers authors SRC DEST [--robot terrasentia] [--overwrite]
+    python -m svae_lab.data.importers rosbag BAG... DEST [--robot terrasentia] [--labels CSV]
     python -m svae_lab.data.importers --help          # the layouts, one subcommand each
 
 A layout is one module here, listed in `IMPORTERS`, that defines `NAME` and `HELP` (the
@@ -12,5 +13,5 @@ written into a temporary sibling and renamed into place, and a non-empty DEST is
 stop another's subcommand.
 """
 
-IMPORTERS = ("authors",)
+IMPORTERS = ("authors", "rosbag")
 """Modules of this package, each one subcommand of `python -m svae_lab.data.importers`."""
