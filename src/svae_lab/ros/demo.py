@@ -226,6 +226,7 @@ def run_demo(bundle: Path, bag: Path, work: Path, rate: float = 1.0) -> DemoResu
     """Play `bag` to the node and run `svae_lab.predict` on the same bag imported as a run."""
     robot = load_robot(read_spec(bundle).robot.name)
     run = read_bag(bag, robot).run
+    shutil.rmtree(work / "imported", ignore_errors=True)  # the demo's own, from an earlier call
     data = write_dataset(work / "imported", DatasetInfo.for_robot(robot), [run])
     predict(bundle, data, work / "predicted.parquet", threads=1, progress=False)
     table = pq.read_table(work / "predicted.parquet")
@@ -250,11 +251,16 @@ def simulated_test_bag(robot: RobotConfig, simulator: str, work: Path) -> Path:
 
 
 def train_bundle(simulator: str, work: Path, epochs: int = 20) -> Path:
-    """Train an SVAE on a simulated benchmark in a store under `work`, export it as a bundle."""
+    """Train an SVAE on a simulated benchmark in a store under `work`, export it as a bundle
+    (reused by later calls: delete `work/bundle` to train again)."""
     from mlflow.tracking import MlflowClient
 
     from svae_lab.export import ExportError, export_run
 
+    bundle = work / "bundle"
+    if (bundle / "detector.json").is_file():
+        print(f"reusing the demo's bundle {bundle} (delete it to train again)")
+        return bundle
     store = f"sqlite:///{(work / 'mlflow.db').resolve()}"
     command = [
         sys.executable, "-m", "svae_lab.train", "model=svae", f"data.simulator={simulator}",
@@ -268,11 +274,13 @@ def train_bundle(simulator: str, work: Path, epochs: int = 20) -> Path:
     client = MlflowClient(store)
     experiments = client.search_experiments()
     runs = client.search_runs(
-        [e.experiment_id for e in experiments], "attributes.status = 'FINISHED'", max_results=1
+        [e.experiment_id for e in experiments],
+        "attributes.status = 'FINISHED'",
+        order_by=["attributes.start_time DESC"],
+        max_results=1,
     )
     if not runs:
         raise DemoError(f"no finished run in {store} after training")
-    bundle = work / "bundle"
     try:
         export_run(client, runs[0].info.run_id, bundle)
     except ExportError as error:
