@@ -14,7 +14,7 @@ from svae_lab.simulate.config import load_simulator
 
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The directory of the tiny TerraSentia benchmark (`conf/simulator/tiny.yaml`)."""
+    """The directory of the tiny TerraSentia benchmark (`conf/simulate/tiny.yaml`)."""
     cache = tmp_path_factory.mktemp("datasets")
     return ensure_benchmark(load_robot("terrasentia"), load_simulator("tiny"), cache_dir=cache)
 

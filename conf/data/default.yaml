@@ -6,7 +6,7 @@ defaults:
   - _self_
 
 path: null
-simulator: default        # conf/simulator/<name>.yaml, used when path is null
+simulator: default        # conf/simulate/<name>.yaml, used when path is null
 cache_dir: null           # null: $SVAE_LAB_CACHE or .cache/datasets in the project
 split_seed: 0             # run split and under-sampling; fixed so that seeds vary only weights
 test_fraction: 0.2        # share of steps in the test runs (every class present)

@@ -3,7 +3,7 @@
     python -m svae_lab.simulate [robot=terrasentia] [simulator=default] [--out DIR] [--preview]
                                 [--force] [--bag OUT.bag [--run RUN_ID]]
 
-- `robot=` and `simulator=` name configs under `conf/robot/` and `conf/simulator/` (or YAML paths).
+- `robot=` and `simulator=` name configs under `conf/robot/` and `conf/simulate/` (or YAML paths).
 - Without `--out` the dataset goes to the benchmark cache (`$SVAE_LAB_CACHE`, default
   `.cache/datasets` in the checkout) and is reused if it is already there; `--force` regenerates.
 - With `--out DIR` it is written to DIR (atomically, replacing what is there).

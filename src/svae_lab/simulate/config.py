@@ -1,4 +1,4 @@
-"""Simulator configuration, loaded from `conf/simulator/<name>.yaml`.
+"""Simulator configuration, loaded from `conf/simulate/<name>.yaml`.
 
     from svae_lab.simulate.config import load_simulator
     cfg = load_simulator("default")        # or "tiny", a YAML path, a dict or a Hydra node
@@ -151,6 +151,6 @@ def _check(cfg: SimulatorConfig) -> None:
 def load_simulator(
     source: str | Path | dict[str, Any] | DictConfig | SimulatorConfig,
 ) -> SimulatorConfig:
-    """A validated `SimulatorConfig` from a name (`conf/simulator/<name>.yaml`), a YAML path,
+    """A validated `SimulatorConfig` from a name (`conf/simulate/<name>.yaml`), a YAML path,
     a dict or a node; errors name the file and the key."""
-    return load_config(SimulatorConfig, source, "simulator")
+    return load_config(SimulatorConfig, source, "simulator", folder="simulate")
