@@ -14,7 +14,8 @@ from svae_lab.builders import build_datamodule, build_model, build_task
 from svae_lab.paths import CONF_DIR
 from svae_lab.progress_bar import ThrottledProgressBar
 from svae_lab.robot import load_robot
-from svae_lab.sweep import method_work, time_left
+from svae_lab.sweep import method_work
+from svae_lab.sweep_progress import time_left
 from svae_lab.train import compose_config
 
 PAGE_FAULTS = """

@@ -33,6 +33,7 @@ from svae_lab.figures import (
 )
 from svae_lab.models.base import FailureIdentifier
 from svae_lab.models.networks import save_network
+from svae_lab.report.stats import percent_predicted_by_actual
 from svae_lab.robot import RobotConfig
 
 
@@ -40,14 +41,8 @@ def _save(figure: Figure, path: Path) -> None:
     figure.savefig(path, dpi=110, bbox_inches="tight")
 
 
-def percent_per_actual(counts: np.ndarray) -> np.ndarray:
-    """(C, C) counts with rows = actual → percent with columns = actual, rows = predicted."""
-    totals = counts.sum(axis=1, keepdims=True)
-    return (100.0 * counts / np.maximum(totals, 1)).T
-
-
 def write_confusion(counts: np.ndarray, class_names: list[str], out: Path) -> None:
-    percent = percent_per_actual(counts)
+    percent = percent_predicted_by_actual(counts)
     (out / "confusion.json").write_text(
         json.dumps(
             {

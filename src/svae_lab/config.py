@@ -80,4 +80,3 @@ def _named_config(folder: str, name: str) -> Path:
         )
         return old
     return path
-

@@ -25,13 +25,13 @@ import pyarrow.parquet as pq
 import torch
 from tqdm import tqdm
 
-from svae_lab.artifacts import percent_per_actual
 from svae_lab.config import ConfigError
 from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, read_dataset, read_info
 from svae_lab.deploy.bundle import BundleError, DetectorSpec, read_spec
 from svae_lab.deploy.decision import decide
 from svae_lab.deploy.detector import Detector, ScanError
 from svae_lab.models.metrics import scores
+from svae_lab.report.stats import percent_predicted_by_actual
 from svae_lab.robot import load_robot
 
 CHUNK = 4096  # scans per ONNX Runtime call: large enough to amortise the call, small in memory
@@ -82,7 +82,7 @@ def metrics(label: np.ndarray, predicted: np.ndarray, class_names: list[str]) ->
         "avg_acc": float(result["avg_acc"]),
         "acc": dict(zip(class_names, map(float, result["recall"]))),
         "counts_actual_by_predicted": counts.tolist(),
-        "percent_predicted_by_actual": percent_per_actual(counts).round(4).tolist(),
+        "percent_predicted_by_actual": percent_predicted_by_actual(counts).round(4).tolist(),
         "n_steps": int(labelled.sum()),
     }
 

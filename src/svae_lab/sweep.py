@@ -13,7 +13,6 @@ prints a summary per method and closes the parent run.
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 import time
@@ -22,7 +21,6 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from hydra.core.global_hydra import GlobalHydra
 from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -36,6 +34,7 @@ from svae_lab.builders import build_model, dataset_path, parallel_jobs, planned_
 from svae_lab.models.base import TaskSpec
 from svae_lab.models.components import dense_weights
 from svae_lab.robot import load_robot
+from svae_lab.sweep_progress import children, summary
 from svae_lab.tracking import get_experiment_id, git_commit, retry
 
 SWEEP_FILE = "mlflow_sweep.json"
@@ -116,16 +115,6 @@ def _work(job: DictConfig, model_name: str) -> float:
     with torch.device("meta"):
         model = build_model(job, task)
     return float(planned_epochs(job, model_name, model) * dense_weights(model))
-
-
-def children(client: MlflowClient, record: dict[str, Any]) -> list:
-    """The sweep's training jobs (not the robustness runs `svae_lab.evaluate` nests there)."""
-    runs = client.search_runs(
-        [record["experiment_id"]],
-        filter_string=f"tags.mlflow.parentRunId = '{record['run_id']}'",
-        max_results=50000,
-    )
-    return [run for run in runs if run.data.tags.get("svae_lab.role") != "robustness"]
 
 
 def _find_parent(client: MlflowClient, experiment_id: str, sweep_key: str):
@@ -248,96 +237,3 @@ class SweepCallback(Callback):
         retry(lambda: client.log_batch(record["run_id"], metrics=metrics))
         retry(lambda: client.set_terminated(record["run_id"], "FINISHED"))
         print(summary(runs, time.time() - record["started"]), flush=True)
-
-
-def progress_line(record: dict[str, Any], client: MlflowClient, line: str) -> str:
-    """`line` with how many runs of the sweep are done and an estimate of the time left."""
-    runs = children(client, record)
-    finished = [run for run in runs if run.info.status == "FINISHED" and run.info.end_time]
-    eta = time_left(record, runs, time.time())
-    elapsed = time.time() - record["started"]
-    total = sum(record["jobs"].values())
-    return f"[{len(finished)}/{total}] {line} · elapsed {_clock(elapsed)} · left ≈ {_clock(eta)}"
-
-
-def time_left(record: dict[str, Any], runs: list, now_s: float) -> float:
-    """Seconds until the sweep ends, shared among its parallel jobs.
-
-    A method's run takes the mean wall time of its finished runs; a method with none yet takes
-    a + b × work (`method_work`), with a and b fitted to the methods that have finished runs (a = 0
-    while only one has), so the first svae_uni runs do not make the small methods look long. A
-    running job counts only the part of its expected time still ahead of it.
-    """
-    durations: dict[str, list[float]] = {}
-    running: dict[str, list[float]] = {}
-    for run in runs:
-        method = run.data.tags.get("method", "?")
-        if run.info.status == "FINISHED" and run.info.end_time:
-            duration = (run.info.end_time - run.info.start_time) / 1000
-            durations.setdefault(method, []).append(duration)
-        elif run.info.status == "RUNNING":
-            running.setdefault(method, []).append(now_s - run.info.start_time / 1000)
-    means = {method: float(np.mean(times)) for method, times in durations.items()}
-    expected = _expected_times(means, record.get("work") or {}, record["jobs"])
-    left = 0.0
-    for method, n_jobs in record["jobs"].items():
-        active = running.get(method, [])
-        n_waiting = max(n_jobs - len(durations.get(method, [])) - len(active), 0)
-        left += n_waiting * expected[method]
-        left += sum(max(expected[method] - elapsed, 0.0) for elapsed in active)
-    return left / record["parallel"]
-
-
-def _expected_times(
-    means: dict[str, float], work: dict[str, float], jobs: dict[str, int]
-) -> dict[str, float]:
-    """Expected wall time of one run of each method (NaN while nothing is known)."""
-    seen = [(work[m], t) for m, t in means.items() if m in work]
-    a, b = 0.0, None
-    if len({w for w, _ in seen}) >= 2:
-        b, a = np.polyfit([w for w, _ in seen], [t for _, t in seen], 1)
-        a, b = max(float(a), 0.0), max(float(b), 0.0)
-    elif seen and seen[0][0] > 0:
-        b = seen[0][1] / seen[0][0]
-    fallback = float(np.mean(list(means.values()))) if means else float("nan")
-    expected = {}
-    for method in jobs:
-        if method in means:
-            expected[method] = means[method]
-        elif b is not None and method in work:
-            expected[method] = a + b * work[method]
-        else:
-            expected[method] = fallback
-    return expected
-
-
-def _clock(seconds: float) -> str:
-    if not math.isfinite(seconds):
-        return "?"
-    minutes, secs = divmod(int(seconds), 60)
-    hours, minutes = divmod(minutes, 60)
-    return f"{hours}h{minutes:02d}m" if hours else f"{minutes}m{secs:02d}s"
-
-
-def summary(runs: list, wall_s: float) -> str:
-    """Per method: runs finished / failed, test kappa and average accuracy, time per run."""
-    lines = [f"[svae_lab] sweep finished in {_clock(wall_s)}", ""]
-    lines.append(f"{'method':10s} {'done':>5s} {'failed':>6s}  {'kappa':>13s}  {'avg acc':>13s}  "
-                 f"{'time/run':>8s}")  # fmt: skip
-    methods = sorted({run.data.tags.get("method", "?") for run in runs})
-    for method in methods:
-        mine = [run for run in runs if run.data.tags.get("method") == method]
-        ok = [run for run in mine if run.info.status == "FINISHED"]
-        failed = sum(run.info.status == "FAILED" for run in mine)
-
-        def stat(key: str, runs=ok) -> str:
-            values = [run.data.metrics[key] for run in runs if key in run.data.metrics]
-            return f"{np.mean(values):.3f} ± {np.std(values):.3f}" if values else "-"
-
-        times = [run.data.metrics.get("time/train_s", np.nan) for run in ok]
-        mean_time = f"{np.nanmean(times):.0f} s" if ok else "-"
-        lines.append(
-            f"{method:10s} {len(ok):5d} {failed:6d}  {stat('test/kappa'):>13s}  "
-            f"{stat('test/avg_acc'):>13s}  {mean_time:>8s}"
-        )
-    return "\n".join(lines)

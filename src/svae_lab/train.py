@@ -23,7 +23,6 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig, OmegaConf
 
-from svae_lab import sweep as sweeps
 from svae_lab.allocator import reuse_freed_memory
 from svae_lab.artifacts import write_artifacts
 from svae_lab.builders import (
@@ -38,6 +37,8 @@ from svae_lab.builders import (
 from svae_lab.config_checks import check_config
 from svae_lab.paths import CONF_DIR
 from svae_lab.robot import load_robot
+from svae_lab.sweep import sweep_record
+from svae_lab.sweep_progress import progress_line
 from svae_lab.tracking import RunRecord
 
 
@@ -87,7 +88,7 @@ def current_sweep() -> dict[str, Any] | None:
     """The record of the sweep this job belongs to, in a Hydra multirun."""
     hydra_cfg = hydra_config()
     if hydra_cfg is not None and hydra_cfg.mode.name == "MULTIRUN":
-        return sweeps.sweep_record(hydra_cfg.sweep.dir)
+        return sweep_record(hydra_cfg.sweep.dir)
     return None
 
 
@@ -108,7 +109,7 @@ class Progress:
     def __call__(self, line: str) -> None:
         line = f"{self.label}: {line}"
         if self.sweep:
-            line = sweeps.progress_line(self.sweep, self.record.client, line)
+            line = progress_line(self.sweep, self.record.client, line)
         print(f"[svae_lab] {line}", flush=True)
 
 

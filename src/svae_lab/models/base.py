@@ -11,7 +11,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import torch
@@ -20,6 +20,7 @@ from torch import Tensor, nn
 from torchmetrics.classification import MulticlassConfusionMatrix
 
 from svae_lab.models.components import GenerativeNetwork, Network
+from svae_lab.models.losses import LossConfig
 from svae_lab.models.metrics import scores
 
 if TYPE_CHECKING:
@@ -57,6 +58,10 @@ class TaskSpec:
     @property
     def n_classes(self) -> int:
         return len(self.class_names)
+
+    def network_sizes(self) -> dict[str, int]:
+        """The input and output sizes every network takes (`n_beams`, `n_low_dim`, `n_classes`)."""
+        return {"n_beams": self.n_beams, "n_low_dim": self.n_low_dim, "n_classes": self.n_classes}
 
     @classmethod
     def for_robot(
@@ -214,11 +219,36 @@ class FailureIdentifier(LightningModule, ABC):
 
 
 class GenerativeFailureIdentifier(FailureIdentifier):
-    """A method whose network has an encoder q(z | x) and a decoder of x_h; adds
-    `test/recon_mae_m`."""
+    """A method whose network (`network_class`) has an encoder q(z | x) and a decoder of x_h;
+    adds `test/recon_mae_m`.
+
+    Args:
+        task: What the data decides (sizes, class names, dataset size).
+        optimizer: Optimiser factory (Hydra `_partial_: true`).
+        loss: The loss settings (`LossConfig` or the model config's `loss` node).
+        **sizes: The network's `latent_dim`, `encoder_hidden`, `decoder_hidden`,
+            `classifier_hidden`.
+    """
 
     is_generative = True
     network: GenerativeNetwork
+    network_class: ClassVar[type[GenerativeNetwork]]
+
+    def __init__(
+        self,
+        task: TaskSpec | Mapping,
+        optimizer: OptimizerFactory,
+        loss: LossConfig | Mapping | None = None,
+        **sizes: Any,
+    ) -> None:
+        super().__init__(task, optimizer)
+        self.loss_config = LossConfig.from_mapping(loss)
+        self.network = self.network_class(**self.task.network_sizes(), **sizes)
+
+    @property
+    def alpha(self) -> float:
+        """α, the weight of the classification term of the SVAE loss, for this task."""
+        return self.loss_config.alpha(self.task)
 
     @property
     def latent_dim(self) -> int:

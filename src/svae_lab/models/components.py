@@ -109,14 +109,27 @@ class Network(nn.Module, ABC):
     `sizes()` returns the constructor's arguments as JSON values, so that
     `type(network)(**network.sizes())` rebuilds it and its `state_dict` fills it
     (`svae_lab.models.networks.load_network`).
+
+    Args:
+        n_beams: H, the size of x_h.
+        n_low_dim: L, the size of x_l.
+        n_classes: C, the number of classes.
     """
 
     kind: ClassVar[str]  # its key in `svae_lab.models.networks.NETWORKS`
     is_generative: ClassVar[bool] = False
+    size_keys: ClassVar[tuple[str, ...]] = ("n_beams", "n_low_dim", "n_classes")
+    """The constructor's arguments, each kept as an attribute of the same name."""
 
-    @abstractmethod
+    def __init__(self, n_beams: int, n_low_dim: int, n_classes: int) -> None:
+        super().__init__()
+        self.n_beams = positive_int(n_beams, "n_beams")
+        self.n_low_dim = positive_int(n_low_dim, "n_low_dim")
+        self.n_classes = positive_int(n_classes, "n_classes")
+
     def sizes(self) -> dict[str, Any]:
         """The constructor's arguments (ints and lists of ints)."""
+        return {key: getattr(self, key) for key in self.size_keys}
 
     @abstractmethod
     def forward(self, x_h: Tensor, x_l: Tensor) -> Tensor:
@@ -124,10 +137,31 @@ class Network(nn.Module, ABC):
 
 
 class GenerativeNetwork(Network):
-    """A network with an encoder q(z | x) and a decoder of x_h."""
+    """A network with an encoder q(z | x), a decoder of x_h and a classifier on the latent
+    statistics; subclasses build the three from these sizes.
+
+    Args:
+        n_beams, n_low_dim, n_classes: as for `Network`.
+        **sizes: `latent_dim` (d, the size of z), `encoder_hidden`, `decoder_hidden` and
+            `classifier_hidden` (hidden sizes); each one not given takes the subclass'
+            `default_sizes`, the paper's.
+    """
 
     is_generative = True
-    latent_dim: int
+    size_keys = (*Network.size_keys, "latent_dim", "encoder_hidden", "decoder_hidden",
+                 "classifier_hidden")  # fmt: skip
+    default_sizes: ClassVar[dict[str, Any]]
+
+    def __init__(self, n_beams: int, n_low_dim: int, n_classes: int, **sizes: Any) -> None:
+        super().__init__(n_beams, n_low_dim, n_classes)
+        unknown = sorted(set(sizes) - set(self.default_sizes))
+        if unknown:
+            raise TypeError(f"{type(self).__name__} has no size {unknown[0]!r}")
+        sizes = {**self.default_sizes, **sizes}
+        self.latent_dim = positive_int(sizes["latent_dim"], "model.latent_dim")
+        self.encoder_hidden = hidden_sizes(sizes["encoder_hidden"], "model.encoder_hidden")
+        self.decoder_hidden = hidden_sizes(sizes["decoder_hidden"], "model.decoder_hidden")
+        self.classifier_hidden = hidden_sizes(sizes["classifier_hidden"], "model.classifier_hidden")
 
     @abstractmethod
     def encode(self, x_h: Tensor, x_l: Tensor) -> tuple[Tensor, Tensor]:

@@ -32,9 +32,7 @@ class MLP(FailureIdentifier):
         hidden: Sequence[int] = (1024, 512, 512),
     ) -> None:
         super().__init__(task, optimizer)
-        self.network = MLPNetwork(
-            self.task.n_beams, self.task.n_low_dim, self.task.n_classes, hidden
-        )
+        self.network = MLPNetwork(**self.task.network_sizes(), hidden=hidden)
 
     def loss_terms(self, batch: Batch) -> tuple[dict[str, Tensor], Tensor]:
         logits = self.network(batch["x_h"], batch["x_l"])  # (B, C)

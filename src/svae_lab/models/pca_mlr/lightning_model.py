@@ -40,9 +40,7 @@ class PCAMLR(FailureIdentifier):
         self, task: TaskSpec | Mapping, n_components: int = 30, max_iter: int = 2000
     ) -> None:
         super().__init__(task, optimizer=None)
-        self.network = PCAMLRNetwork(
-            self.task.n_beams, self.task.n_low_dim, self.task.n_classes, n_components
-        )
+        self.network = PCAMLRNetwork(**self.task.network_sizes(), n_components=n_components)
         self.max_iter = positive_int(max_iter, "model.max_iter")
         self.train_batches: list[Batch] = []
 

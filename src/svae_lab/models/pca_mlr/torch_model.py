@@ -7,8 +7,6 @@ components and the regression's coefficients are buffers, so inference is torch 
 
 from __future__ import annotations
 
-from typing import Any
-
 import torch
 from torch import Tensor
 
@@ -19,17 +17,15 @@ class PCAMLRNetwork(Network):
     """logits = [(x_h − mean) Wᵀ, x_l] coefᵀ + intercept.
 
     Args:
-        n_beams: H, the size of x_h.
-        n_low_dim: L, the size of x_l.
-        n_classes: C, the number of classes.
+        n_beams, n_low_dim, n_classes: as for `Network`.
         n_components: K, the number of principal components of x_h (paper: 30).
     """
 
     kind = "pca_mlr"
+    size_keys = (*Network.size_keys, "n_components")
 
     def __init__(self, n_beams: int, n_low_dim: int, n_classes: int, n_components: int = 30):
-        super().__init__()
-        self.n_beams, self.n_low_dim, self.n_classes = n_beams, n_low_dim, n_classes
+        super().__init__(n_beams, n_low_dim, n_classes)
         self.n_components = positive_int(n_components, "model.n_components")
         if self.n_components > n_beams:
             raise ValueError(
@@ -40,14 +36,6 @@ class PCAMLRNetwork(Network):
         self.register_buffer("pca_components", torch.zeros(self.n_components, n_beams))  # (K, H)
         self.register_buffer("coef", torch.zeros(n_classes, n_features))  # (C, K + L)
         self.register_buffer("intercept", torch.zeros(n_classes))  # (C,)
-
-    def sizes(self) -> dict[str, Any]:
-        return {
-            "n_beams": self.n_beams,
-            "n_low_dim": self.n_low_dim,
-            "n_classes": self.n_classes,
-            "n_components": self.n_components,
-        }
 
     def forward(self, x_h: Tensor, x_l: Tensor) -> Tensor:
         z = (x_h - self.pca_mean) @ self.pca_components.T  # (B, K)

@@ -5,13 +5,11 @@ python -m svae_lab.train model=svae seed=0
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-
 from torch import Tensor
 
-from svae_lab.models.base import Batch, GenerativeFailureIdentifier, OptimizerFactory, TaskSpec
+from svae_lab.models.base import Batch, GenerativeFailureIdentifier
 from svae_lab.models.components import reparameterise
-from svae_lab.models.losses import LossConfig, svae_terms
+from svae_lab.models.losses import svae_terms
 from svae_lab.models.svae.torch_model import SVAENetwork
 
 
@@ -25,34 +23,12 @@ class SVAE(GenerativeFailureIdentifier):
         task: What the data decides (sizes, class names, dataset size).
         optimizer: Optimiser factory (Hydra `_partial_: true`).
         loss: σ² and α (`LossConfig` or the `loss` config node).
-        latent_dim, encoder_hidden, decoder_hidden, classifier_hidden: the sizes of the
+        **sizes: `latent_dim`, `encoder_hidden`, `decoder_hidden`, `classifier_hidden` of the
             `SVAENetwork` (paper: 2, [128], [128], [64]).
     """
 
     network: SVAENetwork
-
-    def __init__(
-        self,
-        task: TaskSpec | Mapping,
-        optimizer: OptimizerFactory,
-        loss: LossConfig | Mapping | None = None,
-        latent_dim: int = 2,
-        encoder_hidden: Sequence[int] = (128,),
-        decoder_hidden: Sequence[int] = (128,),
-        classifier_hidden: Sequence[int] = (64,),
-    ) -> None:
-        super().__init__(task, optimizer)
-        self.loss_config = LossConfig.from_mapping(loss)
-        self.alpha = self.loss_config.alpha(self.task)
-        self.network = SVAENetwork(
-            self.task.n_beams,
-            self.task.n_low_dim,
-            self.task.n_classes,
-            latent_dim,
-            encoder_hidden,
-            decoder_hidden,
-            classifier_hidden,
-        )
+    network_class = SVAENetwork
 
     def loss_terms(self, batch: Batch) -> tuple[dict[str, Tensor], Tensor]:
         x_h, x_l = batch["x_h"], batch["x_l"]  # (B, H), (B, L)

@@ -1,6 +1,6 @@
 """The SVAE network (paper §3): encoder and decoder of x_h, classifier on [mu, log_var, x_l].
 
-    network = SVAENetwork(n_beams=1080, n_low_dim=6, n_classes=4)
+    network = SVAENetwork(n_beams=1080, n_low_dim=6, n_classes=4)   # the paper's sizes
     logits = network(x_h, x_l)  # (B, H), (B, L) → (B, C)
 
 Plain torch; `svae_lab.models.svae.lightning_model.SVAE` trains it, and the VAE+MLP baseline
@@ -9,7 +9,6 @@ trains the same network in two stages.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import torch
@@ -20,8 +19,6 @@ from svae_lab.models.components import (
     GaussianEncoder,
     GenerativeNetwork,
     build_mlp,
-    hidden_sizes,
-    positive_int,
 )
 
 
@@ -29,49 +26,25 @@ class SVAENetwork(GenerativeNetwork):
     """q(z | x_h), p(x_h | z) and q(y | mu, log_var, x_l).
 
     Args:
-        n_beams: H, the size of x_h.
-        n_low_dim: L, the size of x_l.
-        n_classes: C, the number of classes.
-        latent_dim: d, the size of z (paper: 2).
-        encoder_hidden: Hidden sizes of the encoder (paper: [128]).
-        decoder_hidden: Hidden sizes of the decoder (paper: [128], mirroring the encoder).
-        classifier_hidden: Hidden sizes of the classifier (paper: [64]).
+        n_beams, n_low_dim, n_classes, **sizes: as for `GenerativeNetwork`; the paper's sizes
+            (`default_sizes`): latent 2, encoder [128], decoder [128] mirroring it, classifier [64].
     """
 
     kind = "svae"
+    default_sizes = {
+        "latent_dim": 2,
+        "encoder_hidden": [128],
+        "decoder_hidden": [128],
+        "classifier_hidden": [64],
+    }
 
-    def __init__(
-        self,
-        n_beams: int,
-        n_low_dim: int,
-        n_classes: int,
-        latent_dim: int = 2,
-        encoder_hidden: Sequence[int] = (128,),
-        decoder_hidden: Sequence[int] = (128,),
-        classifier_hidden: Sequence[int] = (64,),
-    ) -> None:
-        super().__init__()
-        self.n_beams, self.n_low_dim, self.n_classes = n_beams, n_low_dim, n_classes
-        self.latent_dim = positive_int(latent_dim, "model.latent_dim")
-        self.encoder_hidden = hidden_sizes(encoder_hidden, "model.encoder_hidden")
-        self.decoder_hidden = hidden_sizes(decoder_hidden, "model.decoder_hidden")
-        self.classifier_hidden = hidden_sizes(classifier_hidden, "model.classifier_hidden")
+    def __init__(self, n_beams: int, n_low_dim: int, n_classes: int, **sizes: Any) -> None:
+        super().__init__(n_beams, n_low_dim, n_classes, **sizes)
         self.encoder = GaussianEncoder(n_beams, self.encoder_hidden, self.latent_dim)
         self.decoder = GaussianDecoder(self.latent_dim, self.decoder_hidden, n_beams)
         self.classifier = build_mlp(
             2 * self.latent_dim + n_low_dim, self.classifier_hidden, n_classes
         )
-
-    def sizes(self) -> dict[str, Any]:
-        return {
-            "n_beams": self.n_beams,
-            "n_low_dim": self.n_low_dim,
-            "n_classes": self.n_classes,
-            "latent_dim": self.latent_dim,
-            "encoder_hidden": self.encoder_hidden,
-            "decoder_hidden": self.decoder_hidden,
-            "classifier_hidden": self.classifier_hidden,
-        }
 
     def encode(self, x_h: Tensor, x_l: Tensor) -> tuple[Tensor, Tensor]:
         return self.encoder(x_h)

@@ -5,13 +5,13 @@ python -m svae_lab.train model=svae_uni seed=0
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from typing import Any
 
 from torch import Tensor
 
-from svae_lab.models.base import Batch, GenerativeFailureIdentifier, OptimizerFactory, TaskSpec
+from svae_lab.models.base import Batch, GenerativeFailureIdentifier
 from svae_lab.models.components import reparameterise
-from svae_lab.models.losses import LossConfig, svae_terms
+from svae_lab.models.losses import svae_terms
 from svae_lab.models.svae_uni.torch_model import SVAEUniNetwork
 
 
@@ -25,40 +25,17 @@ class SVAEUni(GenerativeFailureIdentifier):
         task: What the data decides (sizes, class names, dataset size, x_l's standardisation).
         optimizer: Optimiser factory (Hydra `_partial_: true`).
         loss: σ² and α (`LossConfig` or the `loss` config node).
-        latent_dim, encoder_hidden, decoder_hidden, classifier_hidden: the sizes of the
-            `SVAEUniNetwork` (paper: 128, [2048, 1024], [1024, 2048], [64]).
-        fold_repeated_input, x_l_units: how the network computes its first layer and in which
-            units it repeats x_l (`SVAEUniNetwork`).
+        **sizes: `latent_dim`, `encoder_hidden`, `decoder_hidden`, `classifier_hidden` of the
+            `SVAEUniNetwork` (paper: 128, [2048, 1024], [1024, 2048], [64]), and
+            `fold_repeated_input`, `x_l_units`: how it computes its first layer and in which
+            units it repeats x_l.
     """
 
     network: SVAEUniNetwork
+    network_class = SVAEUniNetwork
 
-    def __init__(
-        self,
-        task: TaskSpec | Mapping,
-        optimizer: OptimizerFactory,
-        loss: LossConfig | Mapping | None = None,
-        latent_dim: int = 128,
-        encoder_hidden: Sequence[int] = (2048, 1024),
-        decoder_hidden: Sequence[int] = (1024, 2048),
-        classifier_hidden: Sequence[int] = (64,),
-        fold_repeated_input: bool = False,
-        x_l_units: str = "paper",
-    ) -> None:
-        super().__init__(task, optimizer)
-        self.loss_config = LossConfig.from_mapping(loss)
-        self.alpha = self.loss_config.alpha(self.task)
-        self.network = SVAEUniNetwork(
-            self.task.n_beams,
-            self.task.n_low_dim,
-            self.task.n_classes,
-            latent_dim,
-            encoder_hidden,
-            decoder_hidden,
-            classifier_hidden,
-            fold_repeated_input,
-            x_l_units,
-        )
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
         if self.task.x_l_mean is not None and self.task.x_l_std is not None:
             self.network.set_x_l_statistics(self.task.x_l_mean, self.task.x_l_std)
 

@@ -34,8 +34,6 @@ from svae_lab.models.components import (
     GaussianEncoder,
     GenerativeNetwork,
     build_mlp,
-    hidden_sizes,
-    positive_int,
 )
 
 X_L_UNITS = ("paper", "standardised")
@@ -122,40 +120,35 @@ class SVAEUniNetwork(GenerativeNetwork):
     """q(z | x_h ⊕ repeated x_l), p(x_h ⊕ repeated x_l | z) and q(y | mu, log_var).
 
     Args:
-        n_beams: H, the size of x_h.
-        n_low_dim: L, the size of x_l.
-        n_classes: C, the number of classes.
-        latent_dim: d, the size of z (paper: 128).
-        encoder_hidden: Hidden sizes of the encoder (paper: [2048, 1024]).
-        decoder_hidden: Hidden sizes of the decoder (paper: [1024, 2048], mirroring the encoder).
-        classifier_hidden: Hidden sizes of the classifier (paper: [64]).
         fold_repeated_input: Compute the first encoder layer without the repeated blocks (the same
             layer in real arithmetic, rounded differently; False: the literal `nn.Linear` on the
             repeated input).
         x_l_units: `paper` (x_l un-standardised with `x_l_mean`, `x_l_std` before it is
             repeated) or `standardised` (x_l as the platform gives it).
+        n_beams, n_low_dim, n_classes, **sizes: as for `GenerativeNetwork`; the paper's sizes
+            (`default_sizes`): latent 128, encoder [2048, 1024], decoder [1024, 2048] mirroring
+            it, classifier [64].
     """
 
     kind = "svae_uni"
+    size_keys = (*GenerativeNetwork.size_keys, "fold_repeated_input", "x_l_units")
+    default_sizes = {
+        "latent_dim": 128,
+        "encoder_hidden": [2048, 1024],
+        "decoder_hidden": [1024, 2048],
+        "classifier_hidden": [64],
+    }
 
     def __init__(
         self,
         n_beams: int,
         n_low_dim: int,
         n_classes: int,
-        latent_dim: int = 128,
-        encoder_hidden: Sequence[int] = (2048, 1024),
-        decoder_hidden: Sequence[int] = (1024, 2048),
-        classifier_hidden: Sequence[int] = (64,),
         fold_repeated_input: bool = False,
         x_l_units: str = "paper",
+        **sizes: Any,
     ) -> None:
-        super().__init__()
-        self.n_beams, self.n_low_dim, self.n_classes = n_beams, n_low_dim, n_classes
-        self.latent_dim = positive_int(latent_dim, "model.latent_dim")
-        self.encoder_hidden = hidden_sizes(encoder_hidden, "model.encoder_hidden")
-        self.decoder_hidden = hidden_sizes(decoder_hidden, "model.decoder_hidden")
-        self.classifier_hidden = hidden_sizes(classifier_hidden, "model.classifier_hidden")
+        super().__init__(n_beams, n_low_dim, n_classes, **sizes)
         if not isinstance(fold_repeated_input, bool):
             raise ValueError(
                 f"model.fold_repeated_input must be true or false, got {fold_repeated_input!r}"
@@ -178,20 +171,7 @@ class SVAEUniNetwork(GenerativeNetwork):
         self.decoder = GaussianDecoder(
             self.latent_dim, self.decoder_hidden, n_bounded=n_beams, n_unbounded=n_repeated
         )
-        self.classifier = build_mlp(2 * self.latent_dim, self.classifier_hidden, n_classes)
-
-    def sizes(self) -> dict[str, Any]:
-        return {
-            "n_beams": self.n_beams,
-            "n_low_dim": self.n_low_dim,
-            "n_classes": self.n_classes,
-            "latent_dim": self.latent_dim,
-            "encoder_hidden": self.encoder_hidden,
-            "decoder_hidden": self.decoder_hidden,
-            "classifier_hidden": self.classifier_hidden,
-            "fold_repeated_input": self.fold_repeated_input,
-            "x_l_units": self.x_l_units,
-        }
+        self.classifier = build_mlp(2 * self.latent_dim, self.classifier_hidden, self.n_classes)
 
     def set_x_l_statistics(self, mean: Sequence[float], std: Sequence[float]) -> None:
         """The standardisation of the x_l this network is given (training-set mean and std)."""

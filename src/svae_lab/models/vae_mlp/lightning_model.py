@@ -11,7 +11,8 @@ both stages show in the curves.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
+from typing import Any
 
 import torch
 from lightning.pytorch.utilities import rank_zero_warn
@@ -33,37 +34,25 @@ class VAEMLP(GenerativeFailureIdentifier):
         optimizer: Optimiser factory (Hydra `_partial_: true`); one optimiser over all weights,
             of which each stage leaves the other stage's weights without gradients.
         loss: The loss node; only σ² is used (there is no α in the two-stage method).
-        latent_dim, encoder_hidden, decoder_hidden, classifier_hidden: the sizes of the
-            `SVAENetwork` (paper: 2, [128], [128], [64]).
         vae_epochs: Length of stage 1; None takes the Trainer budget `max_epochs`.
         classifier_epochs: Length of stage 2; None takes the Trainer budget `max_epochs`.
+        **sizes: `latent_dim`, `encoder_hidden`, `decoder_hidden`, `classifier_hidden` of the
+            `SVAENetwork` (paper: 2, [128], [128], [64]).
     """
 
     network: SVAENetwork
+    network_class = SVAENetwork
 
     def __init__(
         self,
         task: TaskSpec | Mapping,
         optimizer: OptimizerFactory,
         loss: LossConfig | Mapping | None = None,
-        latent_dim: int = 2,
-        encoder_hidden: Sequence[int] = (128,),
-        decoder_hidden: Sequence[int] = (128,),
-        classifier_hidden: Sequence[int] = (64,),
         vae_epochs: int | None = None,
         classifier_epochs: int | None = None,
+        **sizes: Any,
     ) -> None:
-        super().__init__(task, optimizer)
-        self.sigma2 = LossConfig.from_mapping(loss).sigma2
-        self.network = SVAENetwork(
-            self.task.n_beams,
-            self.task.n_low_dim,
-            self.task.n_classes,
-            latent_dim,
-            encoder_hidden,
-            decoder_hidden,
-            classifier_hidden,
-        )
+        super().__init__(task, optimizer, loss, **sizes)
         self.configured_stage_epochs = (
             None if vae_epochs is None else positive_int(vae_epochs, "model.vae_epochs"),
             None
@@ -107,7 +96,7 @@ class VAEMLP(GenerativeFailureIdentifier):
         with torch.set_grad_enabled(torch.is_grad_enabled() and not stage_2):
             mu, log_var = self.network.encode(x_h, x_l)  # (B, d) each
             z = reparameterise(mu, log_var) if self.training and not stage_2 else mu
-            terms = elbo_terms(x_h, self.network.decode(z), mu, log_var, self.sigma2)
+            terms = elbo_terms(x_h, self.network.decode(z), mu, log_var, self.loss_config.sigma2)
         # The classifier never sends gradients into the encoder: its features are fixed inputs.
         logits = self.network.classify(mu.detach(), log_var.detach(), x_l)  # (B, C)
         ce = F.cross_entropy(logits, batch["y"])
