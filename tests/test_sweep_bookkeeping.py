@@ -12,6 +12,7 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from svae_lab import tracking
+from svae_lab.provenance import process_tags
 from svae_lab.sweep import SweepCallback
 from svae_lab.train import compose_config
 
@@ -101,7 +102,7 @@ def test_a_later_sweep_closes_runs_whose_process_is_gone(tiny_dataset, tmp_path)
     killed_job = client.create_run(
         experiment_id, tags={"mlflow.parentRunId": killed_parent.info.run_id, **dead}
     )
-    alive = client.create_run(experiment_id, tags=tracking.process_tags())
+    alive = client.create_run(experiment_id, tags=process_tags())
     elsewhere = client.create_run(experiment_id, tags={**dead, "svae_lab.host": "another-host"})
     _sweep_start(uri, tiny_dataset, tmp_path / "multirun")
     status = {run: client.get_run(run.info.run_id).info.status for run in

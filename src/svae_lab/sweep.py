@@ -33,9 +33,10 @@ from svae_lab import tracking
 from svae_lab.builders import build_model, dataset_path, parallel_jobs, planned_epochs
 from svae_lab.models.base import TaskSpec
 from svae_lab.models.components import dense_weights
+from svae_lab.provenance import git_commit, process_tags
 from svae_lab.robot import load_robot
 from svae_lab.sweep_progress import children, summary
-from svae_lab.tracking import get_experiment_id, git_commit, retry
+from svae_lab.tracking import get_experiment_id, retry
 
 SWEEP_FILE = "mlflow_sweep.json"
 
@@ -186,7 +187,7 @@ class SweepCallback(Callback):
             "svae_lab.overrides": " ".join(config.hydra.overrides.task),
             "svae_lab.profile": str(config.get("profile") or ""),
             "svae_lab.jobs": json.dumps(jobs),
-            **tracking.process_tags(),
+            **process_tags(),
         }
         if parent is None:
             sweep_id = key or f"{sweep_dir.name}-{os.getpid()}"

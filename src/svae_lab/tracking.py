@@ -9,10 +9,9 @@ The default store is SQLite under the project's `mlruns/` (`sqlite:///…/mlruns
 artefacts in `mlruns/artifacts`); `MLFLOW_TRACKING_URI` or `logger.tracking_uri` override it.
 A SQLite store's artefacts go to `artifacts/` beside its database file, whatever the current
 directory; a tracking server's go to its artefact store. `open_client` creates a new SQLite
-store under a file lock, so processes started together never migrate its schema at once.
-Every run records the host and process that run it (`process_tags`), so a later sweep can tell
-a run whose process was killed from one still going (`stale_runs`).
-Sweeps (one parent run, jobs nested under it) are in `svae_lab.sweep`.
+store under a file lock, so processes started together never migrate its schema at once. Runs
+record their host and process (`svae_lab.provenance`): `stale_runs` finds those killed. Sweeps
+(one parent run, jobs nested under it) are in `svae_lab.sweep`.
 """
 
 from __future__ import annotations
@@ -22,7 +21,6 @@ import hashlib
 import json
 import os
 import socket
-import subprocess
 import tempfile
 import time
 import traceback
@@ -40,6 +38,7 @@ from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
 
 from svae_lab.paths import PROJECT_DIR
+from svae_lab.provenance import git_commit, process_gone, process_tags
 
 T = TypeVar("T")
 
@@ -169,24 +168,6 @@ def log_metrics(client: MlflowClient, run_id: str, metrics: Mapping[str, float],
         retry(lambda s=start: client.log_batch(run_id, metrics=entries[s : s + 500]))
 
 
-def _git(*args: str) -> str | None:
-    try:
-        out = subprocess.run(
-            ["git", *args], cwd=PROJECT_DIR, capture_output=True, text=True, timeout=5
-        )
-    except (OSError, subprocess.TimeoutExpired):
-        return None
-    return out.stdout.strip() if out.returncode == 0 else None
-
-
-def git_commit() -> str:
-    """The checkout's short commit, `-dirty` when tracked files changed; `unknown` outside git."""
-    commit = _git("rev-parse", "--short", "HEAD")
-    if commit is None:
-        return "unknown"
-    return commit + ("-dirty" if _git("status", "--porcelain", "--untracked-files=no") else "")
-
-
 # Keys that change how a run is watched or where it is stored, not what it computes.
 NOT_IN_CONFIG_HASH = (
     "logger",
@@ -298,49 +279,6 @@ class RunRecord:
 
     def log_artifacts(self, folder: Path) -> None:
         self.client.log_artifacts(self.run_id, str(folder))
-
-
-def _process_start(pid: int) -> str | None:
-    """When process `pid` started (clock ticks since boot, Linux), to tell it from a later one;
-    None where there is no such process, or it is a zombie (it ended, unreaped)."""
-    try:
-        with open(f"/proc/{pid}/stat") as stat:
-            fields = stat.read().rsplit(")", 1)[1].split()
-    except OSError:
-        return None
-    return None if fields[0] in ("Z", "X") else fields[19]
-
-
-def process_tags() -> dict[str, str]:
-    """Tags naming the host and process that run a run (see `stale_runs`)."""
-    pid = os.getpid()
-    return {
-        "svae_lab.host": socket.gethostname(),
-        "svae_lab.pid": str(pid),
-        "svae_lab.process_start": _process_start(pid) or "",
-    }
-
-
-def process_gone(tags: Mapping[str, str]) -> bool:
-    """Whether the process that `process_tags` recorded is certainly gone (on this host).
-
-    A run from another host, or without the tags, cannot be checked here: never gone.
-    """
-    if tags.get("svae_lab.host") != socket.gethostname() or not tags.get("svae_lab.pid"):
-        return False
-    pid = int(tags["svae_lab.pid"])
-    started = _process_start(pid)
-    if started is not None:  # alive, unless its pid now belongs to another process
-        return (
-            bool(tags.get("svae_lab.process_start")) and started != tags["svae_lab.process_start"]
-        )
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    except PermissionError:
-        return False
-    return False
 
 
 def stale_runs(client: MlflowClient, experiment_id: str) -> list:
