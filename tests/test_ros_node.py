@@ -8,8 +8,8 @@ from rosbags.highlevel import AnyReader
 
 from bundle_factory import make_toy_bundle
 from svae_lab.data.bag_writer import write_bag
-from svae_lab.data.bags import BagError, stamp_ns
-from svae_lab.data.runlog import DatasetInfo, read_dataset, write_dataset
+from svae_lab.data.bags import BagError, read_bag, stamp_ns
+from svae_lab.data.runlog import DatasetInfo, RunLog, read_dataset, write_dataset
 from svae_lab.deploy import Detector
 from svae_lab.deploy.decision import DecisionSettings, decide
 from svae_lab.deploy.detector import ScanError
@@ -57,12 +57,11 @@ def played_run(test_run, toy_bundle, tmp_path_factory):
     return {"run": test_run, "bag": bag, "predicted": table}
 
 
-def test_stream_of_bag_messages_decides_like_predict(played_run, toy_bundle):
-    """The node's logic, fed the bag's messages in log order, equals predict step for step."""
-    stream = ScanStream(Detector(toy_bundle), ROBOT)
+def stream_bag(stream: ScanStream, bag) -> list[tuple[int, object]]:
+    """Feed a bag's messages in log order to the node's logic; (scan index, result) of each scan."""
     ros = ROBOT.ros
-    outputs = []
-    with AnyReader([played_run["bag"]]) as reader:
+    results = []
+    with AnyReader([bag]) as reader:
         for connection, _, raw in reader.messages():
             message = reader.deserialize(raw, connection.msgtype)
             if connection.topic == ros.wheel_topic:
@@ -74,14 +73,36 @@ def test_stream_of_bag_messages_decides_like_predict(played_run, toy_bundle):
                     stamp_ns(message), message.ranges, message.angle_min,
                     message.angle_increment, message.range_min, message.range_max,
                 )  # fmt: skip
-                outputs.append(result)
+                results.append((len(results), result))
+    return results
+
+
+def test_stream_of_bag_messages_decides_like_predict(played_run, toy_bundle):
+    """The node's logic, fed the bag's messages in log order, equals predict step for step."""
+    outputs = [result for _, result in stream_bag(ScanStream(Detector(toy_bundle), ROBOT),
+                                                  played_run["bag"])]  # fmt: skip
     predicted, run = played_run["predicted"], played_run["run"]
-    assert len(outputs) == run.n_steps
+    assert len(outputs) == run.n_steps and None not in outputs
     np.testing.assert_array_equal([o.t for o in outputs], run.t)
     np.testing.assert_array_equal([o.reset for o in outputs][1:], run.reset[1:])
     assert [o.output.raw_class for o in outputs] == predicted["class"].tolist()
     assert [o.output.decision for o in outputs] == predicted.decision.tolist()
     assert any(o.output.held for o in outputs)
+
+
+def test_stream_scores_a_40hz_scanner_at_the_system_rate(test_run, toy_bundle, tmp_path):
+    """Scans between two system steps are skipped, the same ones the importer skips."""
+    rng = np.random.default_rng(0)
+    n = 8 * 12  # 2.4 s at 40 Hz, the scans jittered by up to 2 ms
+    t = np.arange(n) / 40.0 + np.r_[0.0, rng.uniform(-0.002, 0.002, n - 1)]
+    scans = np.resize(test_run.ranges, (n, ROBOT.n_beams))
+    speeds = np.full(n, 0.2, np.float32)
+    run = RunLog("fast", t, scans, speeds, speeds, np.zeros(n, np.int8), np.zeros(n, bool))
+    bag = write_bag(run, ROBOT, tmp_path / "fast.bag")
+    imported = read_bag(bag, ROBOT)
+    scored = [(i, r) for i, r in stream_bag(ScanStream(Detector(toy_bundle), ROBOT), bag) if r]
+    assert [i for i, _ in scored] == imported.scan_index.tolist() == list(range(0, n, 8))
+    np.testing.assert_array_equal([r.t for _, r in scored], imported.run.t)
 
 
 def test_stream_wheels_resets_gaps_and_refused_scans(toy_bundle):

@@ -129,6 +129,12 @@ def check_scan_geometry(
     return slice(first, first + lidar.n_beams)
 
 
+def step_spacing_ns(robot: RobotConfig) -> float:
+    """A scan is a new step this long after the last step's: one system period, less half a scan
+    period for the scanner's jitter (the importer and the ROS node both step by it)."""
+    return 1e9 / robot.system_rate_hz - 0.5e9 / robot.lidar.rate_hz
+
+
 def scan_ranges(
     ranges: np.ndarray, range_min: float, range_max: float, keep_nan: bool = False
 ) -> np.ndarray:
@@ -225,7 +231,7 @@ def _read_streams(
     ros = robot.ros
     streams = {topic: _Stream() for topic in wanted}
     counts = dict.fromkeys(wanted, 0)
-    period_ns = 1e9 / robot.system_rate_hz - 0.5e9 / robot.lidar.rate_hz
+    period_ns = step_spacing_ns(robot)
     wheel_scale = robot.encoders.wheel_radius_m if ros.wheel_units == "rad/s" else 1.0
     previous_scan_ns: int | None = None
     connections = [c for c in reader.connections if c.topic in wanted]

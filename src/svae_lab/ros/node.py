@@ -14,7 +14,9 @@ Parameters (private, `~name`; every one but `bundle` has a default):
 - `threads` (ONNX Runtime, 1), `latency_log` (a CSV of each scan's stamp and latency; empty:
   none), `log_every` (a latency summary every this many scans, 100).
 The scan subscriber has `queue_size=1` (a late scan is dropped, never queued behind), the wheel
-and reset subscribers keep a few messages; what each scan is scored with is `stream.ScanStream`.
+and reset subscribers keep a few messages. Scans are scored at the robot's system rate (those
+between two steps are skipped, as the importer skips them), each with what `stream.ScanStream`
+says.
 A scan's latency is from its callback's start to its three outputs published.
 """
 
@@ -196,6 +198,8 @@ def main() -> None:
         except (NoWheelSpeed, ScanError) as error:
             rospy.logwarn_throttle(5, f"{where}: not scored: {error}")
             return
+        if result is None:
+            return  # between two system steps
         out = result.output
         publish_class.publish(Int8(data=out.raw_class))
         publish_probs.publish(

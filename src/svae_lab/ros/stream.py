@@ -5,8 +5,11 @@
     stream.on_reset()                              # the operator's reset topic
     out = stream.on_scan(stamp_ns, ranges, angle_min, angle_increment, range_min, range_max)
 
-A scan becomes one `Detector.step` with the inputs the bag importer would have written for it,
-so the node's decisions on a played bag equal `svae_lab.predict` on the imported run:
+Scans become steps as the bag importer makes them: the first, then each stamped at least one
+system period (less half a scan period) after the last step; the scans between are skipped
+(`on_scan` returns None), so a 40 Hz scanner is scored at the 5 Hz the model was trained at. A
+step is one `Detector.step` with the inputs the importer would have written for it, so the
+node's decisions on a played bag equal `svae_lab.predict` on the imported run:
 - the ranges as `svae_lab.data.bags.scan_ranges` reads them (REP 117), after the same geometry
   check; NaN is left to the bundle's `inputs.nan_ranges` policy (its default refuses the scan);
 - the wheel speeds of the latest wheel message stamped at or before the scan (`wheel_alignment:
@@ -24,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from svae_lab.data.bags import check_scan_geometry, scan_ranges
+from svae_lab.data.bags import check_scan_geometry, scan_ranges, step_spacing_ns
 from svae_lab.deploy.detector import Detector, StepOutput
 from svae_lab.robot import RobotConfig
 
@@ -54,6 +57,7 @@ class ScanStream:
         self._wheels: deque[tuple[int | None, float, float]] = deque(maxlen=WHEEL_HISTORY)
         self._lock = threading.Lock()
         self._reset_pending = False
+        self._spacing_ns = step_spacing_ns(robot)
         self._start_ns: int | None = None
         self._last_ns: int | None = None
 
@@ -86,9 +90,14 @@ class ScanStream:
         range_min: float,
         range_max: float,
         where: str = "scan",
-    ) -> ScanResult:
-        """Score one scan. Raises BagError (geometry), NoWheelSpeed or ScanError (bad values)."""
+    ) -> ScanResult | None:
+        """Score one scan, or None for a scan between two steps. Raises BagError (geometry),
+        NoWheelSpeed or ScanError (bad values)."""
         beams = check_scan_geometry(len(ranges), angle_min, angle_increment, self.robot, where)
+        with self._lock:
+            last_ns = self._last_ns
+        if last_ns is not None and 0 < stamp_ns - last_ns < self._spacing_ns:
+            return None
         scan = scan_ranges(
             np.asarray(ranges, dtype=np.float32)[beams], range_min, range_max, self.keep_nan
         )
