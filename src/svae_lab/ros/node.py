@@ -1,7 +1,7 @@
-"""The detector as a ROS 1 node (rospy): a bundle scoring each scan, outputs on three topics.
+"""The detector as a ROS 1 node (rospy): a bundle scoring the scans, outputs on three topics.
 
     python -m svae_lab.ros _bundle:=bundles/svae [_latency_log:=latency.csv] [__name:=...]
-    roslaunch ros/svae_lab/launch/detector.launch bundle:=$PWD/bundles/svae
+    ROS_PACKAGE_PATH=$PWD/ros roslaunch svae_lab detector.launch bundle:=$PWD/bundles/svae
 
 Parameters (private, `~name`; every one but `bundle` has a default):
 - `bundle`: the bundle folder; `robot`: the robot config (default: the bundle's robot), whose
