@@ -1,6 +1,8 @@
 """Steady-state training throughput of each method: the platform beside a bare PyTorch loop.
 
-    python benchmarks/throughput.py [--methods svae,svae_uni] [--threads 1,2] [--repeats 5]
+    python benchmarks/throughput.py [--methods svae,svae_uni] [--threads 1,2] [--repeats 10]
+    python benchmarks/throughput.py --methods svae_uni model.fold_repeated_input=true \
+        trainer.precision=bf16-mixed        # config overrides apply to both loops
 
 For each method and thread count it prints samples/s of
 - platform: `lightning.Trainer.fit` as `svae_lab.train` builds it (the model config's optimiser,
@@ -21,7 +23,10 @@ the figure is 64 / the median step over all turns, after `WARMUP` steps per turn
 robust to the scheduler hiccups that make a mean or a best-of vary by ±20 % on a small shared
 machine. The quartiles of the step time are printed beside it. pca_mlr has no gradient steps: its
 figure is the fitting of PCA + logistic regression on the whole training set (platform vs
-scikit-learn alone, with its default solvers), median over the turns.
+scikit-learn alone, with its default solvers), median over the turns. Config overrides after
+the options (`key=value`) build both loops' models; with `trainer.precision=bf16-mixed` the
+platform's Trainer autocasts to bfloat16 and the bare loop wraps its step in the same
+`torch.autocast`.
 """
 
 from __future__ import annotations
@@ -48,13 +53,14 @@ def matmul_gflops(size: int = 2048, repeats: int = 6) -> float:
 class Worker:
     """One process's side: the data once, then the loop it times (platform or bare) on request."""
 
-    def __init__(self, loop: str):
+    def __init__(self, loop: str, overrides: list[str]):
         from svae_lab.builders import build_datamodule, build_task
         from svae_lab.robot import load_robot
         from svae_lab.train import compose_config
 
-        self.loop = loop
-        self.base = compose_config()
+        self.loop, self.overrides = loop, overrides
+        # Model keys exist only in their method's config; the data and robot ones apply here.
+        self.base = compose_config([o for o in overrides if not o.startswith("model.")])
         robot = load_robot(self.base.robot)
         self.datamodule = build_datamodule(self.base, robot)
         self.datamodule.setup()
@@ -67,7 +73,7 @@ class Worker:
     def config(self, method: str):
         from svae_lab.train import compose_config
 
-        return compose_config([f"model={method}"])
+        return compose_config([f"model={method}", *self.overrides])
 
     def model(self, cfg):
         from svae_lab.builders import build_model
@@ -120,12 +126,14 @@ class Worker:
         loader = DataLoader(TensorDataset(x_h, x_l, y), batch_size=64, shuffle=True)
         optimizer = torch.optim.Adam(model.parameters(), lr=5e-4)
         model.train()
+        bf16 = str(cfg.trainer.precision).startswith("bf16")
         starts = []
         for x_h_batch, x_l_batch, y_batch in loader:
             starts.append(time.perf_counter())
             if len(starts) > WARMUP + n_batches:
                 break
-            terms, _ = model.loss_terms({"x_h": x_h_batch, "x_l": x_l_batch, "y": y_batch})
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                terms, _ = model.loss_terms({"x_h": x_h_batch, "x_l": x_l_batch, "y": y_batch})
             optimizer.zero_grad()
             terms["loss"].backward()
             optimizer.step()
@@ -177,7 +185,7 @@ class Worker:
         return gflops, gflops * 1e9 / (6 * dense_weights(model))
 
 
-def serve(loop: str, connection) -> None:
+def serve(loop: str, connection, overrides: list[str]) -> None:
     """Worker process: answer (command, args) requests until told to stop."""
     import logging
     import os
@@ -185,7 +193,7 @@ def serve(loop: str, connection) -> None:
 
     logging.getLogger("lightning.pytorch").setLevel(logging.ERROR)
     sys.stdout = sys.stderr = open(os.devnull, "w")  # progress bars: drawn, not shown
-    worker = Worker(loop)
+    worker = Worker(loop, overrides)
     connection.send(worker.datamodule.n_train)
     while (request := connection.recv()) is not None:
         command, args = request
@@ -201,17 +209,22 @@ def main() -> None:
     parser.add_argument("--methods", default="mlp,pca_mlr,vae_mlp,svae_uni,svae")
     parser.add_argument("--threads", default="1,2")
     parser.add_argument("--batches", type=int, default=70, help="timed steps per turn (epoch: 77)")
-    parser.add_argument("--repeats", type=int, default=5, help="turns of each loop per method")
+    parser.add_argument("--repeats", type=int, default=10, help="turns of each loop per method")
+    parser.add_argument("overrides", nargs="*", help="config overrides for both loops (key=value)")
     args = parser.parse_args()
     context = multiprocessing.get_context("spawn")
     workers, processes = {}, []
     for loop in ("platform", "bare"):
         ours, theirs = context.Pipe()
-        processes.append(context.Process(target=serve, args=(loop, theirs), daemon=True))
+        processes.append(
+            context.Process(target=serve, args=(loop, theirs, args.overrides), daemon=True)
+        )
         processes[-1].start()
         workers[loop] = ours
     n_train = [connection.recv() for connection in workers.values()][0]
     print(f"data: {n_train} balanced training samples, batch 64; figures are 64 / median step")
+    if args.overrides:
+        print(f"overrides: {' '.join(args.overrides)}")
 
     def ask(loop, command, *request_args):
         workers[loop].send((command, request_args))
