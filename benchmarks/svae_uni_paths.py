@@ -25,10 +25,10 @@ import time
 import torch
 
 from svae_lab.allocator import reuse_freed_memory
-from svae_lab.builders import build_task
-from svae_lab.data.datamodule import FieldDataModule
+from svae_lab.builders import build_datamodule, build_task
 from svae_lab.models.svae_uni.lightning_model import SVAEUni
 from svae_lab.robot import load_robot
+from svae_lab.train import compose_config
 
 WARMUP = 2
 
@@ -135,8 +135,9 @@ def main() -> None:
     parser.add_argument("--diverge", type=int, default=40, help="steps of the rounding check")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    robot = load_robot("terrasentia")
-    datamodule = FieldDataModule(robot)
+    cfg = compose_config(["model=svae_uni"])
+    robot = load_robot(cfg.robot)
+    datamodule = build_datamodule(cfg, robot)
     datamodule.setup()
     reuse_freed_memory()
     task = build_task(robot, datamodule)
