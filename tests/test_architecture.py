@@ -89,7 +89,6 @@ OVER_300_LINES = {
     "svae_lab.data.runlog",
     "svae_lab.deploy.bundle",
     "svae_lab.report.build",
-    "svae_lab.ros.demo",
 }
 
 

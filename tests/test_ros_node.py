@@ -1,6 +1,10 @@
 """The detector node: its per-message logic on a bag's messages, and the node itself against a
 real ROS master (roscore), fed by `rosbag play`, compared with `svae_lab.predict`."""
 
+import ipaddress
+import os
+from pathlib import Path
+
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
@@ -16,6 +20,7 @@ from svae_lab.deploy.detector import ScanError
 from svae_lab.predict import predict
 from svae_lab.robot import load_robot
 from svae_lab.ros.demo import ros_unavailable, run_demo
+from svae_lab.ros.session import netns_unavailable
 from svae_lab.ros.stream import NoWheelSpeed, ScanStream
 
 ROBOT = load_robot("terrasentia")
@@ -136,14 +141,94 @@ def test_stream_wheels_resets_gaps_and_refused_scans(toy_bundle):
         stream.on_scan(8 * second, scan[:-1], *geometry)
 
 
+def with_descendants(pids: list[int]) -> set[int]:
+    """`pids` and every process below them, from /proc."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])  # after "pid (comm) state"
+        except OSError:
+            continue  # exited meanwhile
+        children.setdefault(ppid, []).append(int(stat.parent.name))
+    found, todo = set(), list(pids)
+    while todo:
+        pid = todo.pop()
+        if pid not in found:
+            found.add(pid)
+            todo.extend(children.get(pid, []))
+    return found
+
+
+def tcp_listeners(net: Path) -> dict[int, str]:
+    """Socket inode → local address of the TCP sockets listening in the namespace of `net`."""
+    listening = {}
+    for table, width in (("tcp", 4), ("tcp6", 16)):
+        try:
+            lines = (net / table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            fields = line.split()
+            if fields[3] != "0A":  # TCP_LISTEN
+                continue
+            address, port = fields[1].split(":")
+            raw = bytes.fromhex(address)  # 32-bit words in host (little-endian) order
+            raw = b"".join(raw[i : i + 4][::-1] for i in range(0, width, 4))
+            listening[int(fields[9])] = f"{ipaddress.ip_address(raw)}:{int(port, 16)}"
+    return listening
+
+
+def is_loopback(address: str) -> bool:
+    ip = ipaddress.ip_address(address.rsplit(":", 1)[0])
+    return ip.is_loopback or bool(getattr(ip, "ipv4_mapped", None) and ip.ipv4_mapped.is_loopback)
+
+
+def listening_outside_loopback(pids: list[int]) -> tuple[list[str], int]:
+    """What `pids` and their descendants listen on, in this (the host's) network namespace, on
+    an address other than loopback; and how many listening sockets they hold in any namespace
+    (their own), so that an empty list means something."""
+    host = tcp_listeners(Path("/proc/self/net"))
+    outside, anywhere = [], 0
+    for pid in with_descendants(pids):
+        try:
+            inodes = {
+                int(link[8:-1])
+                for fd in Path(f"/proc/{pid}/fd").iterdir()
+                if (link := os.readlink(fd)).startswith("socket:[")
+            }
+            own = tcp_listeners(Path(f"/proc/{pid}/net"))
+            command = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue  # exited meanwhile
+        anywhere += len(inodes & own.keys())
+        outside += [
+            f"{host[inode]} ({command[:80]})"
+            for inode in inodes & host.keys()
+            if not is_loopback(host[inode])
+        ]
+    return outside, anywhere
+
+
 @pytest.mark.integration
 def test_node_against_a_real_master_answers_every_scan_like_predict(
     played_run, toy_bundle, tmp_path, capsys
 ):
+    """... and nothing the demo starts listens on the host's network interfaces meanwhile."""
     if reason := ros_unavailable():
         pytest.skip(reason)
-    result = run_demo(toy_bundle, played_run["bag"], tmp_path)
+    listening = []
+    result = run_demo(
+        toy_bundle,
+        played_run["bag"],
+        tmp_path,
+        on_running=lambda pids: listening.append(listening_outside_loopback(pids)),
+    )
     assert result.mismatches() == [], (result.logs / "node.log").read_text()[-3000:]
+    assert len(listening) == 1, "the demo did not report its ROS processes while they ran"
+    outside, anywhere = listening[0]
+    assert anywhere >= 5, f"only {anywhere} listening sockets found: not the ROS processes?"
+    why = netns_unavailable()  # the demo runs ROS in a network namespace of its own unless:
+    assert outside == [], f"listening outside loopback on the host ({why}): {outside}"
     assert len(result.latency_ms) == played_run["run"].n_steps
     with capsys.disabled():  # the latency figures show in the suite's output
         print(f"\nROS node against roscore, the bag played in real time: {result.summary()}")

@@ -8,8 +8,10 @@ run split of training's defaults), written with `python -m svae_lab.simulate ...
 `--train` instead of BUNDLE it first trains an SVAE on that benchmark (a short budget, in an
 MLflow store of its own under the work folder) and exports it (`python -m svae_lab.export`).
 
-It starts `roscore` on a free loopback port, then `rosbag record` of the node's three outputs and
-the node (`roslaunch svae_lab detector.launch`, with a per-scan latency log), waits until the
+It starts `roscore` on a free loopback port (`svae_lab.ros.session`: in a private network
+namespace with only loopback where the machine allows one, so that nothing the demo starts can
+be reached from outside), then `rosbag record` of the node's three outputs and the node
+(`roslaunch svae_lab detector.launch`, with a per-scan latency log), waits until the
 node's outputs are connected to the recorder, plays BAG's scan, wheel and reset topics with
 `rosbag play --wait-for-subscribers`, waits for an answer to every scan and stops everything by
 its PID (also on failure). Then it imports BAG as a run (`svae_lab.data.bags`), runs
@@ -23,14 +25,10 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import signal
-import socket
 import subprocess
 import sys
 import tempfile
-import time
-import xmlrpc.client
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,16 +44,13 @@ from svae_lab.paths import CONF_DIR
 from svae_lab.predict import predict
 from svae_lab.robot import RobotConfig, load_robot
 from svae_lab.ros.node import NODE_NAME, OUTPUT_TOPICS
+from svae_lab.ros.session import DemoError, Session, play
 from svae_lab.simulate import __main__ as simulate_cli
 from svae_lab.simulate.benchmark import ensure_benchmark
 from svae_lab.simulate.config import load_simulator
 
 PACKAGE_PATH = CONF_DIR.parent / "ros"  # the ROS package with the launch file (ros/svae_lab)
 OUTPUTS = tuple(OUTPUT_TOPICS.values())
-
-
-class DemoError(RuntimeError):
-    """A ROS process failed or did not answer in time; the message says which."""
 
 
 @dataclass
@@ -113,117 +108,52 @@ def ros_unavailable() -> str | None:
     return None
 
 
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
-def stop(process: subprocess.Popen, timeout: float = 10.0) -> None:
-    """SIGINT (ROS tools shut down cleanly on it), then SIGKILL, by the process's own PID."""
-    if process.poll() is None:
-        process.send_signal(signal.SIGINT)
-        try:
-            process.wait(timeout)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait(timeout)
-
-
-def wait_for(
-    condition: Callable[[], bool], timeout: float, what: str, watch: Sequence = ()
-) -> None:
-    """Poll `condition` until true; fail if it times out or a `watch`ed (name, process) exits."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        for name, process in watch:
-            if process.poll() is not None:
-                raise DemoError(f"{name} exited ({process.returncode}) while {what}")
-        try:
-            if condition():
-                return
-        except (OSError, xmlrpc.client.Error):
-            pass  # the master or the node is not up yet
-        time.sleep(0.1)
-    raise DemoError(f"timed out after {timeout:.0f} s {what}")
-
-
 def play_to_node(
-    bundle: Path, bag: Path, robot: RobotConfig, work: Path, rate: float = 1.0
+    bundle: Path,
+    bag: Path,
+    robot: RobotConfig,
+    work: Path,
+    rate: float = 1.0,
+    on_running: Callable[[list[int]], None] | None = None,
 ) -> tuple[dict[str, list], np.ndarray]:
-    """Play `bag` to the node on a fresh master; return its outputs and per-scan latencies."""
+    """Play `bag` to the node on a fresh master (`session.play`: in a private network namespace
+    where possible); return its outputs and per-scan latencies. `on_running` gets the PIDs of
+    the ROS processes while they all run."""
     from rosbags.highlevel import AnyReader
 
-    work.mkdir(parents=True, exist_ok=True)
-    port = free_port()
-    master = f"http://127.0.0.1:{port}"
-    env = dict(
-        os.environ,
-        ROS_MASTER_URI=master,
-        ROS_IP="127.0.0.1",
-        ROS_HOME=str(work / "ros_home"),
-        ROS_PACKAGE_PATH=str(PACKAGE_PATH),
-        SVAE_LAB_PYTHON=sys.executable,
+    ros = robot.ros
+    with AnyReader([bag]) as reader:
+        n_scans = sum(c.msgcount for c in reader.connections if c.topic == ros.scan_topic)
+    session = Session(
+        bundle=str(bundle.resolve()),
+        bag=str(bag.resolve()),
+        robot=robot.name,
+        work=str(work.resolve()),
+        rate=rate,
+        node=NODE_NAME,
+        outputs=list(OUTPUTS),
+        inputs=[t for t in (ros.scan_topic, ros.wheel_topic, ros.reset_topic) if t],
+        n_scans=n_scans,
+        package_path=str(PACKAGE_PATH),
     )
-    latency_log, recorded = work / "latency.csv", work / "outputs.bag"
-    processes: list[tuple[str, subprocess.Popen]] = []
-
-    def start(name: str, command: list[str]) -> tuple[str, subprocess.Popen]:
-        with open(work / f"{name}.log", "w") as log:
-            process = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT)
-        processes.append((name, process))
-        return name, process
-
-    master_proxy = xmlrpc.client.ServerProxy(master)
-
-    def outputs_connected() -> bool:
-        code, _, uri = master_proxy.lookupNode("/demo", f"/{NODE_NAME}")
-        if code != 1:
-            return False
-        connections = xmlrpc.client.ServerProxy(uri).getBusInfo("/demo")[2]
-        return set(OUTPUTS) <= {c[4] for c in connections if c[2] == "o"}
-
-    def answered() -> int:
-        return len(latency_log.read_text().splitlines()) - 1 if latency_log.exists() else 0
-
-    try:
-        roscore = start("roscore", ["roscore", "-p", str(port)])
-        wait_for(lambda: master_proxy.getPid("/demo")[0] == 1, 30, "starting roscore", [roscore])
-        recorder = start("record", ["rosbag", "record", "-O", str(recorded), *OUTPUTS])
-        node = start(
-            "node",
-            ["roslaunch", "svae_lab", "detector.launch", f"bundle:={bundle.resolve()}",
-             f"robot:={robot.name}", f"latency_log:={latency_log}", "log_every:=20"],
-        )  # fmt: skip
-        wait_for(outputs_connected, 60, "connecting the node to the recorder", [node, recorder])
-        ros = robot.ros
-        topics = [t for t in (ros.scan_topic, ros.wheel_topic, ros.reset_topic) if t]
-        with open(work / "play.log", "w") as log:
-            played = subprocess.run(
-                ["rosbag", "play", "--wait-for-subscribers", "--delay", "0.5",
-                 "--rate", str(rate), "--topics", *topics, "--", str(bag)],
-                env=env, stdout=log, stderr=subprocess.STDOUT, timeout=600, check=False,
-            )  # fmt: skip
-        if played.returncode != 0:
-            raise DemoError(f"rosbag play exited {played.returncode} (see {work / 'play.log'})")
-        with AnyReader([bag]) as reader:
-            n_scans = sum(c.msgcount for c in reader.connections if c.topic == ros.scan_topic)
-        wait_for(lambda: answered() >= n_scans, 20, "waiting for the last answers", [node])
-        time.sleep(1.0)  # the recorder receives the last outputs
-        stop(recorder[1])
-    finally:
-        for _, process in reversed(processes):
-            stop(process)
+    play(session, on_running)
     received: dict[str, list] = {topic: [] for topic in OUTPUTS}
-    with AnyReader([recorded]) as reader:
+    with AnyReader([work / "outputs.bag"]) as reader:
         for connection, _, raw in reader.messages():
             received[connection.topic].append(reader.deserialize(raw, connection.msgtype))
-    latency = np.loadtxt(latency_log, delimiter=",", skiprows=1, ndmin=2)[:, 1]
+    latency = np.loadtxt(work / "latency.csv", delimiter=",", skiprows=1, ndmin=2)[:, 1]
     return received, latency
 
 
-def run_demo(bundle: Path, bag: Path, work: Path, rate: float = 1.0) -> DemoResult:
-    """Play `bag` to the node and run `svae_lab.predict` on the same bag imported as a run."""
+def run_demo(
+    bundle: Path,
+    bag: Path,
+    work: Path,
+    rate: float = 1.0,
+    on_running: Callable[[list[int]], None] | None = None,
+) -> DemoResult:
+    """Play `bag` to the node and run `svae_lab.predict` on the same bag imported as a run
+    (`on_running`: see `play_to_node`)."""
     robot = load_robot(read_spec(bundle).robot.name)
     run = read_bag(bag, robot).run
     shutil.rmtree(work / "imported", ignore_errors=True)  # the demo's own, from an earlier call
@@ -235,7 +165,7 @@ def run_demo(bundle: Path, bag: Path, work: Path, rate: float = 1.0) -> DemoResu
         "decision": table.column("decision").to_numpy(),
         "probs": np.stack(table.column("probs").to_numpy(zero_copy_only=False)),
     }
-    received, latency = play_to_node(bundle, bag, robot, work / "ros", rate)
+    received, latency = play_to_node(bundle, bag, robot, work / "ros", rate, on_running)
     return DemoResult(run, received, predicted, latency, work / "ros")
 
 
