@@ -1,0 +1,187 @@
+"""End-to-end latency of one scan (raw ranges in → decision out), and predict's batch throughput.
+
+    python benchmarks/latency.py [--methods svae,mlp] [--scans 10000] [--robot terrasentia]
+
+For each method it builds the network its model config describes (`conf/model/<method>.yaml`,
+sized for the robot), with seeded random weights: a dense network's time does not depend on
+the values of its weights, so no trained run is needed. It writes the method's bundle exactly as
+`python -m svae_lab.export` does and times, on one thread, `--scans` calls (after a warm-up) of
+- onnxruntime: `svae_lab.deploy.Detector.step` on the bundle: input checks, the ONNX graph
+  (preprocessing + network), argmax, the reset hold and debounce;
+- torch: the same graph as an eager PyTorch module under `torch.inference_mode`, with the same
+  input checks and decision state around it;
+each call on the next scan of simulated runs (`conf/simulator/tiny.yaml`, no-return beams and
+all), with the system period as the time step. It prints p50, p99, p99.9 and the worst call in
+µs of wall-clock time, the p50 and p99 of the thread's CPU time per call (what the code needs
+while it has a core; the wall-clock tail adds the time other processes held it), and the batch
+throughput of `Detector.predict_proba` (what `svae_lab.predict` calls, 4096 scans per call) on
+`--batch-threads` threads in scans/s.
+
+The wall-clock p99 and beyond measure the machine as much as the code: on a shared machine other
+processes preempt the benchmark. The load average before and after is printed with the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import os
+import platform
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import onnxruntime as ort
+import torch
+
+from svae_lab.builders import build_model
+from svae_lab.config import compose_config
+from svae_lab.data.features import FeatureStats, run_features
+from svae_lab.deploy import Detector
+from svae_lab.deploy.bundle import DetectorSpec, Source
+from svae_lab.deploy.decision import DecisionState
+from svae_lab.deploy.detector import check_scans
+from svae_lab.deploy.graph import DetectorGraph
+from svae_lab.deploy.preprocessing import Preprocessing
+from svae_lab.deploy.writer import write_bundle
+from svae_lab.models.base import TaskSpec
+from svae_lab.robot import RobotConfig, load_robot
+from svae_lab.simulate.benchmark import generate_runs
+from svae_lab.simulate.config import load_simulator
+
+WARMUP = 500
+PERCENTILES = (50.0, 99.0, 99.9)
+
+
+class EagerDetector:
+    """`Detector.step` with the graph run by eager PyTorch instead of ONNX Runtime."""
+
+    def __init__(self, graph: torch.nn.Module, spec: DetectorSpec) -> None:
+        self.graph = graph.eval()
+        self.spec = spec
+        self.state = DecisionState(spec.decision, period_s=1.0 / spec.robot.system_rate_hz)
+        self.speeds = torch.zeros(1, 2)
+
+    def step(self, ranges, v_left, v_right, t=None, reset=False):
+        scans = check_scans(ranges, self.spec.robot.n_beams, self.spec.inputs.nan_ranges, "scan")
+        self.speeds[0, 0], self.speeds[0, 1] = v_left, v_right
+        with torch.inference_mode():
+            outputs = self.graph(torch.from_numpy(scans), self.speeds)
+        probs = outputs[0][0].numpy()
+        raw_class = int(probs.argmax())
+        return probs, raw_class, self.state.step(raw_class, t, reset)
+
+
+def time_steps(
+    step, ranges: np.ndarray, speeds: np.ndarray, period_s: float, n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(n,) wall-clock and (n,) on-CPU seconds per call of `step(ranges, v_left, v_right, t=…)`,
+    cycling over the scans. The on-CPU time (the thread's CPU clock) leaves out the time the
+    thread was preempted, i.e. what the code needs when it has a core to itself."""
+    n_scans = len(ranges)
+    wall, cpu = time.perf_counter_ns, time.thread_time_ns
+    for i in range(WARMUP):
+        j = i % n_scans
+        step(ranges[j], float(speeds[j, 0]), float(speeds[j, 1]), t=i * period_s)
+    elapsed, on_cpu = np.empty(n), np.empty(n)
+    gc.collect()
+    for i in range(n):
+        j = i % n_scans
+        v_left, v_right, t = float(speeds[j, 0]), float(speeds[j, 1]), (WARMUP + i) * period_s
+        start, start_cpu = wall(), cpu()
+        step(ranges[j], v_left, v_right, t=t)
+        on_cpu[i], elapsed[i] = cpu() - start_cpu, wall() - start
+    return elapsed * 1e-9, on_cpu * 1e-9
+
+
+def summary_us(elapsed: np.ndarray) -> list[float]:
+    return [*np.percentile(elapsed, PERCENTILES) * 1e6, elapsed.max() * 1e6]
+
+
+def batch_throughput(detector: Detector, ranges: np.ndarray, speeds: np.ndarray) -> float:
+    """Scans per second of `predict_proba` on 4096-scan batches (median of 5 passes)."""
+    reps = max(1, 4096 // len(ranges) + 1)
+    batch_r, batch_s = np.tile(ranges, (reps, 1))[:4096], np.tile(speeds, (reps, 1))[:4096]
+    detector.predict_proba(batch_r, batch_s)
+    times = []
+    for _ in range(5):
+        start = time.perf_counter()
+        detector.predict_proba(batch_r, batch_s)
+        times.append(time.perf_counter() - start)
+    return len(batch_r) / float(np.median(times))
+
+
+def cpu_name() -> str:
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=5).stdout
+    except OSError:
+        return platform.processor() or "unknown CPU"
+    names = [line.split(":", 1)[1].strip() for line in out.splitlines() if "Model name" in line]
+    return names[0] if names else platform.processor() or "unknown CPU"
+
+
+def method_graph(method: str, robot_name: str, stats_runs) -> tuple[DetectorGraph, RobotConfig]:
+    """The method's network as its config sizes it for the robot, seeded, behind preprocessing."""
+    cfg = compose_config([f"model={method}", f"robot={robot_name}"])
+    robot = load_robot(cfg.robot)
+    torch.manual_seed(0)
+    network = build_model(cfg, TaskSpec.for_robot(robot, n_train=1, n_train_batches=1)).network
+    x_l = np.concatenate([run_features(run, robot)[1] for run in stats_runs])
+    return DetectorGraph(Preprocessing.for_robot(robot, FeatureStats.fit(x_l)), network), robot
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--methods", default="svae,svae_uni,vae_mlp,mlp,pca_mlr")
+    parser.add_argument("--scans", type=int, default=10_000)
+    parser.add_argument("--robot", default="terrasentia")
+    parser.add_argument("--batch-threads", type=int, default=2)
+    args = parser.parse_args()
+
+    torch.set_num_threads(1)
+    robot = load_robot(args.robot)
+    runs = generate_runs(robot, load_simulator("tiny"))
+    ranges = np.concatenate([run.ranges for run in runs])  # (N, H) metres, +inf for no return
+    speeds = np.concatenate([np.stack([run.v_left, run.v_right], axis=1) for run in runs])
+    period_s = 1.0 / robot.system_rate_hz
+    load_before = os.getloadavg()
+    print(f"CPU: {cpu_name()}; {os.cpu_count()} cores; onnxruntime {ort.__version__}, "
+          f"torch {torch.__version__}; load average before {load_before[0]:.1f}")  # fmt: skip
+    print(f"{args.scans} scans one at a time on 1 thread ({len(ranges)} simulated scans, cycled)\n")
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="svae_lab-latency-") as tmp:
+        for method in args.methods.split(","):
+            graph, robot = method_graph(method, args.robot, runs)
+            bundle = Path(tmp) / method
+            source = Source(run_id=None, git_commit="benchmark", dataset_fingerprint=None)
+            write_bundle(graph.eval(), bundle, method=method, robot=robot, source=source)
+            detector = Detector(bundle, threads=1)
+            eager = EagerDetector(graph, detector.spec)
+            for backend, step in [("onnxruntime", detector.step), ("torch eager", eager.step)]:
+                detector.clear()
+                eager.state.clear()
+                elapsed, on_cpu = time_steps(step, ranges, speeds, period_s, args.scans)
+                rows.append([method, backend, *summary_us(elapsed), *summary_us(on_cpu)[:2]])
+            batch = Detector(bundle, threads=args.batch_threads)
+            rows[-2].append(batch_throughput(batch, ranges, speeds))
+            rows[-1].append(None)
+    load_after = os.getloadavg()[0]
+    print("| method | backend | p50 µs | p99 µs | p99.9 µs | worst µs | on-CPU p50 µs | "
+          f"on-CPU p99 µs | predict scans/s ({args.batch_threads} threads) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
+    for method, backend, *figures, throughput in rows:
+        cells = [f"{value:.1f}" if value < 1000 else f"{value:,.0f}" for value in figures]
+        cells.append(f"{throughput:,.0f}" if throughput else "")
+        print(f"| {method} | {backend} | {' | '.join(cells)} |")
+    print(f"\nload average after: {load_after:.1f} (the figures above p50 mostly measure it)")
+    svae = [row for row in rows if row[:2] == ["svae", "onnxruntime"]]
+    if svae:
+        verdict = "met" if svae[0][3] <= 50.0 else "NOT met"
+        print(f"target SVAE p99 <= 50 µs end to end (onnxruntime, wall clock): {verdict} "
+              f"({svae[0][3]:.1f} µs; on-CPU p99 {svae[0][7]:.1f} µs)")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
