@@ -37,7 +37,6 @@ import onnxruntime as ort
 import torch
 
 from svae_lab.builders import build_model
-from svae_lab.config import compose_config
 from svae_lab.data.features import FeatureStats, run_features
 from svae_lab.deploy import Detector
 from svae_lab.deploy.bundle import DetectorSpec, Source
@@ -50,6 +49,7 @@ from svae_lab.models.base import TaskSpec
 from svae_lab.robot import RobotConfig, load_robot
 from svae_lab.simulate.benchmark import generate_runs
 from svae_lab.simulate.config import load_simulator
+from svae_lab.train import compose_config
 
 WARMUP = 500
 PERCENTILES = (50.0, 99.0, 99.9)

@@ -2,18 +2,12 @@
 
 import json
 
-import numpy as np
 import pytest
-import torch
 from hydra import compose, initialize_config_dir
 from mlflow.tracking import MlflowClient
 
-from svae_lab.data.datamodule import FieldDataModule
-from svae_lab.data.runlog import read_dataset
 from svae_lab.deploy import Detector
-from svae_lab.export import ExportError, export_run, main
-from svae_lab.models.metrics import scores
-from svae_lab.models.networks import read_network
+from svae_lab.export import ExportError, export_run, main, verify_parity
 from svae_lab.paths import CONF_DIR
 from svae_lab.robot import load_robot
 from svae_lab.train import train
@@ -23,74 +17,60 @@ SMALL = {  # svae_uni at full size is 35 M weights; parity does not depend on th
     "svae_uni": ["model.latent_dim=8", "model.encoder_hidden=[64,32]",
                  "model.decoder_hidden=[32,64]"],
 }  # fmt: skip
+# (name, method, overrides): every method, and the SVAE on the authors' x_l reading
+CASES = [(method, method, SMALL.get(method, [])) for method in METHODS] + [
+    ("svae_authors_flags", "svae", ["data.sector_features=authors_flags"])
+]
 
 
 @pytest.fixture(scope="module")
 def trained(tiny_dataset, tmp_path_factory):
-    """One short run of each method in a store of this module."""
+    """One short run of each case in a store of this module."""
     root = tmp_path_factory.mktemp("export_store")
     uri = f"sqlite:///{root / 'mlflow.db'}"
     runs = {}
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("MLFLOW_TRACKING_URI", uri)
-        for method in METHODS:
+        for name, method, extra in CASES:
             overrides = [
                 f"data.path={tiny_dataset}", f"logger.artifact_location={(root / 'a').as_uri()}",
                 "trainer.max_epochs=1", "trainer.limit_train_batches=2",
                 "trainer.limit_val_batches=1", "trainer.enable_progress_bar=false",
-                f"model={method}", "seed=1",
-                *SMALL.get(method, []),
+                f"model={method}", "seed=1", *extra,
             ]  # fmt: skip
             with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
                 metrics = train(compose("train", overrides=overrides))
             client = MlflowClient(uri)
-            (run,) = client.search_runs(
+            run = client.search_runs(
                 [client.get_experiment_by_name("svae_lab").experiment_id],
-                f"tags.method = '{method}'",
-            )
-            runs[method] = {"run_id": run.info.run_id, "metrics": metrics}
+                order_by=["attributes.start_time DESC"], max_results=1,
+            )[0]  # fmt: skip
+            runs[name] = {"run_id": run.info.run_id, "metrics": metrics, "method": method}
     return {"uri": uri, "root": root, "runs": runs, "dataset": tiny_dataset}
 
 
-@pytest.mark.parametrize("method", METHODS)
-def test_every_method_exports_with_parity(trained, method, tmp_path):
+@pytest.mark.parametrize("case", [name for name, _, _ in CASES])
+def test_every_method_exports_with_parity(trained, case, tmp_path):
     client = MlflowClient(trained["uri"])
-    run_id = trained["runs"][method]["run_id"]
+    run_id, method = trained["runs"][case]["run_id"], trained["runs"][case]["method"]
     spec = export_run(client, run_id, tmp_path / method)
     robot = load_robot("terrasentia")
     assert spec.method == method and spec.source.run_id == run_id
     assert spec.generative == (method in {"svae", "svae_uni", "vae_mlp"})
     assert spec.decision.max_gap_s == pytest.approx(3 / robot.system_rate_hz)
     assert spec.source.dataset_fingerprint and spec.source.git_commit
+    assert spec.sector_features == ("authors_flags" if "flags" in case else "mean")
 
-    # The platform's own test predictions: the run's network on the data module's test split.
-    dm = FieldDataModule(robot, path=trained["dataset"])
-    dm.setup()
-    network = read_network(client.download_artifacts(run_id, "model", str(tmp_path / "dl")))
-    test = dm.test_split
-    with torch.no_grad():
-        logits = network(torch.from_numpy(test.x_h), torch.from_numpy(dm.stats.apply(test.x_l)))
-    platform = torch.softmax(logits, dim=1).numpy()
-
-    # The bundle under ONNX Runtime, from the raw test runs (ranges in metres, +inf and all).
-    detector = Detector(tmp_path / method, robot="terrasentia")
-    runs = {run.run_id: run for run in read_dataset(trained["dataset"]).runs}
-    bundle = []
-    for run_id_of_log in test.run_ids:
-        log = runs[run_id_of_log]
-        rows = log.label >= 0
-        speeds = np.stack([log.v_left, log.v_right], axis=1)[rows]
-        bundle.append(detector.predict_proba(log.ranges[rows], speeds)["probs"])
-    bundle = np.concatenate(bundle)
-
-    assert bundle.shape == platform.shape
-    assert (bundle.argmax(axis=1) == platform.argmax(axis=1)).all()  # 100 % of test steps
-    np.testing.assert_allclose(bundle, platform, rtol=0, atol=1e-5)
+    # The platform's own test predictions (the run's network on its data module's test split)
+    # against the bundle under ONNX Runtime on the raw test runs (ranges in metres, +inf and all).
+    parity = verify_parity(client, run_id, tmp_path / method)
+    assert parity["n_steps"] > 100
+    assert parity["argmax_agreement"] == 1.0  # 100 % of test steps
+    assert parity["max_abs_diff"] <= 1e-5
     # and so the bundle's kappa is the one the run logged as test/kappa
-    counts = np.zeros((robot.n_classes,) * 2, np.int64)
-    np.add.at(counts, (test.y, bundle.argmax(axis=1)), 1)
-    kappa = float(scores(torch.from_numpy(counts))["kappa"])
-    assert kappa == pytest.approx(trained["runs"][method]["metrics"]["test/kappa"], abs=1e-6)
+    logged = trained["runs"][case]["metrics"]["test/kappa"]
+    assert parity["kappa"] == pytest.approx(logged, abs=1e-6)
+    assert parity["logged_kappa"] == pytest.approx(parity["kappa"], abs=1e-6)
 
 
 def test_export_errors(trained, tmp_path):

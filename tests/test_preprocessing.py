@@ -19,15 +19,20 @@ def module_features(pre: Preprocessing, run) -> tuple[np.ndarray, np.ndarray]:
 
 
 @pytest.mark.parametrize(
-    ("robot_name", "dataset"),
-    [("terrasentia", "tiny_dataset"), ("orchard_scout", "tiny_dataset_orchard")],
+    ("robot_name", "dataset", "sector_features"),
+    [
+        ("terrasentia", "tiny_dataset", "mean"),
+        ("terrasentia", "tiny_dataset", "authors_flags"),
+        ("orchard_scout", "tiny_dataset_orchard", "mean"),
+    ],
 )
-def test_equals_the_data_module(robot_name, dataset, request):
+def test_equals_the_data_module(robot_name, dataset, sector_features, request):
     robot = load_robot(robot_name)
-    dm = FieldDataModule(robot, path=request.getfixturevalue(dataset))
+    path = request.getfixturevalue(dataset)
+    dm = FieldDataModule(robot, path=path, sector_features=sector_features)
     dm.setup()
-    pre = Preprocessing.for_robot(robot, dm.stats)
-    runs = {run.run_id: run for run in read_dataset(dm.path, robot).runs}
+    pre = Preprocessing.for_robot(robot, dm.stats, sector_features)
+    runs = {run.run_id: run for run in read_dataset(path, robot).runs}
     for run_id in dm.test_split.run_ids:
         expected = dm.test_run(run_id)  # labelled steps, as the platform tests them
         run = runs[run_id]
@@ -35,12 +40,16 @@ def test_equals_the_data_module(robot_name, dataset, request):
         labelled = run.label >= 0
         np.testing.assert_array_equal(x_h[labelled], expected["x_h"])
         np.testing.assert_allclose(x_l[labelled], expected["x_l"], rtol=4e-6, atol=2e-6)
+    seen = set()
     for run in runs.values():  # every run, unlabelled steps and no-return beams included
         assert np.isinf(run.ranges).any()
         x_h, x_l = module_features(pre, run)
-        want_h, want_l = run_features(run, robot)
+        want_h, want_l = run_features(run, robot, sector_features)
         np.testing.assert_array_equal(x_h, want_h)
         np.testing.assert_allclose(x_l, dm.stats.apply(want_l), rtol=4e-6, atol=2e-6)
+        seen |= set(np.unique(want_l[:, : len(robot.sectors_deg)]).tolist())
+    if sector_features == "authors_flags":
+        assert seen == {0.0, 1.0}  # sectors both clear and blocked within 25 cm
 
 
 def test_rep_117_values():

@@ -19,6 +19,7 @@ profiles) and picks the method's run of median test kappa, as the report does.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -113,12 +114,7 @@ def export_run(
         raise ExportError(f"no run {run_id!r} in the MLflow store {client.tracking_uri}") from None
     if run.info.status != "FINISHED":
         raise ExportError(f"run {run_id} is {run.info.status}; only a FINISHED run is exported")
-    features = run.data.params.get("data.sector_features", "mean")
-    if features != "mean":
-        raise ExportError(
-            f"run {run_id}: data.sector_features={features}; the exported graph computes "
-            "sector means only"
-        )
+    sector_features = run.data.params.get("data.sector_features", "mean")
     with tempfile.TemporaryDirectory(prefix="svae_lab-export-") as tmp:
         try:
             local = Path(client.download_artifacts(run_id, "model", tmp))
@@ -147,7 +143,11 @@ def export_run(
                 f"run {run_id}: model/network.json sizes.{key} = {sizes[key]}, but its "
                 f"model/robot.yaml robot '{robot.name}' has {value}"
             )
-    graph = DetectorGraph(Preprocessing.for_robot(robot, stats), network).eval()
+    try:
+        preprocessing = Preprocessing.for_robot(robot, stats, sector_features)
+    except (ValueError, ConfigError) as error:
+        raise ExportError(f"run {run_id}: {error}") from None
+    graph = DetectorGraph(preprocessing, network).eval()
     source = Source(
         run_id=run_id,
         git_commit=run.data.tags.get("git_commit", "unknown"),
@@ -159,6 +159,61 @@ def export_run(
         graph, out, method=method, robot=robot, source=source, decision=settings,
         inputs=InputPolicy(nan_ranges=nan_ranges),
     )  # fmt: skip
+
+
+def verify_parity(client: MlflowClient, run_id: str, bundle: Path) -> dict[str, float]:
+    """Compare the bundle under ONNX Runtime with the platform's own test predictions.
+
+    The platform side is the run's network (`model/`) on its data module's test split, rebuilt
+    from the run's `config.yaml` (same data, same split), as `train` tests it; the bundle side
+    takes the raw ranges and wheel speeds of the same test steps.
+
+    Returns:
+        n_steps, argmax_agreement (fraction of steps), max_abs_diff of the probabilities, the
+        bundle's kappa on the test split and the `test/kappa` the run logged.
+    """
+    import torch
+    from omegaconf import OmegaConf
+
+    from svae_lab.builders import build_datamodule
+    from svae_lab.data.runlog import read_dataset
+    from svae_lab.deploy.detector import Detector
+    from svae_lab.models.metrics import scores
+
+    with tempfile.TemporaryDirectory(prefix="svae_lab-verify-") as tmp:
+        cfg = OmegaConf.load(client.download_artifacts(run_id, "config.yaml", tmp))
+        network = read_network(client.download_artifacts(run_id, "model", tmp))
+    robot = load_robot(cfg.robot)
+    datamodule = build_datamodule(cfg, robot)
+    datamodule.setup()
+    test = datamodule.test_split
+    x_l = datamodule.stats.apply(test.x_l)
+    with torch.no_grad():
+        logits = network(torch.from_numpy(test.x_h), torch.from_numpy(x_l))
+    platform = torch.softmax(logits, dim=1).numpy()  # (N, C)
+
+    detector = Detector(bundle, robot=robot)
+    logs = {run.run_id: run for run in read_dataset(datamodule.dataset.root, robot).runs}
+    parts = []
+    for name in test.run_ids:
+        log = logs[name]
+        rows = log.label >= 0  # the data module keeps the labelled steps
+        speeds = np.stack([log.v_left, log.v_right], axis=1)[rows]
+        parts.append(detector.predict_proba(log.ranges[rows], speeds)["probs"])
+    probs = np.concatenate(parts)  # (N, C)
+    if probs.shape != platform.shape:
+        raise ExportError(
+            f"run {run_id}: {len(probs)} test steps from the logs, {len(platform)} in the split"
+        )
+    counts = np.zeros((robot.n_classes, robot.n_classes), np.int64)
+    np.add.at(counts, (test.y, probs.argmax(axis=1)), 1)
+    return {
+        "n_steps": len(probs),
+        "argmax_agreement": float((probs.argmax(axis=1) == platform.argmax(axis=1)).mean()),
+        "max_abs_diff": float(np.abs(probs - platform).max()),
+        "kappa": float(scores(torch.from_numpy(counts))["kappa"]),
+        "logged_kappa": float(client.get_run(run_id).data.metrics.get("test/kappa", np.nan)),
+    }
 
 
 def signature(spec: DetectorSpec) -> ModelSignature:
@@ -241,6 +296,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="a NaN range (REP 117: invalid): reject the scan, or read it as no return",
     )  # fmt: skip
     parser.add_argument("--no-log", action="store_true", help="write the bundle only")
+    parser.add_argument(
+        "--verify", action="store_true",
+        help="also compare the bundle with the platform's test predictions of the run",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     if (args.run is None) == (args.sweep is None):
         parser.error("give either RUN or --sweep (with --method)")
@@ -251,11 +310,20 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    # One progress bar per downloaded artefact would bury the command's own output.
+    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
     client = MlflowClient(tracking.tracking_uri(args.tracking_uri))
     try:
         run_id = args.run or sweep_run(client, args.experiment, args.sweep, args.method)
         spec = export_run(client, run_id, args.out, decision_from_args(args), args.nan_ranges)
         line = f"[svae_lab] {spec.method} run {run_id} exported to {args.out}"
+        if args.verify:
+            parity = verify_parity(client, run_id, args.out)
+            print(
+                f"[svae_lab] parity on {parity['n_steps']} test steps: same class on "
+                f"{100 * parity['argmax_agreement']:.3f} %, max |Δp| {parity['max_abs_diff']:.1e}; "
+                f"kappa {parity['kappa']:.4f} (the run logged {parity['logged_kappa']:.4f})"
+            )
         if not args.no_log:
             version = log_bundle(client, run_id, args.out, spec)
             line += f"; registered as model '{spec.robot.name}' version {version}"

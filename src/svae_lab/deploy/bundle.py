@@ -22,6 +22,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from svae_lab.data.features import SECTOR_FEATURES
 from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.robot import RobotConfig
 
@@ -32,7 +33,6 @@ METADATA_KEY = "svae_lab.detector"
 """The key of the graph's metadata entry holding the JSON of `DetectorSpec.graph_fields()`."""
 NAN_POLICIES = ("reject", "no_return")
 """`reject`: a scan with a NaN range is refused (ScanError); `no_return`: NaN reads as +inf."""
-SECTOR_FEATURES = ("mean",)
 
 
 class BundleError(ValueError):
@@ -51,10 +51,12 @@ class RobotGeometry:
     clip_m: float
     system_rate_hz: float
     sectors_deg: list[list[float]]
-    sector_beams: list[list[int]]  # [start, stop) beams of each sector
+    sector_beams: list[list[int]]  # [start, stop) beams of each sector, as the x_l reading has it
 
     @classmethod
-    def of(cls, robot: RobotConfig) -> RobotGeometry:
+    def of(cls, robot: RobotConfig, sector_features: str = "mean") -> RobotGeometry:
+        from svae_lab.deploy.preprocessing import robot_sector_beams
+
         return cls(
             name=robot.name,
             n_beams=robot.n_beams,
@@ -64,7 +66,7 @@ class RobotGeometry:
             clip_m=robot.clip_m,
             system_rate_hz=robot.system_rate_hz,
             sectors_deg=[list(map(float, sector)) for sector in robot.sectors_deg],
-            sector_beams=[[part.start, part.stop] for part in robot.sector_beam_slices],
+            sector_beams=[list(beams) for beams in robot_sector_beams(robot, sector_features)],
         )
 
 
@@ -127,7 +129,7 @@ class DetectorSpec:
 
     def check_robot(self, robot: RobotConfig, where: str = "robot") -> None:
         """Raise BundleError unless `robot` has this bundle's name, beam geometry and classes."""
-        mine, theirs = asdict(self.robot), asdict(RobotGeometry.of(robot))
+        mine, theirs = asdict(self.robot), asdict(RobotGeometry.of(robot, self.sector_features))
         keys = ["name", "n_beams", "angle_min_deg", "angle_increment_deg", "clip_m"]
         for key in [*keys, "sector_beams"]:
             if mine[key] != theirs[key]:

@@ -8,7 +8,9 @@ module, so that an exported graph takes what the robot gives.
   `data.features.scan_features`; -inf (REP 117: closer than the scanner can measure) becomes 0,
   which run logs never contain (their reader refuses negative ranges). NaN stays NaN: the caller
   decides what an invalid reading means (`svae_lab.deploy.bundle` refuses it by default).
-- x_l: [v_left, v_right, sector means of x_h], standardised with the training-set statistics.
+- x_l: [v_left, v_right, sector means of x_h] (`data.sector_features=mean`) or [25 cm clearance
+  flags of each sector, v_left, v_right] (`authors_flags`), standardised with the training-set
+  statistics.
 
 Each sector mean is one matrix product with a (H, S) averaging matrix: one operator in the ONNX
 graph instead of a slice, a reduction and a concat per sector. Its sums run in another order than
@@ -22,7 +24,12 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
-from svae_lab.data.features import FeatureStats
+from svae_lab.data.features import (
+    CLEARANCE_M,
+    FeatureStats,
+    authors_sector_beams,
+    check_sector_features,
+)
 from svae_lab.robot import RobotConfig
 
 
@@ -40,9 +47,12 @@ class Preprocessing(nn.Module):
     """Raw ranges (B, H) in metres and wheel speeds (B, 2) → x_h (B, H), standardised x_l (B, L).
 
     Args:
+        n_beams: H.
         clip_m: clip distance of the ranges in metres.
-        sector_beams: [start, stop) beam indices of each sector, in x_l order.
+        sector_beams: [start, stop) beam indices of each sector.
         mean, std: the standardisation of x_l (L = 2 + S values each).
+        sector_features: `mean` ([v_left, v_right, sector means of x_h]) or `authors_flags`
+            ([25 cm clearance flags, v_left, v_right]), as `data.features` reads x_l.
     """
 
     def __init__(
@@ -52,8 +62,10 @@ class Preprocessing(nn.Module):
         sector_beams: Sequence[tuple[int, int]],
         mean: Sequence[float],
         std: Sequence[float],
+        sector_features: str = "mean",
     ) -> None:
         super().__init__()
+        check_sector_features(sector_features)
         n_low_dim = 2 + len(sector_beams)
         if len(mean) != n_low_dim or len(std) != n_low_dim:
             raise ValueError(
@@ -64,17 +76,40 @@ class Preprocessing(nn.Module):
             raise ValueError(f"feature statistics: std must be > 0, got {list(std)}")
         self.n_beams = int(n_beams)
         self.clip_m = float(clip_m)
+        self.sector_features = sector_features
+        self.sector_beams = [(int(start), int(stop)) for start, stop in sector_beams]
         self.register_buffer("sectors", sector_matrix(n_beams, sector_beams))  # (H, S)
         self.register_buffer("mean", torch.tensor(mean, dtype=torch.float32))  # (L,)
         self.register_buffer("std", torch.tensor(std, dtype=torch.float32))  # (L,)
 
     @classmethod
-    def for_robot(cls, robot: RobotConfig, stats: FeatureStats) -> Preprocessing:
-        beams = [(part.start, part.stop) for part in robot.sector_beam_slices]
-        return cls(robot.n_beams, robot.clip_m, beams, stats.mean, stats.std)
+    def for_robot(
+        cls, robot: RobotConfig, stats: FeatureStats, sector_features: str = "mean"
+    ) -> Preprocessing:
+        beams = robot_sector_beams(robot, sector_features)
+        return cls(robot.n_beams, robot.clip_m, beams, stats.mean, stats.std, sector_features)
 
     def forward(self, ranges: Tensor, wheel_speeds: Tensor) -> tuple[Tensor, Tensor]:
         clip = torch.tensor(self.clip_m, dtype=torch.float32)
         x_h = torch.clamp(ranges, min=0.0, max=self.clip_m) / clip  # (B, H)
-        x_l = torch.cat([wheel_speeds, x_h @ self.sectors], dim=1)  # (B, L)
+        if self.sector_features == "authors_flags":
+            # floor(mean(min(r, 25 cm) / 25 cm)) over a sector is 1 exactly when every beam
+            # reads >= 25 cm: the minimum says so without a sum that float32 could round below 1.
+            flags = [
+                (ranges[:, start:stop].amin(dim=1, keepdim=True) >= CLEARANCE_M).float()
+                for start, stop in self.sector_beams
+            ]  # S × (B, 1)
+            x_l = torch.cat([*flags, wheel_speeds], dim=1)  # (B, L)
+        else:
+            x_l = torch.cat([wheel_speeds, x_h @ self.sectors], dim=1)  # (B, L)
         return x_h, (x_l - self.mean) / self.std
+
+
+def robot_sector_beams(robot: RobotConfig, sector_features: str = "mean") -> list[tuple[int, int]]:
+    """[start, stop) beams of each sector as `data.features` indexes them for this reading."""
+    slices = (
+        authors_sector_beams(robot)
+        if sector_features == "authors_flags"
+        else robot.sector_beam_slices
+    )
+    return [(part.start, part.stop) for part in slices]

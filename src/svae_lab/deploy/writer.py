@@ -73,12 +73,10 @@ def write_bundle(
 ) -> DetectorSpec:
     """Export `graph` and its description into the folder `out`; returns the written spec."""
     pre = graph.preprocessing
-    expected = Preprocessing.for_robot(robot, FeatureStats(pre.mean.tolist(), pre.std.tolist()))
-    if (
-        pre.n_beams != robot.n_beams
-        or pre.clip_m != robot.clip_m
-        or not torch.equal(pre.sectors, expected.sectors)
-    ):
+    stats = FeatureStats(pre.mean.tolist(), pre.std.tolist())
+    expected = Preprocessing.for_robot(robot, stats, pre.sector_features)
+    mine = (pre.n_beams, pre.clip_m, pre.sector_beams)
+    if mine != (expected.n_beams, expected.clip_m, expected.sector_beams):
         raise ValueError(f"the graph's preprocessing is not that of robot '{robot.name}'")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -87,10 +85,10 @@ def write_bundle(
         method=method,
         generative=graph.generative,
         latent_dim=graph.latent_dim,
-        robot=RobotGeometry.of(robot),
+        robot=RobotGeometry.of(robot, pre.sector_features),
         class_names=list(robot.class_names),
-        x_l=x_l_names(robot),
-        sector_features="mean",
+        x_l=x_l_names(robot, pre.sector_features),
+        sector_features=pre.sector_features,
         feature_stats={"mean": pre.mean.tolist(), "std": pre.std.tolist()},
         source=source,
         model=GraphInfo(file=ONNX_FILE, sha256="", opset=OPSET, inputs={}, outputs={}),
