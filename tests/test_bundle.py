@@ -152,7 +152,8 @@ def test_graph_that_does_not_match_its_json(bundle, toy):
     other = read_spec(toy["root"] / "other")
     edit(bundle, lambda d: d["model"].update(sha256=other.model.sha256))
     # the hash now matches, but the graph was exported with other statistics
-    with pytest.raises(BundleError, match=r"'feature_stats.mean\[0\]' = 0.2000000.* does not match"):
+    stale = r"'feature_stats.mean\[0\]' = 0.2000000.* does not match"
+    with pytest.raises(BundleError, match=stale):
         Detector(bundle)
     (bundle / "model.onnx").write_bytes(b"not a graph")
     edit(bundle, lambda d: d["model"].update(sha256=hashlib.sha256(b"not a graph").hexdigest()))
