@@ -1,0 +1,205 @@
+"""Score the trained runs of a sweep again under test-time sensor faults, without retraining.
+
+    python -m svae_lab.evaluate --sweep quick corruption=blocked_sector severity=0.05,0.1,0.2
+    python -m svae_lab.evaluate --sweep quick corruption=scan_delay severity=1,2,4
+
+Always a Hydra multirun: one job per corruption × severity, each scoring every counted run of
+the sweep (FINISHED, with its test metrics) on its own test runs with the fault applied to the
+raw logs (`svae_lab.evaluation.corruptions`). Each (run, fault, severity) becomes a child run of
+the sweep's parent run, tagged `svae_lab.role=robustness` with the trained run's method and seed,
+holding the `test/…` metrics under the fault; `python -m svae_lab.report` turns them into the
+robustness table and figure. A restarted evaluation skips what already finished.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import hydra
+from hydra.utils import instantiate
+import numpy as np
+import torch
+from mlflow.entities import Param
+from mlflow.tracking import MlflowClient
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from svae_lab import tracking
+from svae_lab.config import register_schemas
+from svae_lab.data.features import FeatureStats
+from svae_lab.data.runlog import read_dataset
+from svae_lab.evaluation.corruptions import CORRUPTIONS
+from svae_lab.evaluation.robustness import score_under_fault
+from svae_lab.evaluation.scoring import EvaluationSettings
+from svae_lab.models.base import TaskSpec
+from svae_lab.report.robustness import ROLE
+from svae_lab.report.runs import RunRecord, group_runs, load_sweep, sweep_class_names
+from svae_lab.robot import CONF_DIR, load_robot
+from svae_lab.train import build_datamodule, thread_count
+
+
+def load_trained_model(trained: DictConfig, robot, model_dir: Path):
+    """The run's network with its selected weights (until checkpoints load weights-only)."""
+    task = TaskSpec.for_robot(robot, n_train=1, n_train_batches=1)  # sizes only matter here
+    model = instantiate(trained.model, task=task, _convert_="object")
+    checkpoint = torch.load(model_dir / "model.ckpt", map_location="cpu", weights_only=False)
+    model.load_state_dict(checkpoint["state_dict"])
+    return model
+
+
+def _download(client: MlflowClient, run_id: str, name: str, scratch: Path) -> Path:
+    target = scratch / run_id
+    target.mkdir(parents=True, exist_ok=True)
+    return Path(client.download_artifacts(run_id, name, str(target)))
+
+
+class TestRuns:
+    """The raw test runs of each distinct data config, read once per job."""
+
+    def __init__(self) -> None:
+        self._cache: dict[str, tuple[Any, list]] = {}
+
+    def of(self, trained: DictConfig):
+        robot = load_robot(trained.robot)
+        key = OmegaConf.to_yaml({"robot": trained.robot, "data": trained.data}, resolve=True)
+        if key not in self._cache:
+            datamodule = build_datamodule(trained, robot)
+            datamodule.setup()
+            wanted = set(datamodule.run_split.test)
+            runs = [run for run in read_dataset(datamodule.dataset_path(), robot).runs
+                    if run.run_id in wanted]  # fmt: skip
+            self._cache[key] = (robot, runs)
+        return self._cache[key]
+
+
+def _done(client, experiment_id: str, parent_id: str, source: str, cfg: DictConfig) -> bool:
+    query = (
+        f"tags.`mlflow.parentRunId` = '{parent_id}' and tags.`svae_lab.role` = '{ROLE}' "
+        f"and tags.`svae_lab.source_run` = '{source}' and tags.corruption = '{cfg.corruption}' "
+        f"and tags.severity = '{float(cfg.severity):g}' and tags.fault_seed = '{cfg.fault_seed}' "
+        "and attributes.status = 'FINISHED'"
+    )
+    return bool(client.search_runs([experiment_id], query, max_results=1))
+
+
+def evaluate_run(client, sweep, run: RunRecord, cfg: DictConfig, test_runs: TestRuns) -> str:
+    """Score one trained run under the job's fault; log and return the child run's id."""
+    with tempfile.TemporaryDirectory(prefix="svae_lab-evaluate-") as scratch:
+        scratch = Path(scratch)
+        trained = OmegaConf.load(_download(client, run.run_id, "config.yaml", scratch))
+        robot, runs = test_runs.of(trained)
+        stats = FeatureStats.load(_download(client, run.run_id, "model/feature_stats.json",
+                                            scratch))  # fmt: skip
+        model = load_trained_model(trained, robot, _download(client, run.run_id, "model", scratch))
+    model = model.cpu().eval()
+
+    @torch.no_grad()
+    def logits_of(x_h: np.ndarray, x_l: np.ndarray) -> np.ndarray:
+        chunks = [
+            model(torch.from_numpy(x_h[i : i + 4096]), torch.from_numpy(x_l[i : i + 4096]))
+            for i in range(0, len(x_h), 4096)
+        ]
+        return torch.cat(chunks).double().numpy()
+
+    node = trained.get("evaluation")  # runs trained before the event metrics have none
+    settings = EvaluationSettings(**(OmegaConf.to_container(node) if node else {}))
+    metrics = score_under_fault(
+        logits_of, runs, robot, stats, cfg.corruption, cfg.severity,
+        list(robot.class_names), settings, seed=cfg.fault_seed,
+    )  # fmt: skip
+    severity = f"{float(cfg.severity):g}"
+    tags = {
+        "mlflow.parentRunId": sweep.parent.run_id,
+        "svae_lab.role": ROLE,
+        "svae_lab.source_run": run.run_id,
+        "svae_lab.sweep_id": sweep.sweep_id,
+        "method": run.method,
+        "seed": run.seed,
+        "corruption": cfg.corruption,
+        "severity": severity,
+        "fault_seed": str(cfg.fault_seed),
+        "git_commit": tracking.git_commit(),
+    }
+    child = tracking.retry(
+        lambda: client.create_run(
+            sweep.experiment_id, run_name=f"{run.name}-{cfg.corruption}-{severity}", tags=tags
+        )
+    )
+    child_id = child.info.run_id
+    values = {"corruption": cfg.corruption, "severity": severity, "fault_seed": cfg.fault_seed,
+              "source_run": run.run_id, "method": run.method, "seed": run.seed}  # fmt: skip
+    params = [Param(key, str(value)) for key, value in values.items()]
+    tracking.retry(lambda: client.log_batch(child_id, params=params))
+    tracking.log_metrics(client, child_id, {f"test/{k}": v for k, v in metrics.items()})
+    tracking.retry(lambda: client.set_terminated(child_id, "FINISHED"))
+    return child_id
+
+
+def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
+    """Score every counted run of `cfg.sweep` under `cfg.corruption` at `cfg.severity`.
+
+    Returns:
+        Trained run id → kappa and average accuracy under the fault (skipped runs left out).
+    """
+    if cfg.corruption not in CORRUPTIONS:
+        raise ValueError(f"corruption={cfg.corruption}: unknown; known: {', '.join(CORRUPTIONS)}")
+    torch.set_num_threads(thread_count(cfg))
+    client = MlflowClient(tracking.tracking_uri(cfg.tracking_uri))
+    sweep = load_sweep(client, cfg.experiment, str(cfg.sweep))
+    class_names = sweep_class_names(sweep.runs)
+    counted = [run for group in group_runs(sweep.runs, "method", class_names)
+               for run in group.counted]  # fmt: skip
+    if not counted:
+        raise ValueError(f"sweep {sweep.sweep_id!r} has no finished run to evaluate")
+    test_runs, results = TestRuns(), {}
+    label = f"{cfg.corruption}={float(cfg.severity):g}"
+    for run in tqdm(counted, desc=f"[svae_lab] {label}", unit="run"):
+        parent_id, experiment_id = sweep.parent.run_id, sweep.experiment_id
+        if cfg.skip_finished and _done(client, experiment_id, parent_id, run.run_id, cfg):
+            print(f"[svae_lab] {label} {run.name}: already evaluated, skipped", flush=True)
+            continue
+        child = evaluate_run(client, sweep, run, cfg, test_runs)
+        metrics = client.get_run(child).data.metrics
+        results[run.run_id] = {k: metrics[f"test/{k}"] for k in ("kappa", "avg_acc")}
+        print(f"[svae_lab] {label} {run.name}: kappa {metrics['test/kappa']:.3f} "
+              f"(clean {run.metrics['test/kappa']:.3f}), run {child}", flush=True)  # fmt: skip
+    return results
+
+
+def command_line(argv: list[str]) -> list[str]:
+    """`--sweep KEY` → the override `sweep=KEY`, and `--multirun` unless given."""
+    out = []
+    args = iter(argv)
+    for arg in args:
+        if arg == "--sweep":
+            out.append(f"sweep={next(args, '')}")
+        elif arg.startswith("--sweep="):
+            out.append(f"sweep={arg.removeprefix('--sweep=')}")
+        else:
+            out.append(arg)
+    if not {"-m", "--multirun"} & set(out):
+        out.insert(0, "--multirun")
+    return out
+
+
+register_schemas()
+
+
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="evaluate")
+def _main(cfg: DictConfig) -> None:
+    evaluate(cfg)
+
+
+def main() -> None:
+    # One progress bar per downloaded artefact would bury the evaluation's own lines.
+    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
+    sys.argv[1:] = command_line(sys.argv[1:])
+    _main()
+
+
+if __name__ == "__main__":
+    main()

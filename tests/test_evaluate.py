@@ -1,0 +1,64 @@
+"""`python -m svae_lab.evaluate` on a real trained sweep: child runs, clean = trained, restart."""
+
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+from mlflow.tracking import MlflowClient
+
+from svae_lab.evaluate import command_line
+
+
+def test_command_line_turns_the_sweep_flag_into_an_override_of_a_multirun():
+    assert command_line(["--sweep", "quick", "corruption=scan_delay", "severity=1,2"]) == [
+        "--multirun", "sweep=quick", "corruption=scan_delay", "severity=1,2",
+    ]  # fmt: skip
+    assert command_line(["-m", "--sweep=paper"]) == ["-m", "sweep=paper"]
+
+
+@pytest.fixture()
+def sweep_copy(tiny_sweep, tmp_path):
+    """The tiny sweep's store, copied so its runs gain no children for other tests."""
+    shutil.copy(tiny_sweep["root"] / "mlflow.db", tmp_path / "mlflow.db")
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    client = MlflowClient(uri)
+    experiment = client.get_experiment_by_name("svae_lab")
+    (parent,) = client.search_runs([experiment.experiment_id], "tags.`svae_lab.role` = 'sweep'")
+    return uri, client, experiment.experiment_id, parent
+
+
+def _evaluate(uri, sweep_id, tmp_path, *overrides):
+    command = [
+        sys.executable, "-m", "svae_lab.evaluate", "--sweep", sweep_id, *overrides,
+        "hydra.launcher.n_jobs=1", f"hydra.sweep.dir={tmp_path / 'multirun'}",
+    ]  # fmt: skip
+    env = dict(os.environ, MLFLOW_TRACKING_URI=uri)
+    done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return done.stdout
+
+
+def test_faults_are_scored_as_child_runs_and_severity_zero_is_the_clean_test(sweep_copy, tmp_path):
+    uri, client, experiment_id, parent = sweep_copy
+    sweep_id = parent.data.tags["svae_lab.sweep_id"]
+    _evaluate(uri, sweep_id, tmp_path, "corruption=blocked_sector", "severity=0,0.5")
+    children = client.search_runs(
+        [experiment_id], f"tags.`mlflow.parentRunId` = '{parent.info.run_id}'"
+    )
+    trained = {r.info.run_id: r for r in children if "svae_lab.role" not in r.data.tags}
+    evaluated = [r for r in children if r.data.tags.get("svae_lab.role") == "robustness"]
+    assert len(trained) == 2 and len(evaluated) == 4  # 2 runs × 2 severities
+    for run in evaluated:
+        source = trained[run.data.tags["svae_lab.source_run"]]
+        assert run.info.status == "FINISHED" and run.data.tags["method"] == "svae"
+        assert run.data.tags["seed"] == source.data.tags["seed"]
+        if run.data.tags["severity"] == "0":
+            # No fault: the same features, the same model, the same test as in training.
+            for key in ("test/kappa", "test/avg_acc", "test/acc/normal"):
+                assert run.data.metrics[key] == pytest.approx(source.data.metrics[key], abs=1e-6)
+        assert "test/event/held/alarm_share_normal" in run.data.metrics
+
+    again = _evaluate(uri, sweep_id, tmp_path, "corruption=blocked_sector", "severity=0.5")
+    assert again.count("already evaluated, skipped") == 2
