@@ -6,9 +6,10 @@ STAMP := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
 .DEFAULT_GOAL := help
-.PHONY: help install system-packages ros-bridge ros-demo test lint format simulate reproduce reproduce-quick ui benchmark clean
+.PHONY: help install system-packages ros-bridge ros-demo test lint format simulate reproduce reproduce-quick robustness ui benchmark clean
 UI_PORT ?= 5000
 BUNDLE ?=
+SWEEP ?= quick
 ROS_DEMO_DIR ?= outputs/ros-demo
 ROS_DEMO_SIMULATOR ?= $(if $(BUNDLE),default,tiny)
 
@@ -52,6 +53,15 @@ reproduce-quick: $(STAMP) ## The same five methods on a small budget (3 seeds, s
 	$(BIN)/python -m svae_lab.simulate --preview
 	$(BIN)/python -m svae_lab.train -m experiment=quick
 	$(BIN)/python -m svae_lab.report --sweep quick --name quick
+
+robustness: $(STAMP) ## The trained runs of sweep SWEEP (default quick) under the six sensor faults, then its report again
+	$(BIN)/python -m svae_lab.evaluate --sweep $(SWEEP) corruption=beam_dropout severity=0.1,0.3,0.5
+	$(BIN)/python -m svae_lab.evaluate --sweep $(SWEEP) corruption=blocked_sector severity=0.05,0.1,0.25
+	$(BIN)/python -m svae_lab.evaluate --sweep $(SWEEP) corruption=range_noise severity=0.01,0.03,0.1
+	$(BIN)/python -m svae_lab.evaluate --sweep $(SWEEP) corruption=encoder_bias severity=0.05,0.1,0.2
+	$(BIN)/python -m svae_lab.evaluate --sweep $(SWEEP) corruption=frozen_encoder severity=0.25,0.5,1
+	$(BIN)/python -m svae_lab.evaluate --sweep $(SWEEP) corruption=scan_delay severity=1,2,5
+	$(BIN)/python -m svae_lab.report --sweep $(SWEEP) --name $(SWEEP)
 
 ui: $(STAMP) ## The MLflow UI over the project's store, on 127.0.0.1 only (UI_PORT=5000)
 	@mkdir -p mlruns/artifacts

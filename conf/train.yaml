@@ -28,6 +28,15 @@ profile: null             # a note shown first in the sweep's report (e.g. what 
 # The validation metric whose best epoch is kept and tested (and returned to sweepers).
 select_metric: val/avg_acc
 
+# Scores beyond the paper (svae_lab/evaluation, README "Evaluation beyond the paper").
+evaluation:
+  tolerance_s: 1.0        # a detection counts up to this long after an episode's onset
+  decision:               # the held decision (svae_lab/deploy/decision.py): a k-of-n debounce,
+    hold_s: 0.0           # then the appendix-B reset hold (0: the reset step only, as the paper)
+    max_gap_s: null
+    debounce_k: 2
+    debounce_n: 3
+
 hydra:
   job:
     chdir: false

@@ -62,3 +62,35 @@ def test_faults_are_scored_as_child_runs_and_severity_zero_is_the_clean_test(swe
 
     again = _evaluate(uri, sweep_id, tmp_path, "corruption=blocked_sector", "severity=0.5")
     assert again.count("already evaluated, skipped") == 2
+
+
+def test_a_training_run_logs_event_scores_and_its_temperature(tiny_dataset, tmp_path, monkeypatch):
+    from svae_lab.config import compose_config
+    from svae_lab.train import train
+
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    cfg = compose_config([
+        f"data.path={tiny_dataset}", f"logger.artifact_location={(tmp_path / 'a').as_uri()}",
+        "trainer.max_epochs=1", "trainer.limit_train_batches=3",
+        "trainer.enable_progress_bar=false", "model=mlp", "model.calibrate=temperature",
+    ])  # fmt: skip
+    metrics = train(cfg)
+    client = MlflowClient(uri)
+    (run,) = client.search_runs([client.get_experiment_by_name("svae_lab").experiment_id])
+    logged = run.data.metrics
+    for key in (
+        "test/event/raw/episodes/all",
+        "test/event/held/false_alarms",
+        "test/anomaly/ap",
+        "test/calibration/ece",
+        "test/calibrated/temperature",
+        "test/calibrated/ece",
+    ):
+        assert key in logged and logged[key] == pytest.approx(metrics[key])
+    assert logged["test/calibrated/temperature"] > 0
+    assert logged["test/event/raw/episodes/all"] >= 3  # every class occurs in the test runs
+    names = {entry.path for entry in client.list_artifacts(run.info.run_id)}
+    assert {"pr_curve.npz", "reliability.json", "reliability_calibrated.json"} <= names
+    model = {entry.path for entry in client.list_artifacts(run.info.run_id, "model")}
+    assert "model/calibration.json" in model

@@ -25,3 +25,6 @@ x_l_units: paper
 # the same layer and the same Adam steps in real arithmetic but rounded differently, so seeded
 # results differ (README "svae_uni's speed"); false, the default, is the literal layer.
 fold_repeated_input: false
+# Temperature scaling of the outputs, fitted on the validation runs after the test and reported
+# beside the uncalibrated scores (svae_lab/evaluation/calibration.py): none | temperature.
+calibrate: none

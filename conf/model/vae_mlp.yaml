@@ -17,3 +17,6 @@ optimizer:
   # One fused pass over the parameters per step instead of a dozen: the same Adam update, but
   # for svae_uni (35 M parameters) the default update costs as much memory traffic as the matmuls.
   fused: true
+# Temperature scaling of the outputs, fitted on the validation runs after the test and reported
+# beside the uncalibrated scores (svae_lab/evaluation/calibration.py): none | temperature.
+calibrate: none

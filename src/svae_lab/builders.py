@@ -82,8 +82,13 @@ def build_task(robot: RobotConfig, datamodule: FieldDataModule) -> TaskSpec:
 
 
 def build_model(cfg: DictConfig, task: TaskSpec) -> FailureIdentifier:
-    """The method of `cfg.model` for `task`, its optimiser a factory (`_partial_`)."""
-    return instantiate(cfg.model, task=task, _convert_="object")
+    """The method of `cfg.model` for `task`, its optimiser a factory (`_partial_`).
+
+    `model.calibrate` is not the method's: the training code fits the temperature after the test.
+    """
+    model = OmegaConf.to_container(cfg.model, resolve=True)
+    model.pop("calibrate", None)
+    return instantiate(model, task=task, _convert_="object")
 
 
 def progress_callbacks(trainer_args: dict[str, Any]) -> list[ThrottledProgressBar]:

@@ -20,7 +20,6 @@ from pathlib import Path
 from typing import Any
 
 import hydra
-from hydra.utils import instantiate
 import numpy as np
 import torch
 from mlflow.entities import Param
@@ -29,26 +28,17 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from svae_lab import tracking
-from svae_lab.config import register_schemas
+from svae_lab.builders import build_datamodule, thread_count
+from svae_lab.paths import CONF_DIR
 from svae_lab.data.features import FeatureStats
 from svae_lab.data.runlog import read_dataset
 from svae_lab.evaluation.corruptions import CORRUPTIONS
 from svae_lab.evaluation.robustness import score_under_fault
 from svae_lab.evaluation.scoring import EvaluationSettings
-from svae_lab.models.base import TaskSpec
+from svae_lab.models.networks import read_network
 from svae_lab.report.robustness import ROLE
 from svae_lab.report.runs import RunRecord, group_runs, load_sweep, sweep_class_names
-from svae_lab.robot import CONF_DIR, load_robot
-from svae_lab.train import build_datamodule, thread_count
-
-
-def load_trained_model(trained: DictConfig, robot, model_dir: Path):
-    """The run's network with its selected weights (until checkpoints load weights-only)."""
-    task = TaskSpec.for_robot(robot, n_train=1, n_train_batches=1)  # sizes only matter here
-    model = instantiate(trained.model, task=task, _convert_="object")
-    checkpoint = torch.load(model_dir / "model.ckpt", map_location="cpu", weights_only=False)
-    model.load_state_dict(checkpoint["state_dict"])
-    return model
+from svae_lab.robot import load_robot
 
 
 def _download(client: MlflowClient, run_id: str, name: str, scratch: Path) -> Path:
@@ -94,13 +84,12 @@ def evaluate_run(client, sweep, run: RunRecord, cfg: DictConfig, test_runs: Test
         robot, runs = test_runs.of(trained)
         stats = FeatureStats.load(_download(client, run.run_id, "model/feature_stats.json",
                                             scratch))  # fmt: skip
-        model = load_trained_model(trained, robot, _download(client, run.run_id, "model", scratch))
-    model = model.cpu().eval()
+        network = read_network(_download(client, run.run_id, "model", scratch)).cpu()
 
     @torch.no_grad()
     def logits_of(x_h: np.ndarray, x_l: np.ndarray) -> np.ndarray:
         chunks = [
-            model(torch.from_numpy(x_h[i : i + 4096]), torch.from_numpy(x_l[i : i + 4096]))
+            network(torch.from_numpy(x_h[i : i + 4096]), torch.from_numpy(x_l[i : i + 4096]))
             for i in range(0, len(x_h), 4096)
         ]
         return torch.cat(chunks).double().numpy()
@@ -184,9 +173,6 @@ def command_line(argv: list[str]) -> list[str]:
     if not {"-m", "--multirun"} & set(out):
         out.insert(0, "--multirun")
     return out
-
-
-register_schemas()
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="evaluate")

@@ -36,6 +36,7 @@ from svae_lab.builders import (
 )
 from svae_lab.config_checks import check_config
 from svae_lab.paths import CONF_DIR
+from svae_lab.evaluation.run_scores import run_test_scores
 from svae_lab.robot import load_robot
 from svae_lab.sweep import sweep_record
 from svae_lab.sweep_progress import progress_line
@@ -70,6 +71,12 @@ def train(cfg: DictConfig) -> dict[str, float]:
         best_score = best.restore(model)
         (tested,) = trainer.test(model, datamodule=datamodule, verbose=False)
         metrics = {key: float(value) for key, value in tested.items()}
+        metrics |= run_test_scores(  # events, anomaly AP, calibration (README)
+            model.network, datamodule, list(robot.class_names),
+            OmegaConf.to_container(cfg.evaluation, resolve=True),
+            Path(tmp) / "scores" if cfg.logger.log_artifacts else None,
+            calibrate=cfg.model.get("calibrate", "none"),
+        )  # fmt: skip
         metrics[f"best/{cfg.select_metric}"] = best_score
         metrics["time/train_s"] = time.perf_counter() - started
         run.log_metrics(metrics, step=trainer.global_step)
@@ -77,6 +84,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
         if cfg.logger.log_artifacts:
             write_artifacts(model, datamodule, robot, Path(tmp) / "out")
             run.log_artifacts(Path(tmp) / "out")
+            run.log_artifacts(Path(tmp) / "scores")  # PR curve, reliability bins
     report(
         f"kappa {metrics['test/kappa']:.3f}, avg acc {metrics['test/avg_acc']:.3f}, "
         f"{metrics['time/train_s']:.0f} s (run {record.run_id})"

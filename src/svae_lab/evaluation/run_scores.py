@@ -1,5 +1,7 @@
 """The scores beyond the paper of one training run's test, and the files the report reads.
 
+    metrics = run_test_scores(network, datamodule, class_names, cfg.evaluation, out_dir,
+                              calibrate=cfg.model.calibrate)       # what svae_lab.train calls
     metrics = test_scores(test_logits, test_split, class_names, settings, out_dir,
                           calibrate="temperature", val_logits=val_logits, val_y=val_split.y)
 
@@ -14,9 +16,13 @@ change with T (T keeps every step's argmax).
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import torch
+from torch import nn
 
 from svae_lab.evaluation.calibration import fit_temperature
 from svae_lab.evaluation.scoring import EvaluationSettings, score_outputs
@@ -65,3 +71,38 @@ def test_scores(
                 json.dumps({"method": "temperature", "temperature": temperature}, indent=2) + "\n"
             )
     return metrics
+
+
+@torch.no_grad()
+def split_logits(network: nn.Module, split, stats, chunk: int = 4096) -> np.ndarray:
+    """(N, C) float64 logits of `network` on a data-module split (x_l standardised by `stats`)."""
+    network = network.eval()
+    parameter = next(network.parameters(), None)
+    device = parameter.device if parameter is not None else torch.device("cpu")
+    outputs = []
+    for start in range(0, len(split.y), chunk):
+        x_h = torch.from_numpy(np.ascontiguousarray(split.x_h[start : start + chunk]))
+        x_l = torch.from_numpy(stats.apply(split.x_l[start : start + chunk]))
+        outputs.append(network(x_h.to(device), x_l.to(device)).double().cpu())
+    return torch.cat(outputs).numpy() if outputs else np.zeros((0, 0))
+
+
+def run_test_scores(
+    network: nn.Module,
+    datamodule,
+    class_names: list[str],
+    settings: EvaluationSettings | Mapping[str, Any],
+    out_dir: Path | None,
+    calibrate: str = "none",
+) -> dict[str, float]:
+    """`test_scores` of a trained network on the data module's test runs (validation runs for
+    the temperature)."""
+    if not isinstance(settings, EvaluationSettings):
+        settings = EvaluationSettings(**dict(settings))
+    test = datamodule.test_split
+    val = datamodule.val_split
+    val_logits = split_logits(network, val, datamodule.stats) if calibrate != "none" else None
+    return test_scores(
+        split_logits(network, test, datamodule.stats), test, class_names, settings, out_dir,
+        calibrate, val_logits, val.y,
+    )  # fmt: skip
