@@ -60,7 +60,7 @@ class TestRuns:
             datamodule = build_datamodule(trained, robot)
             datamodule.setup()
             wanted = set(datamodule.run_split.test)
-            runs = [run for run in read_dataset(datamodule.dataset_path(), robot).runs
+            runs = [run for run in read_dataset(datamodule.dataset.root, robot).runs
                     if run.run_id in wanted]  # fmt: skip
             self._cache[key] = (robot, runs)
         return self._cache[key]
