@@ -65,8 +65,7 @@ def test_faults_are_scored_as_child_runs_and_severity_zero_is_the_clean_test(swe
 
 
 def test_a_training_run_logs_event_scores_and_its_temperature(tiny_dataset, tmp_path, monkeypatch):
-    from svae_lab.config import compose_config
-    from svae_lab.train import train
+    from svae_lab.train import compose_config, train
 
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)

@@ -29,13 +29,13 @@ from tqdm import tqdm
 
 from svae_lab import tracking
 from svae_lab.builders import build_datamodule, thread_count
-from svae_lab.paths import CONF_DIR
 from svae_lab.data.features import FeatureStats
 from svae_lab.data.runlog import read_dataset
 from svae_lab.evaluation.corruptions import CORRUPTIONS
 from svae_lab.evaluation.robustness import score_under_fault
 from svae_lab.evaluation.scoring import EvaluationSettings
 from svae_lab.models.networks import read_network
+from svae_lab.paths import CONF_DIR
 from svae_lab.report.robustness import ROLE
 from svae_lab.report.runs import RunRecord, group_runs, load_sweep, sweep_class_names
 from svae_lab.robot import load_robot

@@ -35,8 +35,8 @@ from svae_lab.builders import (
     thread_count,
 )
 from svae_lab.config_checks import check_config
-from svae_lab.paths import CONF_DIR
 from svae_lab.evaluation.run_scores import run_test_scores
+from svae_lab.paths import CONF_DIR
 from svae_lab.robot import load_robot
 from svae_lab.sweep import sweep_record
 from svae_lab.sweep_progress import progress_line
