@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -28,7 +27,7 @@ def _sweep_command(dataset: Path, seeds: str, sweep_dir: Path) -> list[str]:
 def _dead_process_tags() -> dict[str, str]:
     done = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
                           capture_output=True, text=True, check=True)  # fmt: skip
-    return {"svae_lab.host": socket.gethostname(), "svae_lab.pid": done.stdout.strip(),
+    return {**process_tags(), "svae_lab.pid": done.stdout.strip(),
             "svae_lab.process_start": "1"}  # fmt: skip
 
 
@@ -91,7 +90,7 @@ def _sweep_start(uri: str, dataset: Path, sweep_dir: Path) -> None:
 def test_a_later_sweep_closes_runs_whose_process_is_gone(tiny_dataset, tmp_path):
     """A killed plain sweep left its parent and a job RUNNING; the next sweep marks them KILLED
     (their process is gone) but leaves alone a RUNNING run whose process is alive, or of another
-    host."""
+    host, or of another machine with this host name."""
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     client = tracking.open_client(uri)
     experiment_id = tracking.get_experiment_id(client, "svae_lab")
@@ -104,11 +103,12 @@ def test_a_later_sweep_closes_runs_whose_process_is_gone(tiny_dataset, tmp_path)
     )
     alive = client.create_run(experiment_id, tags=process_tags())
     elsewhere = client.create_run(experiment_id, tags={**dead, "svae_lab.host": "another-host"})
+    same_name = client.create_run(experiment_id, tags={**dead, "svae_lab.boot_id": "another-boot"})
     _sweep_start(uri, tiny_dataset, tmp_path / "multirun")
     status = {run: client.get_run(run.info.run_id).info.status for run in
-              (killed_parent, killed_job, alive, elsewhere)}  # fmt: skip
+              (killed_parent, killed_job, alive, elsewhere, same_name)}  # fmt: skip
     assert status[killed_parent] == status[killed_job] == "KILLED"
-    assert status[alive] == status[elsewhere] == "RUNNING"
+    assert status[alive] == status[elsewhere] == status[same_name] == "RUNNING"
     reason = client.get_run(killed_job.info.run_id).data.tags["svae_lab.killed"]
     assert "process was gone" in reason
 

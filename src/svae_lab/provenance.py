@@ -10,6 +10,7 @@ import os
 import socket
 import subprocess
 from collections.abc import Mapping
+from pathlib import Path
 
 from svae_lab.paths import PROJECT_DIR
 
@@ -43,11 +44,20 @@ def _process_start(pid: int) -> str | None:
     return None if fields[0] in ("Z", "X") else fields[19]
 
 
+def _boot_id() -> str:
+    """This machine's boot (Linux), so that two machines of one host name are told apart."""
+    try:
+        return Path("/proc/sys/kernel/random/boot_id").read_text().strip()
+    except OSError:
+        return ""
+
+
 def process_tags() -> dict[str, str]:
     """Tags naming the host and process that run a run (see `stale_runs`)."""
     pid = os.getpid()
     return {
         "svae_lab.host": socket.gethostname(),
+        "svae_lab.boot_id": _boot_id(),
         "svae_lab.pid": str(pid),
         "svae_lab.process_start": _process_start(pid) or "",
     }
@@ -60,6 +70,8 @@ def process_gone(tags: Mapping[str, str]) -> bool:
     """
     if tags.get("svae_lab.host") != socket.gethostname() or not tags.get("svae_lab.pid"):
         return False
+    if tags.get("svae_lab.boot_id", "") != _boot_id():
+        return False  # another machine of the same name, or this one before a reboot
     pid = int(tags["svae_lab.pid"])
     started = _process_start(pid)
     if started is not None:  # alive, unless its pid now belongs to another process
