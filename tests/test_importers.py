@@ -89,3 +89,21 @@ def test_cli_refuses_a_non_empty_destination_with_exit_status_1(tmp_path, capsys
     assert (destination / "notes.txt").read_text() == "mine"
     assert main(["authors", str(source), str(tmp_path / "new")]) == 0
     assert read_dataset(tmp_path / "new").n_steps == 3
+
+
+def test_pair_by_order_and_drop_trailing_lidar_import_what_they_say(tmp_path):
+    from svae_lab.data.importers.authors import PairingWarning
+
+    source = tmp_path / "authors"
+    lidar, _ = write_authors_run(source, "run", [0, 1, 2])
+    longer, _ = write_authors_run(tmp_path / "longer", "run", [0, 1, 2, 0, 0])
+    lidar.write_text(longer.read_text())  # 16 LiDAR lines more than the system lines pair with
+    lidar.rename(source / "lidar" / "run_lidar.csv")
+    with pytest.warns(PairingWarning, match=r"run_lidar.csv ↔ run.csv"):
+        path = import_authors_csv(
+            source, tmp_path / "out", pair_by_order=True, drop_trailing_lidar=True
+        )
+    (run,) = read_dataset(path).runs
+    assert run.run_id == "run_lidar"
+    np.testing.assert_array_equal(run.label, [0, 2, 3])
+    np.testing.assert_allclose(run.t, 100.0 + 8 * np.arange(3) / 40, atol=1e-6)
