@@ -11,7 +11,9 @@ Prints, for one seeded network built both ways (`model.fold_repeated_input`):
   unfolded network on 1 and on 2 threads (the same code, rounding differently) and of the folded
   one, so the fold's difference can be read against the one a thread count already makes;
 - step time (forward, backward, fused Adam) of each path, the paths taking turns in one process,
-  median over `--turns` × `--steps` steps after a warm-up, and its ratio to the unfolded fp32 step.
+  median over `--turns` × `--steps` steps after a warm-up, and its ratio to the unfolded fp32 step:
+  wall time, and the process's CPU time, which a machine shared with other jobs inflates less
+  (the time this process waits for a core is not in it).
 """
 
 from __future__ import annotations
@@ -153,23 +155,27 @@ def main() -> None:
         name: model.optimizer_factory(model.parameters()) for name, (model, _) in paths.items()
     }
     times: dict[str, list[float]] = {name: [] for name in paths}
+    cpu_times: dict[str, list[float]] = {name: [] for name in paths}
     for _ in range(args.turns):
         for name, (model, bf16) in paths.items():
             model.train()
             for index, batch in enumerate(batches[: args.steps + WARMUP]):
-                start = time.perf_counter()
+                start, cpu_start = time.perf_counter(), time.process_time()
                 step(model, optimizers[name], batch, bf16)
                 if index >= WARMUP:
                     times[name].append(time.perf_counter() - start)
+                    cpu_times[name].append(time.process_time() - cpu_start)
     if not args.turns:
         return
-    reference = statistics.median(times["unfolded fp32"])
-    print(f"\nstep time, {args.threads} thread(s), median of {args.turns} × {args.steps} steps:")
-    for name, values in times.items():
-        median = statistics.median(values)
-        q1, _, q3 = statistics.quantiles(values, n=4)
-        print(f"  {name:21s} {median * 1e3:7.1f} ms (quartiles {q1 * 1e3:.0f}–{q3 * 1e3:.0f})"
-              f"   {reference / median:4.2f}× the unfolded fp32 step")  # fmt: skip
+    for label, measured in (("wall", times), ("CPU", cpu_times)):
+        reference = statistics.median(measured["unfolded fp32"])
+        print(f"\nstep {label} time, {args.threads} thread(s), median of "
+              f"{args.turns} × {args.steps} steps:")  # fmt: skip
+        for name, values in measured.items():
+            median = statistics.median(values)
+            q1, _, q3 = statistics.quantiles(values, n=4)
+            print(f"  {name:21s} {median * 1e3:7.1f} ms (quartiles {q1 * 1e3:.0f}–{q3 * 1e3:.0f})"
+                  f"   {reference / median:4.2f}× the unfolded fp32 step")  # fmt: skip
 
 
 if __name__ == "__main__":
