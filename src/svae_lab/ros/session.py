@@ -70,6 +70,11 @@ def netns_unavailable() -> str | None:
     return None
 
 
+@cache
+def warn_once(message: str) -> None:
+    print(message, file=sys.stderr)
+
+
 def play(session: Session, on_running: Callable[[list[int]], None] | None = None) -> None:
     """Run `session`, in a private network namespace where possible; `on_running` gets the PIDs
     of the ROS processes (of the host's PID space) while they all run."""
@@ -78,10 +83,9 @@ def play(session: Session, on_running: Callable[[list[int]], None] | None = None
     for stale in (RUNNING, ERROR):
         (work / stale).unlink(missing_ok=True)
     if reason := netns_unavailable():
-        print(
+        warn_once(
             f"note: no private network namespace for the ROS session ({reason}): rosout and "
-            "rosbag play/record listen on all interfaces while it runs",
-            file=sys.stderr,
+            "rosbag play/record listen on all interfaces while it runs"
         )
         run_session(session, on_running)
         return
