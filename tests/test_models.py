@@ -20,7 +20,7 @@ from sklearn.pipeline import make_pipeline
 from torch.utils.data import DataLoader
 
 from svae_lab.models.base import FailureIdentifier, TaskSpec
-from svae_lab.models.networks import load_network, network_spec
+from svae_lab.models.networks import build_network, load_network, network_spec
 from svae_lab.models.pca_mlr.lightning_model import PCAMLR
 
 MODEL_CONFIGS = sorted((Path(__file__).parents[1] / "conf" / "model").glob("*.yaml"))
@@ -277,3 +277,12 @@ def test_the_network_alone_rebuilds_from_its_sizes_and_state_dict(
 def test_a_bad_network_spec_names_the_field(spec: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         load_network(spec, {})
+
+
+def test_weights_of_other_sizes_are_refused_naming_the_tensor() -> None:
+    sizes = {"n_beams": 8, "n_low_dim": 2, "n_classes": 3}
+    small = build_network({"network": "mlp", "sizes": {**sizes, "hidden": [4]}})
+    with pytest.raises(ValueError, match=r"(?s)model.json: the weights do not fit.*classifier\.0"):
+        load_network(
+            {"network": "mlp", "sizes": {**sizes, "hidden": [5]}}, small.state_dict(), "model.json"
+        )

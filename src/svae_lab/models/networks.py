@@ -42,6 +42,8 @@ def build_network(spec: Mapping[str, Any], origin: str = "network spec") -> Netw
     Raises:
         ValueError: naming `origin` and the field, for an unknown kind or wrong sizes.
     """
+    if not isinstance(spec, Mapping):
+        raise ValueError(f"{origin}: must be an object {{network, sizes}}, got {spec!r}")
     kind = spec.get("network")
     if kind not in NETWORKS:
         raise ValueError(f"{origin}: network: unknown kind {kind!r}; known: {sorted(NETWORKS)}")
@@ -59,7 +61,10 @@ def load_network(
 ) -> Network:
     """The network of `spec` holding the weights of `state_dict`, in evaluation mode."""
     network = build_network(spec, origin)
-    network.load_state_dict(state_dict, strict=True)
+    try:
+        network.load_state_dict(state_dict, strict=True)
+    except RuntimeError as error:  # missing, unexpected or mis-shaped tensors, each named
+        raise ValueError(f"{origin}: the weights do not fit these sizes: {error}") from None
     return network.eval()
 
 
