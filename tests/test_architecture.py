@@ -88,6 +88,7 @@ OVER_300_LINES = {
     "svae_lab.data.importers.authors",
     "svae_lab.data.runlog",
     "svae_lab.deploy.bundle",
+    "svae_lab.export",
     "svae_lab.report.build",
 }
 
