@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from svae_lab.config import ConfigError
 from svae_lab.data.features import (
     authors_clearance_flags,
     low_dim_features,
@@ -13,7 +14,6 @@ from svae_lab.data.features import (
     sector_means,
 )
 from svae_lab.data.runlog import RunLog, read_dataset
-from svae_lab.config import ConfigError
 from svae_lab.robot import load_robot
 from svae_lab.simulate import benchmark
 from svae_lab.simulate.benchmark import ensure_benchmark
