@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 import torch
 from hydra.errors import InstantiationException
-from hydra.utils import instantiate
 from lightning import Callback, Trainer
 from omegaconf import OmegaConf
 from sklearn.compose import ColumnTransformer
@@ -19,6 +18,7 @@ from sklearn.linear_model import LogisticRegression
 from sklearn.pipeline import make_pipeline
 from torch.utils.data import DataLoader
 
+from svae_lab.builders import build_model
 from svae_lab.models.base import FailureIdentifier, TaskSpec
 from svae_lab.models.networks import build_network, load_network, network_spec
 from svae_lab.models.pca_mlr.lightning_model import PCAMLR
@@ -48,10 +48,10 @@ def loader(batches: list[dict[str, torch.Tensor]]) -> DataLoader:
 
 
 def build(config: Path, **overrides) -> FailureIdentifier:
-    """The model as the training code builds it: instantiate(cfg.model, task=task)."""
+    """The model as the training code builds it (`svae_lab.builders.build_model`)."""
     cfg = OmegaConf.create({"model": OmegaConf.load(config)})
     cfg.model.merge_with(overrides)
-    return instantiate(cfg.model, task=TASK)
+    return build_model(cfg, TASK)
 
 
 def trainer(model: FailureIdentifier, callbacks: list[Callback] | None = None) -> Trainer:
