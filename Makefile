@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
 .DEFAULT_GOAL := help
-.PHONY: help install system-packages ros-bridge ros-demo test lint format simulate reproduce reproduce-quick robustness ui benchmark clean
+.PHONY: help install system-packages ros-bridge ros-demo test lint format simulate reproduce reproduce-quick robustness ui benchmark clean slurm-up slurm-down
 UI_PORT ?= 5000
 BUNDLE ?=
 SWEEP ?= quick
@@ -71,6 +71,12 @@ ui: $(STAMP) ## The MLflow UI over the project's store, on 127.0.0.1 only (UI_PO
 
 ros-demo: $(STAMP) system-packages ros-bridge ## A simulated test run's bag played to the ROS detector node on a real roscore, checked against predict (BUNDLE=DIR, else a quick SVAE is trained)
 	$(BIN)/python -m svae_lab.ros.demo $(if $(BUNDLE),$(BUNDLE),--train) --simulator $(ROS_DEMO_SIMULATOR) --work $(ROS_DEMO_DIR)
+
+slurm-up: ## Start a single-node SLURM cluster on this machine (root; state in .slurm/); prints SLURM_CONF
+	bash scripts/slurm-local.sh up
+
+slurm-down: ## Stop the local SLURM cluster's daemons (by their PIDs)
+	bash scripts/slurm-local.sh down
 
 benchmark: $(STAMP) ## Training throughput of each method beside a bare PyTorch loop, and the matmul rate
 	$(BIN)/python benchmarks/throughput.py

@@ -8,6 +8,8 @@ defaults:
   - trainer: default
   - logger: mlflow
   - experiment: null
+  # Parallel local jobs (joblib; hydra.launcher.n_jobs, default -1: one job per core, each with
+  # cores / n_jobs threads). hydra/launcher=slurm: a SLURM job array (conf/hydra/launcher/slurm.yaml).
   - override hydra/launcher: joblib
 
 # Seeds the weights, the batch order and the augmentation noise; the run split and the
@@ -45,9 +47,6 @@ hydra:
   sweep:
     dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}-${hydra:runtime.choices.model}-seed${seed}
-  launcher:
-    # Parallel local jobs: -1 runs one job per core; each job then takes cores / n_jobs threads.
-    n_jobs: -1
   callbacks:
     mlflow_sweep:
       _target_: svae_lab.sweep.SweepCallback

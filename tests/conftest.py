@@ -26,17 +26,25 @@ def tiny_dataset_orchard(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return ensure_benchmark(load_robot("orchard_scout"), load_simulator("tiny"), cache_dir=cache)
 
 
+def tiny_sweep_command(dataset: Path, root: Path) -> list[str]:
+    """A multirun of one short epoch on `dataset`, its artefacts and sweep directory in `root`
+    (the store comes from MLFLOW_TRACKING_URI); add the swept keys and the launcher."""
+    return [
+        sys.executable, "-m", "svae_lab.train", "-m",
+        f"data.path={dataset}", f"logger.artifact_location={(root / 'artifacts').as_uri()}",
+        "trainer.max_epochs=1", "trainer.limit_train_batches=2",
+        "trainer.enable_progress_bar=false", f"hydra.sweep.dir={root / 'multirun'}",
+    ]  # fmt: skip
+
+
 @pytest.fixture(scope="session")
 def tiny_sweep(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
     """A real two-job multirun (svae, seeds 0 and 1, one short epoch) in a store of its own."""
     root = tmp_path_factory.mktemp("sweep")
     uri = f"sqlite:///{root / 'mlflow.db'}"
     command = [
-        sys.executable, "-m", "svae_lab.train", "-m", "seed=0,1", "model=svae",
-        f"data.path={tiny_dataset}", f"logger.artifact_location={(root / 'artifacts').as_uri()}",
-        "trainer.max_epochs=1", "trainer.limit_train_batches=2",
-        "trainer.enable_progress_bar=false", "hydra.launcher.n_jobs=2",
-        f"hydra.sweep.dir={root / 'multirun'}",
+        *tiny_sweep_command(tiny_dataset, root), "seed=0,1", "model=svae",
+        "hydra.launcher.n_jobs=2",
     ]  # fmt: skip
     env = dict(os.environ, MLFLOW_TRACKING_URI=uri)
     done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)

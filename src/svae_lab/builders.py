@@ -20,6 +20,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from svae_lab.cluster import job_cpus
 from svae_lab.data.datamodule import FieldDataModule
 from svae_lab.models.base import FailureIdentifier, TaskSpec
 from svae_lab.progress_bar import ThrottledProgressBar
@@ -40,13 +41,17 @@ def parallel_jobs(n_jobs: int | None, cores: int) -> int:
 
 
 def thread_count(cfg: DictConfig) -> int:
-    """Intra-op threads for this job: `threads`, else the cores shared among parallel jobs."""
+    """Intra-op threads for this job: `threads`, else the CPUs SLURM gave it
+    (`svae_lab.cluster.job_cpus`), else the cores shared among parallel local jobs."""
     if cfg.get("threads"):
         return int(cfg.threads)
     cores = os.cpu_count() or 1
     hydra_cfg = hydra_config()
+    multirun = hydra_cfg is not None and hydra_cfg.mode.name == "MULTIRUN"
+    if (granted := job_cpus(hydra_cfg.launcher if multirun else None, multirun)) is not None:
+        return granted
     n_jobs = 1
-    if hydra_cfg is not None and hydra_cfg.mode.name == "MULTIRUN":
+    if multirun:
         n_jobs = parallel_jobs(hydra_cfg.launcher.get("n_jobs", 1), cores)
     return max(1, cores // n_jobs)
 

@@ -118,6 +118,16 @@ def _work(job: DictConfig, model_name: str) -> float:
     return float(planned_epochs(job, model_name, model) * dense_weights(model))
 
 
+def _parallel(config: DictConfig) -> int:
+    """Jobs running at once: local jobs share the cores; a SLURM array runs up to its
+    `array_parallelism` (the cluster's free CPUs may allow fewer: the time left is then short)."""
+    array = OmegaConf.select(config, "hydra.launcher.array_parallelism", default=None)
+    if array:
+        return max(1, min(int(array), sum(count_jobs(config).values())))
+    n_jobs = OmegaConf.select(config, "hydra.launcher.n_jobs", default=1)
+    return parallel_jobs(n_jobs, os.cpu_count() or 1)
+
+
 def _find_parent(client: MlflowClient, experiment_id: str, sweep_key: str):
     runs = client.search_runs(
         [experiment_id],
@@ -209,9 +219,7 @@ class SweepCallback(Callback):
             "jobs": jobs,
             "work": method_work(config),
             "swept": swept_keys(config),
-            "parallel": parallel_jobs(
-                OmegaConf.select(config, "hydra.launcher.n_jobs", default=1), os.cpu_count() or 1
-            ),
+            "parallel": _parallel(config),
             "started": time.time(),
         }
         sweep_dir.mkdir(parents=True, exist_ok=True)
