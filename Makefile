@@ -6,8 +6,9 @@ STAMP := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
 .DEFAULT_GOAL := help
-.PHONY: help install system-packages ros-bridge ros-demo test lint format simulate reproduce reproduce-quick robustness ui benchmark clean slurm-up slurm-down
+.PHONY: help install system-packages ros-bridge ros-demo test lint format simulate reproduce reproduce-quick robustness ui benchmark clean slurm-up slurm-down server server-down
 UI_PORT ?= 5000
+SERVER_PORT ?= 5001
 BUNDLE ?=
 SWEEP ?= quick
 ROS_DEMO_DIR ?= outputs/ros-demo
@@ -77,6 +78,12 @@ slurm-up: ## Start a single-node SLURM cluster on this machine (root; state in .
 
 slurm-down: ## Stop the local SLURM cluster's daemons (by their PIDs)
 	bash scripts/slurm-local.sh down
+
+server: $(STAMP) ## The shared tracking server: mlflow server on PostgreSQL, artefact proxy, basic auth, 127.0.0.1:SERVER_PORT (5001); credentials from MLFLOW_TRACKING_USERNAME/PASSWORD or ~/.mlflow/credentials
+	SERVER_PORT=$(SERVER_PORT) bash scripts/tracking-server.sh up
+
+server-down: ## Stop the tracking server and its PostgreSQL (by their PIDs)
+	SERVER_PORT=$(SERVER_PORT) bash scripts/tracking-server.sh down
 
 benchmark: $(STAMP) ## Training throughput of each method beside a bare PyTorch loop, and the matmul rate
 	$(BIN)/python benchmarks/throughput.py

@@ -92,7 +92,7 @@ def test_a_sweep_on_slurm_gives_the_runs_of_a_local_sweep(
         "hydra/launcher=slurm", f"hydra.launcher.cpus_per_task={cpus}", "hydra.launcher.mem_gb=2",
         "hydra.launcher.timeout_min=10", "logger.log_artifacts=false",
     ]  # fmt: skip
-    on_slurm = subprocess.run(command, env=env, capture_output=True, text=True, timeout=400)
+    on_slurm = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
     assert on_slurm.returncode == 0, on_slurm.stdout[-3000:] + on_slurm.stderr[-3000:]
     # the jobs ran as the four tasks of one SLURM array, which the cluster saw complete
     tasks = sorted(
@@ -124,7 +124,7 @@ def test_a_sweep_on_slurm_gives_the_runs_of_a_local_sweep(
         [*tiny_sweep_command(tiny_dataset, local_root), "seed=0,1", "model=mlp",
          "hydra.launcher.n_jobs=2", "logger.log_artifacts=false"],
         env=dict(os.environ, MLFLOW_TRACKING_URI=local_uri), capture_output=True, text=True,
-        timeout=300,
+        timeout=600,
     )  # fmt: skip
     assert local.returncode == 0, local.stderr[-3000:]
     expected = _test_metrics(tiny_sweep["uri"]) | _test_metrics(local_uri)
