@@ -50,7 +50,7 @@ up() {
         return 0
     fi
     mkdir -p "$DIR"/{munge,state,spool,log}
-    chmod 700 "$DIR/munge"
+    chmod 711 "$DIR/munge"  # munged wants its socket directory searchable by all
     [[ ${#SOCKET} -lt 100 ]] || die "socket path $SOCKET is too long for a unix socket: set SLURM_LOCAL_DIR"
 
     # munge: a key of this cluster's own, and a daemon on a socket of its own

@@ -269,7 +269,7 @@ def test_eight_clients_logging_at_once_lose_nothing(tracking_server, tmp_path):
                     process.kill()
                     process.wait()
         assert all(process.returncode == 0 for process in clients), [r[1][-1500:] for r in results]
-        run_ids = [out.strip() for out, _ in results]
+        run_ids = [out.strip().splitlines()[-1] for out, _ in results]  # after MLflow's notes
         assert len(set(run_ids)) == 8
         for index, run_id in enumerate(run_ids):
             run = client.get_run(run_id)
@@ -329,8 +329,9 @@ def test_a_server_restart_during_a_sweep_leaves_no_false_finished_run_and_a_rest
         runs = _children(client, "fault")
         finished = [run for run in runs if run.info.status == "FINISHED"]
         assert 1 <= len(finished) < 4, [(r.info.run_name, r.info.status) for r in runs]
-        for run in runs:  # FINISHED means complete; anything cut off is not FINISHED
-            assert (run.info.status == "FINISHED") == ("test/kappa" in run.data.metrics)
+        # FINISHED means complete; a run cut off (even after its test metrics) is not FINISHED
+        for run in finished:
+            assert {"test/kappa", "test/avg_acc"} <= set(run.data.metrics), run.info.run_name
         # the report counts only the complete runs
         loaded = load_sweep(client, "svae_lab", "fault")
         (row,) = group_runs(loaded.runs, "method", sweep_class_names(loaded.runs))
