@@ -38,7 +38,8 @@ def beside_paper(table: Table, class_names: list[str]) -> Table | None:
         rows += [method, f"{name}, paper", f"{method} − paper"]
         mean += [table.mean[i], paper, table.mean[i] - paper]
         std += [table.std[i], nan, nan]
-        n += [table.n[i] if table.n is not None else 0, 10, 0]
+        seeds = table.n[i] if table.n is not None else 0
+        n += [seeds, 10, seeds]  # the difference is over our seeds
     if not rows:
         return None
     return Table(
