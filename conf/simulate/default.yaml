@@ -7,7 +7,7 @@ n_runs: 80
 run_steps: [200, 420]
 events:
   # Normal slow-downs and brief stops: rarer and shorter than the code's defaults, so that, as in
-  # the field data, a slow robot is more often an obstacle than normal driving (calibrated with
-  # benchmarks/calibrate_simulator.py: PCA + LR stays well under 90 % average accuracy).
+  # the field data, a slow robot is more often an obstacle than normal driving (the calibration
+  # protocol, README "The simulated benchmark": normal >= 96 % for the PCA + LR probe).
   slowdowns_per_minute: 0.3
   slowdown_s: [1.0, 3.0]
