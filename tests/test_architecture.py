@@ -87,8 +87,6 @@ OVER_300_LINES = {
     "svae_lab.data.bags",
     "svae_lab.data.importers.authors",
     "svae_lab.data.runlog",
-    "svae_lab.deploy.bundle",
-    "svae_lab.export",
     "svae_lab.report.build",
 }
 

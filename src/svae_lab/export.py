@@ -25,21 +25,14 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-import mlflow
-import numpy as np
-import onnx
 from mlflow.exceptions import MlflowException
-from mlflow.models import ModelSignature
 from mlflow.tracking import MlflowClient
-from mlflow.types import Schema, TensorSpec
 
 from svae_lab import tracking
 from svae_lab.config import ConfigError
 from svae_lab.data.features import FeatureStats
 from svae_lab.deploy.bundle import (
     NAN_POLICIES,
-    ONNX_FILE,
-    SPEC_FILE,
     BundleError,
     DetectorSpec,
     InputPolicy,
@@ -49,12 +42,12 @@ from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.deploy.writer import write_bundle
+from svae_lab.model_registry import log_bundle
 from svae_lab.models.networks import read_network
+from svae_lab.parity import verify_parity
 from svae_lab.report.runs import SweepNotFoundError, group_runs, load_sweep, sweep_class_names
 from svae_lab.robot import load_robot
 
-ARTIFACT_MODEL = "detector"
-ARTIFACT_BUNDLE = "bundle"
 RUN_MODEL_FILES = ("network.json", "network.pt", "feature_stats.json", "robot.yaml")
 GAP_PERIODS = 3.0
 """Default `decision.max_gap_s` in system periods: the gap the importers read as a reset."""
@@ -159,99 +152,6 @@ def export_run(
         graph, out, method=method, robot=robot, source=source, decision=settings,
         inputs=InputPolicy(nan_ranges=nan_ranges),
     )  # fmt: skip
-
-
-def verify_parity(client: MlflowClient, run_id: str, bundle: Path) -> dict[str, float]:
-    """Compare the bundle under ONNX Runtime with the platform's own test predictions.
-
-    The platform side is the run's network (`model/`) on its data module's test split, rebuilt
-    from the run's `config.yaml` (same data, same split), as `train` tests it; the bundle side
-    takes the raw ranges and wheel speeds of the same test steps.
-
-    Returns:
-        n_steps, argmax_agreement (fraction of steps), max_abs_diff of the probabilities, the
-        bundle's kappa on the test split and the `test/kappa` the run logged.
-    """
-    import torch
-    from omegaconf import OmegaConf
-
-    from svae_lab.builders import build_datamodule
-    from svae_lab.data.runlog import read_dataset
-    from svae_lab.deploy.detector import Detector
-    from svae_lab.models.metrics import scores
-
-    with tempfile.TemporaryDirectory(prefix="svae_lab-verify-") as tmp:
-        cfg = OmegaConf.load(client.download_artifacts(run_id, "config.yaml", tmp))
-        network = read_network(client.download_artifacts(run_id, "model", tmp))
-    robot = load_robot(cfg.robot)
-    datamodule = build_datamodule(cfg, robot)
-    datamodule.setup()
-    test = datamodule.test_split
-    x_l = datamodule.stats.apply(test.x_l)
-    with torch.no_grad():
-        logits = network(torch.from_numpy(test.x_h), torch.from_numpy(x_l))
-    platform = torch.softmax(logits, dim=1).numpy()  # (N, C)
-
-    detector = Detector(bundle, robot=robot)
-    logs = {run.run_id: run for run in read_dataset(datamodule.dataset.root, robot).runs}
-    parts = []
-    for name in test.run_ids:
-        log = logs[name]
-        rows = log.label >= 0  # the data module keeps the labelled steps
-        speeds = np.stack([log.v_left, log.v_right], axis=1)[rows]
-        parts.append(detector.predict_proba(log.ranges[rows], speeds)["probs"])
-    probs = np.concatenate(parts)  # (N, C)
-    if probs.shape != platform.shape:
-        raise ExportError(
-            f"run {run_id}: {len(probs)} test steps from the logs, {len(platform)} in the split"
-        )
-    counts = np.zeros((robot.n_classes, robot.n_classes), np.int64)
-    np.add.at(counts, (test.y, probs.argmax(axis=1)), 1)
-    return {
-        "n_steps": len(probs),
-        "argmax_agreement": float((probs.argmax(axis=1) == platform.argmax(axis=1)).mean()),
-        "max_abs_diff": float(np.abs(probs - platform).max()),
-        "kappa": float(scores(torch.from_numpy(counts))["kappa"]),
-        "logged_kappa": float(client.get_run(run_id).data.metrics.get("test/kappa", np.nan)),
-    }
-
-
-def signature(spec: DetectorSpec) -> ModelSignature:
-    """The graph's tensors as an MLflow signature (float32, batch dimension -1)."""
-    f32 = np.dtype(np.float32)
-    inputs = Schema([TensorSpec(f32, (-1, d[1]), name) for name, d in spec.model.inputs.items()])
-    outputs = Schema([TensorSpec(f32, (-1, d[1]), name) for name, d in spec.model.outputs.items()])
-    return ModelSignature(inputs=inputs, outputs=outputs)
-
-
-def log_bundle(client: MlflowClient, run_id: str, bundle: Path, spec: DetectorSpec) -> str:
-    """Log the bundle to its run (MLflow Model and folder), register it; returns the version."""
-    import onnxruntime
-
-    client.log_artifacts(run_id, str(bundle), ARTIFACT_BUNDLE)
-    mlflow.set_tracking_uri(client.tracking_uri)
-    with mlflow.start_run(run_id=run_id):
-        info = mlflow.onnx.log_model(
-            onnx.load(str(bundle / ONNX_FILE)),
-            name=ARTIFACT_MODEL,
-            signature=signature(spec),
-            registered_model_name=spec.robot.name,
-            extra_files=[str(bundle / SPEC_FILE)],
-            save_as_external_data=False,
-            pip_requirements=[
-                f"onnx=={onnx.__version__}",
-                f"onnxruntime=={onnxruntime.__version__}",
-            ],
-            metadata={
-                "method": spec.method,
-                "robot": spec.robot.name,
-                "class_names": spec.class_names,
-            },
-        )
-    version = str(info.registered_model_version)
-    for key, value in {"method": spec.method, "run_id": run_id, "robot": spec.robot.name}.items():
-        client.set_model_version_tag(spec.robot.name, version, key, value)
-    return version
 
 
 def _seconds_or_none(text: str) -> float | str | None:

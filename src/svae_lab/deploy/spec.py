@@ -1,0 +1,128 @@
+"""What `detector.json` holds (format 1): the dataclasses of a bundle's description.
+
+`svae_lab.deploy.bundle` reads and checks bundles; `spec_reader` validates the JSON into these.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from svae_lab.deploy.decision import DecisionSettings
+from svae_lab.deploy.preprocessing import robot_sector_beams
+from svae_lab.robot import RobotConfig
+
+FORMAT_VERSION = 1
+SPEC_FILE = "detector.json"
+ONNX_FILE = "model.onnx"
+METADATA_KEY = "svae_lab.detector"
+"""The key of the graph's metadata entry holding the JSON of `DetectorSpec.graph_fields()`."""
+NAN_POLICIES = ("reject", "no_return")
+"""`reject`: a scan with a NaN range is refused (ScanError); `no_return`: NaN reads as +inf."""
+
+
+class BundleError(ValueError):
+    """A bundle is missing, malformed or inconsistent; the message names the file and the key."""
+
+
+@dataclass
+class RobotGeometry:
+    """What the graph assumes about the robot's scanner and features."""
+
+    name: str
+    n_beams: int
+    angle_min_deg: float
+    angle_increment_deg: float
+    range_max_m: float
+    clip_m: float
+    system_rate_hz: float
+    sectors_deg: list[list[float]]
+    sector_beams: list[list[int]]  # [start, stop) beams of each sector, as the x_l reading has it
+
+    @classmethod
+    def of(cls, robot: RobotConfig, sector_features: str = "mean") -> RobotGeometry:
+        return cls(
+            name=robot.name,
+            n_beams=robot.n_beams,
+            angle_min_deg=robot.lidar.angle_min_deg,
+            angle_increment_deg=robot.lidar.angle_increment_deg,
+            range_max_m=robot.lidar.range_max_m,
+            clip_m=robot.clip_m,
+            system_rate_hz=robot.system_rate_hz,
+            sectors_deg=[list(map(float, sector)) for sector in robot.sectors_deg],
+            sector_beams=[list(beams) for beams in robot_sector_beams(robot, sector_features)],
+        )
+
+
+@dataclass
+class InputPolicy:
+    nan_ranges: str = "reject"
+
+
+@dataclass
+class GraphInfo:
+    """The ONNX file: its name, hash, opset and tensor shapes (None: the dynamic batch)."""
+
+    file: str
+    sha256: str
+    opset: int
+    inputs: dict[str, list[int | None]]
+    outputs: dict[str, list[int | None]]
+
+
+@dataclass
+class Source:
+    run_id: str | None
+    git_commit: str
+    dataset_fingerprint: str | None
+    experiment_id: str | None = None
+
+
+@dataclass
+class DetectorSpec:
+    """The contents of `detector.json`."""
+
+    method: str
+    generative: bool
+    latent_dim: int | None
+    robot: RobotGeometry
+    class_names: list[str]
+    x_l: list[str]
+    sector_features: str
+    feature_stats: dict[str, list[float]]
+    source: Source
+    model: GraphInfo
+    decision: DecisionSettings = field(default_factory=DecisionSettings)
+    inputs: InputPolicy = field(default_factory=InputPolicy)
+    format_version: int = FORMAT_VERSION
+
+    @property
+    def n_classes(self) -> int:
+        return len(self.class_names)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def graph_fields(self) -> dict[str, Any]:
+        """What the graph is built on (stored in its metadata): all but decision, inputs, model."""
+        return {
+            key: value
+            for key, value in self.to_dict().items()
+            if key not in ("decision", "inputs", "model")
+        }
+
+    def check_robot(self, robot: RobotConfig, where: str = "robot") -> None:
+        """Raise BundleError unless `robot` has this bundle's name, beam geometry and classes."""
+        mine, theirs = asdict(self.robot), asdict(RobotGeometry.of(robot, self.sector_features))
+        keys = ["name", "n_beams", "angle_min_deg", "angle_increment_deg", "clip_m"]
+        for key in [*keys, "sector_beams"]:
+            if mine[key] != theirs[key]:
+                raise BundleError(
+                    f"this bundle is for robot '{self.robot.name}' ({key} = {mine[key]}), "
+                    f"{where} is '{robot.name}' ({key} = {theirs[key]})"
+                )
+        if list(robot.class_names) != self.class_names:
+            raise BundleError(
+                f"this bundle's classes are {self.class_names}, {where} '{robot.name}' has "
+                f"{list(robot.class_names)}"
+            )

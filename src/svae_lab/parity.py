@@ -1,0 +1,69 @@
+"""Parity of a bundle with the platform's own test predictions for its run.
+
+python -m svae_lab.export RUN --out DIR --verify          # prints the figures below
+parity = verify_parity(client, run_id, bundle)            # {"argmax_agreement": 1.0, …}
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+from mlflow.tracking import MlflowClient
+from omegaconf import OmegaConf
+
+from svae_lab.builders import build_datamodule
+from svae_lab.data.runlog import read_dataset
+from svae_lab.deploy.detector import Detector
+from svae_lab.models.metrics import scores
+from svae_lab.models.networks import read_network
+from svae_lab.robot import load_robot
+
+
+def verify_parity(client: MlflowClient, run_id: str, bundle: Path) -> dict[str, float]:
+    """Compare the bundle under ONNX Runtime with the platform's own test predictions.
+
+    The platform side is the run's network (`model/`) on its data module's test split, rebuilt
+    from the run's `config.yaml` (same data, same split), as `train` tests it; the bundle side
+    takes the raw ranges and wheel speeds of the same test steps.
+
+    Returns:
+        n_steps, argmax_agreement (fraction of steps), max_abs_diff of the probabilities, the
+        bundle's kappa on the test split and the `test/kappa` the run logged.
+    """
+    with tempfile.TemporaryDirectory(prefix="svae_lab-verify-") as tmp:
+        cfg = OmegaConf.load(client.download_artifacts(run_id, "config.yaml", tmp))
+        network = read_network(client.download_artifacts(run_id, "model", tmp))
+    robot = load_robot(cfg.robot)
+    datamodule = build_datamodule(cfg, robot)
+    datamodule.setup()
+    test = datamodule.test_split
+    x_l = datamodule.stats.apply(test.x_l)
+    with torch.no_grad():
+        logits = network(torch.from_numpy(test.x_h), torch.from_numpy(x_l))
+    platform = torch.softmax(logits, dim=1).numpy()  # (N, C)
+
+    detector = Detector(bundle, robot=robot)
+    logs = {run.run_id: run for run in read_dataset(datamodule.dataset.root, robot).runs}
+    parts = []
+    for name in test.run_ids:
+        log = logs[name]
+        rows = log.label >= 0  # the data module keeps the labelled steps
+        speeds = np.stack([log.v_left, log.v_right], axis=1)[rows]
+        parts.append(detector.predict_proba(log.ranges[rows], speeds)["probs"])
+    probs = np.concatenate(parts)  # (N, C)
+    if probs.shape != platform.shape:
+        raise ValueError(
+            f"run {run_id}: {len(probs)} test steps from the logs, {len(platform)} in the split"
+        )
+    counts = np.zeros((robot.n_classes, robot.n_classes), np.int64)
+    np.add.at(counts, (test.y, probs.argmax(axis=1)), 1)
+    return {
+        "n_steps": len(probs),
+        "argmax_agreement": float((probs.argmax(axis=1) == platform.argmax(axis=1)).mean()),
+        "max_abs_diff": float(np.abs(probs - platform).max()),
+        "kappa": float(scores(torch.from_numpy(counts))["kappa"]),
+        "logged_kappa": float(client.get_run(run_id).data.metrics.get("test/kappa", np.nan)),
+    }
