@@ -147,10 +147,12 @@ EOF
         --serve-artifacts --artifacts-destination "$DIR/artifacts" \
         >"$DIR/log/mlflow.log" 2>&1 </dev/null &
     echo $! >"$DIR/mlflow.pid"
+    echo "$PORT" >"$DIR/mlflow.port"
     for _ in $(seq 300); do
         if python3 -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:$PORT/health', timeout=1)" 2>/dev/null; then
             return 0
         fi
+        [[ -f "$DIR/auth.db" ]] && chmod 600 "$DIR/auth.db"  # the users' password hashes
         alive "$DIR/mlflow.pid" || { tail -n 30 "$DIR/log/mlflow.log" >&2; die "mlflow server exited (log above)"; }
         sleep 0.2
     done
@@ -181,6 +183,7 @@ down() {
 }
 
 status() {
+    [[ -f "$DIR/mlflow.port" ]] && PORT="$(cat "$DIR/mlflow.port")"
     alive "$DIR/mlflow.pid" && echo "mlflow server: PID $(cat "$DIR/mlflow.pid"), http://127.0.0.1:$PORT" || echo "mlflow server: down"
     alive "$PG_DATA/postmaster.pid" && echo "postgres: PID $(head -n 1 "$PG_DATA/postmaster.pid"), port $(cat "$DIR/pg.port")" || echo "postgres: down"
 }
