@@ -26,3 +26,9 @@ def test_refuses_another_python_version():
     found = {"version": [sys.version_info[0], sys.version_info[1] + 1], "modules": {}}
     with pytest.raises(BridgeError, match="rospy's compiled dependencies need the same version"):
         package_paths(found)
+
+
+def test_judging_what_to_link_leaves_the_import_path_as_it_was():
+    before = sys.path[:]
+    package_paths({"version": list(sys.version_info[:2]), "modules": {}})
+    assert sys.path == before

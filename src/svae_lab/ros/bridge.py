@@ -73,14 +73,20 @@ def package_paths(found: dict) -> dict[str, Path]:
             "same version (make the venv with that Python: make install PYTHON=/usr/bin/python3)"
         )
     bridge = bridge_dir()
-    # Judge what the venv has by itself, without an earlier bridge on the path.
+    # Judge what the venv has by itself, without an earlier bridge on the path; put the path
+    # back afterwards, so that the calling process still imports rospy through the bridge.
+    saved = sys.path[:]
     sys.path[:] = [entry for entry in sys.path if Path(entry).resolve() != bridge]
     importlib.invalidate_caches()
-    return {
-        name: Path(location)
-        for name, location in sorted(found["modules"].items())
-        if importlib.util.find_spec(name) is None
-    }
+    try:
+        return {
+            name: Path(location)
+            for name, location in sorted(found["modules"].items())
+            if importlib.util.find_spec(name) is None
+        }
+    finally:
+        sys.path[:] = saved
+        importlib.invalidate_caches()
 
 
 def bridge_dir() -> Path:
