@@ -113,9 +113,11 @@ def test_a_later_sweep_closes_runs_whose_process_is_gone(tiny_dataset, tmp_path)
     assert "process was gone" in reason
 
 
-def test_a_sweep_whose_records_fail_stops_the_command(tiny_dataset, tmp_path, capsys):
+def test_a_sweep_whose_records_fail_stops_the_command(tiny_dataset, tmp_path, capsys, monkeypatch):
     """Hydra turns a callback's Exception into a warning and goes on; SystemExit is no Exception,
     so the command ends, with status 1 and a message, before any job."""
+    # MLflow retries opening a SQLite store 10 times with back-off (about 100 s) before it fails.
+    monkeypatch.setattr("mlflow.store.db.utils.MAX_RETRY_COUNT", 1)
     (tmp_path / "not_a_database").mkdir()  # a folder where the SQLite file should be
     uri = f"sqlite:///{tmp_path / 'not_a_database'}"
     with pytest.raises(SystemExit) as stopped:
