@@ -7,10 +7,9 @@ import sys
 import numpy as np
 import pytest
 from rosbags.convert import convert
-from rosbags.rosbag1 import Writer
 from rosbags.typesys import Stores, get_typestore
 
-from svae_lab.data.bag_writer import write_bag
+from svae_lab.data.bag_writer import write_bag, write_messages
 from svae_lab.data.bags import BagError, read_bag, scan_ranges
 from svae_lab.data.runlog import RunLog, read_dataset
 from svae_lab.robot import load_robot
@@ -138,14 +137,7 @@ def write_custom_bag(path, scans, wheels, wheel_type="sensor_msgs/msg/JointState
     for ns, name in labels:
         label = types["std_msgs/msg/String"](data=name)
         messages.append((ns, "/svae_lab/label", "std_msgs/msg/String", label))
-    messages.sort(key=lambda item: item[0])
-    with Writer(path) as writer:
-        connections = {}
-        for ns, topic, msgtype, message in messages:
-            if topic not in connections:
-                connections[topic] = writer.add_connection(topic, msgtype, typestore=STORE)
-            writer.write(connections[topic], ns, STORE.serialize_ros1(message, msgtype))
-    return path
+    return write_messages(path, messages, STORE)
 
 
 HOKUYO_MIN, HOKUYO_STEP = float(np.deg2rad(-135.0)), float(np.deg2rad(0.25))

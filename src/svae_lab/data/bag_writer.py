@@ -35,7 +35,6 @@ WHEEL_TYPES = ("sensor_msgs/msg/JointState", *ARRAY_TYPES)
 
 def write_bag(run: RunLog, robot: RobotConfig, path: str | Path) -> Path:
     """Write `run` as a ROS 1 bag at `path` (replaced if it exists)."""
-    from rosbags.rosbag1 import Writer
     from rosbags.typesys import Stores, get_typestore
 
     ros, lidar = robot.ros, robot.lidar
@@ -96,10 +95,17 @@ def write_bag(run: RunLog, robot: RobotConfig, path: str | Path) -> Path:
             intensities=np.zeros(0, dtype=np.float32),
         )
         messages.append((ns + scan_ns, ros.scan_topic, SCAN_TYPE, scan))
-    messages.sort(key=lambda item: item[0])  # stable: equal log times keep the order above
+    return write_messages(path, messages, store)
+
+
+def write_messages(path: Path, messages: list[tuple], store) -> Path:
+    """Write `(log_ns, topic, msgtype, message)` tuples as a ROS 1 bag at `path`, in log-time
+    order (a stable sort: messages of equal log time keep their order in `messages`)."""
+    from rosbags.rosbag1 import Writer
+
     with Writer(path) as writer:
         connections = {}
-        for log_ns, topic, msgtype, message in messages:
+        for log_ns, topic, msgtype, message in sorted(messages, key=lambda item: item[0]):
             if topic not in connections:
                 connections[topic] = writer.add_connection(topic, msgtype, typestore=store)
             writer.write(connections[topic], log_ns, store.serialize_ros1(message, msgtype))
