@@ -6,7 +6,7 @@ defaults:
   - data: default
   - model: svae
   - trainer: default
-  - logger: mlflow
+  - tracking: mlflow
   - experiment: null
   # Parallel local jobs (joblib; hydra.launcher.n_jobs, default -1: one job per core, each with
   # cores / n_jobs threads). hydra/launcher=slurm: a SLURM job array (conf/hydra/launcher/slurm.yaml).

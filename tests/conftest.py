@@ -31,7 +31,7 @@ def tiny_sweep_command(dataset: Path, root: Path) -> list[str]:
     (the store comes from MLFLOW_TRACKING_URI); add the swept keys and the launcher."""
     return [
         sys.executable, "-m", "svae_lab.train", "-m",
-        f"data.path={dataset}", f"logger.artifact_location={(root / 'artifacts').as_uri()}",
+        f"data.path={dataset}", f"tracking.artifact_location={(root / 'artifacts').as_uri()}",
         "trainer.max_epochs=1", "trainer.limit_train_batches=2",
         "trainer.enable_progress_bar=false", f"hydra.sweep.dir={root / 'multirun'}",
     ]  # fmt: skip

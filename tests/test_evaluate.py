@@ -70,7 +70,7 @@ def test_a_training_run_logs_event_scores_and_its_temperature(tiny_dataset, tmp_
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
     cfg = compose_config([
-        f"data.path={tiny_dataset}", f"logger.artifact_location={(tmp_path / 'a').as_uri()}",
+        f"data.path={tiny_dataset}", f"tracking.artifact_location={(tmp_path / 'a').as_uri()}",
         "trainer.max_epochs=1", "trainer.limit_train_batches=3",
         "trainer.enable_progress_bar=false", "model=mlp", "model.calibrate=temperature",
     ])  # fmt: skip

@@ -33,7 +33,7 @@ def trained(tiny_dataset, tmp_path_factory):
         patch.setenv("MLFLOW_TRACKING_URI", uri)
         for name, method, extra in CASES:
             overrides = [
-                f"data.path={tiny_dataset}", f"logger.artifact_location={(root / 'a').as_uri()}",
+                f"data.path={tiny_dataset}", f"tracking.artifact_location={(root / 'a').as_uri()}",
                 "trainer.max_epochs=1", "trainer.limit_train_batches=2",
                 "trainer.limit_val_batches=1", "trainer.enable_progress_bar=false",
                 f"model={method}", "seed=1", *extra,

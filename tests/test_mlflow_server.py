@@ -296,7 +296,7 @@ def test_a_server_restart_during_a_sweep_leaves_no_false_finished_run_and_a_rest
     env, state = tracking_server["env"], tracking_server["state"]
     overrides = [
         "model=mlp", "seed=0,1,2,3", "trainer.max_epochs=2", "hydra.launcher.n_jobs=2",
-        "logger.log_artifacts=false", "sweep_key=fault", "skip_finished=true",
+        "tracking.log_artifacts=false", "sweep_key=fault", "skip_finished=true",
     ]  # fmt: skip
     sweep = _server_sweep(tiny_dataset, tmp_path / "s", *overrides)
     # Without the client's retries (minutes by default) the outage is felt at once.

@@ -90,7 +90,7 @@ def test_a_sweep_on_slurm_gives_the_runs_of_a_local_sweep(
     command = [
         *tiny_sweep_command(tiny_dataset, tmp_path / "slurm"), "seed=0,1", "model=svae,mlp",
         "hydra/launcher=slurm", f"hydra.launcher.cpus_per_task={cpus}", "hydra.launcher.mem_gb=2",
-        "hydra.launcher.timeout_min=10", "logger.log_artifacts=false",
+        "hydra.launcher.timeout_min=10", "tracking.log_artifacts=false",
     ]  # fmt: skip
     on_slurm = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
     assert on_slurm.returncode == 0, on_slurm.stdout[-3000:] + on_slurm.stderr[-3000:]
@@ -122,7 +122,7 @@ def test_a_sweep_on_slurm_gives_the_runs_of_a_local_sweep(
     local_uri = f"sqlite:///{local_root / 'mlflow.db'}"
     local = subprocess.run(
         [*tiny_sweep_command(tiny_dataset, local_root), "seed=0,1", "model=mlp",
-         "hydra.launcher.n_jobs=2", "logger.log_artifacts=false"],
+         "hydra.launcher.n_jobs=2", "tracking.log_artifacts=false"],
         env=dict(os.environ, MLFLOW_TRACKING_URI=local_uri), capture_output=True, text=True,
         timeout=600,
     )  # fmt: skip

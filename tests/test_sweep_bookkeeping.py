@@ -82,7 +82,7 @@ def test_two_sweeps_started_together_on_a_new_store(tiny_dataset, tmp_path):
 
 def _sweep_start(uri: str, dataset: Path, sweep_dir: Path) -> None:
     """What the launching process of `python -m svae_lab.train -m …` does before any job."""
-    overrides = ["model=pca_mlr", f"data.path={dataset}", f"logger.tracking_uri={uri}",
+    overrides = ["model=pca_mlr", f"data.path={dataset}", f"tracking.tracking_uri={uri}",
                  f"hydra.sweep.dir={sweep_dir}"]  # fmt: skip
     SweepCallback().on_multirun_start(compose_config(overrides, return_hydra_config=True))
 

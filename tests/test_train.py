@@ -32,7 +32,7 @@ def store(tmp_path, monkeypatch):
 def make_cfg(dataset: Path, artifacts: str, *overrides: str):
     quick = [
         f"data.path={dataset}",
-        f"logger.artifact_location={artifacts}",
+        f"tracking.artifact_location={artifacts}",
         "trainer.max_epochs=1",
         "trainer.limit_train_batches=3",
         "trainer.enable_progress_bar=false",
@@ -172,7 +172,7 @@ def test_a_run_is_not_finished_before_its_artefacts_are_written(tiny_dataset, st
         ("data.batch_size=many", "data.batch_size"),
         ("data.no_such_key=1", "no_such_key"),
         ("robot.lidar.n_beams=lots", "robot.lidar.n_beams"),
-        ("logger.log_artifacts=perhaps", "logger.log_artifacts"),
+        ("tracking.log_artifacts=perhaps", "tracking.log_artifacts"),
     ],
 )
 def test_schemas_reject_bad_keys_and_types_when_composing(override, message, tiny_dataset, store):
@@ -215,8 +215,8 @@ def test_a_restarted_sweep_skips_finished_runs(tiny_dataset, tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     command = [
         sys.executable, "-m", "svae_lab.train", "-m", "seed=0,1", "model=mlp",
-        f"data.path={tiny_dataset}", f"logger.artifact_location={(tmp_path / 'a').as_uri()}",
-        "trainer.max_epochs=1", "trainer.limit_train_batches=2", "logger.log_artifacts=false",
+        f"data.path={tiny_dataset}", f"tracking.artifact_location={(tmp_path / 'a').as_uri()}",
+        "trainer.max_epochs=1", "trainer.limit_train_batches=2", "tracking.log_artifacts=false",
         "trainer.enable_progress_bar=false", "hydra.launcher.n_jobs=1",
         "sweep_key=restart_test", "skip_finished=true",
     ]  # fmt: skip
@@ -258,7 +258,7 @@ def test_the_sweep_counts_its_jobs_per_method():
 def test_every_experiment_config_composes_and_trains(experiment, tiny_dataset, store):
     _, artifacts = store
     cfg = make_cfg(
-        tiny_dataset, artifacts, f"experiment={experiment}", "logger.log_artifacts=false",
+        tiny_dataset, artifacts, f"experiment={experiment}", "tracking.log_artifacts=false",
         "trainer.limit_train_batches=1", "epochs_by_method={}",
     )  # fmt: skip
     assert cfg.sweep_key == experiment and cfg.skip_finished
@@ -272,7 +272,7 @@ def test_a_sweep_generates_the_simulated_benchmark_once_before_its_jobs(tmp_path
     cache = tmp_path / "cache"
     overrides = [
         "data.simulator=tiny", f"data.cache_dir={cache}", "model=mlp",
-        f"hydra.sweep.dir={tmp_path / 'sweep'}", f"logger.artifact_location={tmp_path.as_uri()}",
+        f"hydra.sweep.dir={tmp_path / 'sweep'}", f"tracking.artifact_location={tmp_path.as_uri()}",
     ]  # fmt: skip
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("train", overrides=overrides, return_hydra_config=True)

@@ -117,7 +117,7 @@ def export_run(
         if missing:
             raise ExportError(
                 f"run {run_id}: artefacts model/{', model/'.join(missing)} are missing "
-                "(was it trained with logger.log_artifacts=false, or before network.json?)"
+                "(was it trained with tracking.log_artifacts=false, or before network.json?)"
             )
         try:
             network = read_network(local)

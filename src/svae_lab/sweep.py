@@ -178,9 +178,9 @@ class SweepCallback(Callback):
             # Once here, not once per parallel job racing to write the same cache entry (a sweep
             # over the robot or the data leaves it to its jobs: this config may not be one).
             dataset_path(config.data, load_robot(config.robot))
-        logger = config.logger
-        client = tracking.open_client(logger.tracking_uri)
-        experiment_id = get_experiment_id(client, logger.experiment_name, logger.artifact_location)
+        store = config.tracking
+        client = tracking.open_client(store.tracking_uri)
+        experiment_id = get_experiment_id(client, store.experiment_name, store.artifact_location)
         stale = tracking.stale_runs(client, experiment_id)
         if stale:
             names = ", ".join(run.info.run_name or run.info.run_id for run in stale)

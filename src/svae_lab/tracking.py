@@ -6,7 +6,7 @@
         run.log_metrics({...}); run.log_artifacts(folder)
 
 The default store is SQLite under the project's `mlruns/` (`sqlite:///…/mlruns/mlflow.db`,
-artefacts in `mlruns/artifacts`); `MLFLOW_TRACKING_URI` or `logger.tracking_uri` override it.
+artefacts in `mlruns/artifacts`); `MLFLOW_TRACKING_URI` or `tracking.tracking_uri` override it.
 A SQLite store's artefacts go to `artifacts/` beside its database file, whatever the current
 directory; a tracking server's go to its artefact store. `open_client` creates a new SQLite
 store under a file lock, so processes started together never migrate its schema at once. Runs
@@ -44,8 +44,8 @@ T = TypeVar("T")
 
 
 @dataclass
-class LoggerConfig:
-    """The schema of conf/logger/*.yaml (`defaults: [base_logger, _self_]`): where runs go."""
+class TrackingConfig:
+    """The schema of conf/tracking/*.yaml (`defaults: [base_tracking, _self_]`): where runs go."""
 
     tracking_uri: str | None = None
     experiment_name: str = "svae_lab"
@@ -53,7 +53,7 @@ class LoggerConfig:
     log_artifacts: bool = True
 
 
-ConfigStore.instance().store(group="logger", name="base_logger", node=LoggerConfig)
+ConfigStore.instance().store(group="tracking", name="base_tracking", node=TrackingConfig)
 
 
 def default_tracking_uri() -> str:
@@ -61,7 +61,7 @@ def default_tracking_uri() -> str:
 
 
 def tracking_uri(configured: str | None = None) -> str:
-    """`logger.tracking_uri`, else `$MLFLOW_TRACKING_URI`, else the project's SQLite store."""
+    """`tracking.tracking_uri`, else `$MLFLOW_TRACKING_URI`, else the project's SQLite store."""
     uri = configured or os.environ.get("MLFLOW_TRACKING_URI") or default_tracking_uri()
     if uri.startswith("sqlite:///"):
         Path(uri.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
@@ -104,7 +104,7 @@ def default_artifact_root(uri: str) -> str | None:
     SQLite: `artifacts/` beside the database file (MLflow's own default is `./mlruns` of the
     current directory, so stores elsewhere wrote into whichever folder a command started in).
     None lets a tracking server (its artefact proxy) or a file store choose. A database server
-    URI has no folder of its own: `logger.artifact_location` must say where artefacts go.
+    URI has no folder of its own: `tracking.artifact_location` must say where artefacts go.
     """
     if uri.startswith("sqlite:///"):
         return (Path(uri.removeprefix("sqlite:///")).parent / "artifacts").absolute().as_uri()
@@ -112,7 +112,7 @@ def default_artifact_root(uri: str) -> str | None:
     if scheme in ("postgresql", "mysql", "mssql"):
         raise ValueError(
             f"tracking store {uri.split('@')[-1]!r} is a database with no folder for artefacts; "
-            "set logger.artifact_location (or use a tracking server with an artefact store)"
+            "set tracking.artifact_location (or use a tracking server with an artefact store)"
         )
     return None
 
@@ -170,7 +170,7 @@ def log_metrics(client: MlflowClient, run_id: str, metrics: Mapping[str, float],
 
 # Keys that change how a run is watched or where it is stored, not what it computes.
 NOT_IN_CONFIG_HASH = (
-    "logger",
+    "tracking",
     "threads",
     "reuse_freed_memory",
     "skip_finished",
@@ -194,7 +194,7 @@ class RunRecord:
     """One training run in the store: its identity, the skip check and its lifecycle.
 
     Args:
-        cfg: The run's composed config (`logger.*` says which store).
+        cfg: The run's composed config (`tracking.*` says which store).
         method: The model config's name, a tag and a param.
         robot: The robot's name, a tag.
         dataset_fingerprint: `FieldDataModule.fingerprint()`, a tag and part of the identity.
@@ -210,12 +210,12 @@ class RunRecord:
         sweep: Mapping[str, Any] | None = None,
     ) -> None:
         self.cfg, self.method, self.sweep = cfg, method, sweep
-        self.client = open_client(cfg.logger.tracking_uri)
+        self.client = open_client(cfg.tracking.tracking_uri)
         self.experiment_id = (
             sweep["experiment_id"]
             if sweep
             else get_experiment_id(
-                self.client, cfg.logger.experiment_name, cfg.logger.artifact_location
+                self.client, cfg.tracking.experiment_name, cfg.tracking.artifact_location
             )
         )
         self.identity = config_hash(cfg, dataset_fingerprint)

@@ -11,6 +11,7 @@ wraps it and returns the selection metric for sweepers. The weights of the epoch
 
 from __future__ import annotations
 
+import sys
 import tempfile
 import time
 from collections.abc import Sequence
@@ -34,6 +35,7 @@ from svae_lab.builders import (
     method_name,
     thread_count,
 )
+from svae_lab.config import renamed_overrides
 from svae_lab.config_checks import check_config
 from svae_lab.evaluation.run_scores import run_test_scores
 from svae_lab.paths import CONF_DIR
@@ -74,14 +76,14 @@ def train(cfg: DictConfig) -> dict[str, float]:
         metrics |= run_test_scores(  # events, anomaly AP, calibration (README)
             model.network, datamodule, list(robot.class_names),
             OmegaConf.to_container(cfg.evaluation, resolve=True),
-            Path(tmp) / "scores" if cfg.logger.log_artifacts else None,
+            Path(tmp) / "scores" if cfg.tracking.log_artifacts else None,
             calibrate=cfg.model.get("calibrate", "none"),
         )  # fmt: skip
         metrics[f"best/{cfg.select_metric}"] = best_score
         metrics["time/train_s"] = time.perf_counter() - started
         run.log_metrics(metrics, step=trainer.global_step)
         run.log_config()
-        if cfg.logger.log_artifacts:
+        if cfg.tracking.log_artifacts:
             write_artifacts(model, datamodule, robot, Path(tmp) / "out")
             run.log_artifacts(Path(tmp) / "out")
             run.log_artifacts(Path(tmp) / "scores")  # PR curve, reliability bins
@@ -135,4 +137,5 @@ def main(cfg: DictConfig) -> float:
 
 
 if __name__ == "__main__":
+    sys.argv[1:] = renamed_overrides(sys.argv[1:], "train")  # conf/logger/ is conf/tracking/
     main()

@@ -195,7 +195,7 @@ def train_bundle(simulator: str, work: Path, epochs: int = 20) -> Path:
     command = [
         sys.executable, "-m", "svae_lab.train", "model=svae", f"data.simulator={simulator}",
         f"trainer.max_epochs={epochs}", "trainer.enable_progress_bar=false",
-        f"logger.artifact_location={(work / 'artifacts').resolve().as_uri()}",
+        f"tracking.artifact_location={(work / 'artifacts').resolve().as_uri()}",
         f"hydra.run.dir={work / 'hydra'}",
     ]  # fmt: skip
     done = subprocess.run(command, env=dict(os.environ, MLFLOW_TRACKING_URI=store), check=False)

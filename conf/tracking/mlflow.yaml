@@ -1,6 +1,6 @@
 # MLflow tracking (DESIGN.md §5).
 defaults:
-  - base_logger   # the schema (svae_lab.config): keys and types checked when composed
+  - base_tracking # the schema (svae_lab.config): keys and types checked when composed
   - _self_
 
 tracking_uri: null        # null: $MLFLOW_TRACKING_URI, else sqlite:///<project>/mlruns/mlflow.db
