@@ -12,7 +12,9 @@ from mlflow.tracking import MlflowClient
 
 from svae_lab.report import SweepNotFoundError, write_report
 from svae_lab.report.__main__ import main
-from svae_lab.report.stats import merge_obstacles
+from svae_lab.report.stats import merge_obstacles, simplified_classes
+from svae_lab.robot import load_robot
+from svae_lab.tracking import flatten
 
 CLASSES = ["normal", "row_collision", "untraversable_obstacle", "traversable_obstacle"]
 ORCHARD = ["normal", "collision", "obstacle"]
@@ -43,11 +45,12 @@ def _percent(counts) -> list:
 
 def _run(client, experiment_id, parent, method, seed, start, *, status="FINISHED", **extra):
     """One job of a sweep, recorded as `svae_lab.train` records it."""
-    class_names = extra.get("class_names", CLASSES)
+    robot = load_robot(extra.get("robot", "terrasentia"))
+    class_names = list(robot.class_names)
     tags = {
         "method": method,
         "seed": str(seed),
-        "robot": extra.get("robot", "terrasentia"),
+        "robot": robot.name,
         "dataset_fingerprint": "fp1234",
         "git_commit": "abc1234",
         "svae_lab.sweep_id": parent.data.tags["svae_lab.sweep_id"],
@@ -56,6 +59,7 @@ def _run(client, experiment_id, parent, method, seed, start, *, status="FINISHED
     run = client.create_run(experiment_id, start, tags, run_name=f"{method}-seed{seed}")
     run_id = run.info.run_id
     params = {"robot.class_names": str(class_names), "seed": str(seed), **extra.get("params", {})}
+    params |= flatten({"event_classes": robot.event_classes}, "robot.")
     metrics = extra.get("metrics", {})
     client.log_batch(
         run_id,
@@ -197,7 +201,6 @@ def store(tmp_path_factory):
             tmp=art,
             metrics=metrics,
             counts=np.diag([5, 3, 2]).tolist(),
-            class_names=ORCHARD,
             robot="orchard_scout",
             params={"loss.alpha_factor": factor},
         )
@@ -307,10 +310,58 @@ def test_confusion_matrices_and_simplified_matrix_from_counts(paper_report):
 
 
 def test_merge_obstacles_sums_both_obstacle_rows_and_columns():
-    merged = merge_obstacles(np.array(SVAE_COUNTS[0]), CLASSES)
+    obstacles = ["untraversable_obstacle", "traversable_obstacle"]
+    merged = merge_obstacles(np.array(SVAE_COUNTS[0]), CLASSES, obstacles)
     np.testing.assert_array_equal(merged, [[90, 5, 5], [0, 8, 2], [0, 3, 27]])
-    with pytest.raises(ValueError, match="untraversable_obstacle"):
-        merge_obstacles(np.eye(3), ORCHARD)
+    with pytest.raises(ValueError, match="do not contain two of"):
+        merge_obstacles(np.eye(3), ORCHARD, ["obstacle"])
+
+
+def test_the_merged_classes_and_their_name_come_from_the_class_list():
+    names = ["normal", "rock", "obstacle", "log"]  # "obstacle" here is not one of the merged
+    assert simplified_classes(names, ["rock", "log"]) == ["normal", "rock+log", "obstacle"]
+    counts = np.arange(16).reshape(4, 4)
+    merged = merge_obstacles(counts, names, ["log", "rock"])
+    np.testing.assert_array_equal(merged, [[0, 1 + 3, 2], [4 + 12, 5 + 7 + 13 + 15, 6 + 14],
+                                           [8, 9 + 11, 10]])  # fmt: skip
+
+
+FIELD_ROVER = {
+    "name": "field_rover",
+    "class_names": ["normal", "stuck", "crash", "bump"],
+    "event_classes": {
+        "normal": "normal",
+        "row_collision": "crash",
+        "untraversable_obstacle": "stuck",
+        "traversable_obstacle": "bump",
+    },
+}
+
+
+def test_the_simplified_matrix_merges_the_robots_own_obstacle_classes(tmp_path):
+    """A robot made here, with other class names in another order: its obstacle classes (what
+    its config labels the obstacle situations as) are merged, whatever they are called."""
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    client = MlflowClient(uri)
+    experiment_id = client.create_experiment("svae_lab", (tmp_path / "art").as_uri())
+    tags = {"svae_lab.role": "sweep", "svae_lab.sweep_id": "rover"}
+    parent = client.create_run(experiment_id, 1_000, tags, run_name="sweep-rover")
+    files = tmp_path / "files"
+    files.mkdir()
+    counts = [[50, 2, 3, 1], [1, 6, 2, 1], [0, 1, 8, 1], [2, 3, 0, 5]]  # rows actual
+    metrics = {f"test/acc/{name}": 0.5 for name in FIELD_ROVER["class_names"]}
+    metrics |= {"test/avg_acc": 0.5, "test/kappa": 0.4}
+    _run(client, experiment_id, parent, "svae", 0, 1_001, tmp=files, metrics=metrics,
+         counts=counts, robot=FIELD_ROVER)  # fmt: skip
+    report_dir = write_report("rover", tracking_uri=uri, out=tmp_path / "r", log_to_mlflow=False)
+    simplified = _read_csv(report_dir / "tables" / "confusion_simplified_svae.csv")
+    assert list(simplified) == ["normal", "obstacle", "crash"]
+    # Actual obstacles (stuck + bump rows): 6 + 1 + 3 + 5 = 15 of 20 predicted stuck or bump,
+    # 2 + 0 predicted crash, 1 + 2 normal.
+    assert float(simplified["obstacle"]["obstacle mean"]) == pytest.approx(75.0)
+    assert float(simplified["crash"]["obstacle mean"]) == pytest.approx(10.0)
+    assert float(simplified["normal"]["obstacle mean"]) == pytest.approx(15.0)
+    assert float(simplified["crash"]["crash mean"]) == pytest.approx(80.0)
 
 
 def test_figures_come_from_the_median_kappa_seed(paper_report, store):
@@ -350,7 +401,8 @@ def test_latest_sweep_grouped_by_a_param_on_a_three_class_robot(store, tmp_path)
     report = (report_dir / "report.md").read_text()
     # No profile tag: the line only says which x_l reading the runs used (none recorded: mean).
     assert report.startswith("Profile: x_l sector features: mean distance per sector")
-    assert "Skipped: the class list ['normal', 'collision', 'obstacle']" in report
+    # Both obstacle situations are one class on this robot (conf/robot/orchard_scout.yaml).
+    assert "as ['obstacle'] of the classes ['normal', 'collision', 'obstacle']" in report
     assert "orchard_scout" in report
 
 

@@ -23,6 +23,8 @@ from svae_lab.data.balance import ClassBalance, check_balance
 
 SIMULATOR_EVENTS = ("normal", "row_collision", "untraversable_obstacle", "traversable_obstacle")
 """The situations the field simulator can produce; a robot maps each to one of its classes."""
+OBSTACLE_EVENTS = ("untraversable_obstacle", "traversable_obstacle")
+"""The obstacle situations: appendix A's simplified matrix merges the classes they map to."""
 
 
 @dataclass

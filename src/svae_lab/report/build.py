@@ -26,13 +26,15 @@ from svae_lab.report import figures
 from svae_lab.report.evaluation import add_event_sections
 from svae_lab.report.paper import beside_paper
 from svae_lab.report.robustness import add_robustness_section
-from svae_lab.report.runs import Group, Sweep, group_runs, load_sweep, sweep_class_names
-from svae_lab.report.stats import (
-    OBSTACLE_CLASSES,
-    merge_obstacles,
-    percent_predicted_by_actual,
-    simplified_classes,
+from svae_lab.report.runs import (
+    Group,
+    Sweep,
+    group_runs,
+    load_sweep,
+    sweep_class_names,
+    sweep_obstacle_classes,
 )
+from svae_lab.report.stats import merge_obstacles, percent_predicted_by_actual, simplified_classes
 from svae_lab.report.tables import (
     confusion_table,
     cost_table,
@@ -40,6 +42,7 @@ from svae_lab.report.tables import (
     to_markdown,
     write_table,
 )
+from svae_lab.robot import OBSTACLE_EVENTS
 
 STD_NOTE = {
     0: "the population standard deviation over seeds (ddof=0)",
@@ -152,6 +155,7 @@ def _appendix_a(
     best: Group,
     artifacts: figures.Artifacts,
     class_names: list[str],
+    obstacles: list[str],
     ddof: int,
 ) -> None:
     doc.add(
@@ -179,11 +183,12 @@ def _appendix_a(
         doc.image(figures.confusion_figure(table.mean, table.std, class_names, title, png), title)
 
     doc.add(f"### Simplified matrix (obstacles merged): {best.label}")
-    merged_names = simplified_classes(class_names)
+    merged_names = simplified_classes(class_names, obstacles)
     if merged_names is None:
         doc.add(
-            f"Skipped: the class list {class_names} does not have both "
-            f"{' and '.join(OBSTACLE_CLASSES)}, so there is nothing to merge."
+            f"Skipped: the robot labels its obstacle situations ({', '.join(OBSTACLE_EVENTS)}) "
+            f"as {obstacles or 'no recorded class'} of the classes {class_names} "
+            "(`robot.event_classes`), so there is nothing to merge."
         )
         return
     doc.add(
@@ -195,7 +200,7 @@ def _appendix_a(
         doc.add(f"No confusion matrix of {best.label} to merge.")
         return
     percent = np.array(
-        [percent_predicted_by_actual(merge_obstacles(c, class_names)) for c in counts]
+        [percent_predicted_by_actual(merge_obstacles(c, class_names, obstacles)) for c in counts]
     )
     title = f"Simplified confusion matrix of {best.label} (%)"
     table = confusion_table(title, percent, merged_names, ddof)
@@ -345,7 +350,8 @@ def write_report(
         artifacts = figures.Artifacts(client, Path(scratch))
         add_event_sections(doc, groups, artifacts, class_names, ddof, corner=group_by)
         add_robustness_section(doc, groups, sweep.evaluations, ddof)
-        _appendix_a(doc, groups, best, artifacts, class_names, ddof)
+        obstacles = sweep_obstacle_classes(sweep.runs)
+        _appendix_a(doc, groups, best, artifacts, class_names, obstacles, ddof)
         _figures(doc, groups, artifacts, class_names)
     _write_runs_csv(groups, report_dir / "runs.csv")
     doc.add("Every run of the sweep and whether it counted: [runs.csv](runs.csv)")

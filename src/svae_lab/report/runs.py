@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 from mlflow.entities import Run
 from mlflow.tracking import MlflowClient
 
+from svae_lab.robot import OBSTACLE_EVENTS
+
 PAPER_ORDER = ("mlp", "pca_mlr", "vae_mlp", "svae_uni", "svae")
 """Table 1's row order; methods the paper does not have follow, by name."""
 
@@ -193,6 +195,18 @@ def sweep_class_names(runs: list[RunRecord]) -> list[str]:
             f"found {[list(names) for names in lists] or 'none'}"
         )
     return list(lists.pop())
+
+
+def sweep_obstacle_classes(runs: list[RunRecord]) -> list[str]:
+    """The classes the robot labels its obstacle situations as (`robot.event_classes.<situation>`
+    params), shared by all runs; empty if the runs do not record them or do not agree."""
+    found = {
+        tuple(run.params.get(f"robot.event_classes.{event}") for event in OBSTACLE_EVENTS)
+        for run in runs
+    }
+    if len(found) != 1:
+        return []
+    return sorted(set(found.pop()) - {None})
 
 
 def _natural_order(value: str) -> tuple[int, float, str]:
