@@ -86,7 +86,6 @@ def test_networks_are_plain_torch() -> None:
 OVER_300_LINES = {
     "svae_lab.data.bags",
     "svae_lab.data.importers.authors",
-    "svae_lab.data.runlog",
     "svae_lab.report.build",
 }
 

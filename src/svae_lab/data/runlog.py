@@ -1,4 +1,7 @@
-"""Run logs, the on-disk dataset format (DESIGN.md §3).
+"""Run logs, the on-disk dataset format (DESIGN.md §3): read and write a dataset.
+
+    dataset = read_dataset(root, robot)           # validated, or a RunLogError
+    write_dataset(root, DatasetInfo.for_robot(robot), runs)
 
 A dataset is a directory::
 
@@ -6,93 +9,53 @@ A dataset is a directory::
     runs/<run_id>.parquet   one row per time step: t, ranges, v_left, v_right, label, reset
 
 `read_dataset` validates everything and fails with a `RunLogError` that names the file, the row
-and the field; nothing is silently dropped or reordered.
+and the field; nothing is silently dropped or reordered. The records are in
+`svae_lab.data.schema` (and importable from here), the checks in `run_checks` and `dataset_json`.
 """
 
 from __future__ import annotations
 
 import json
-import math
-import re
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from svae_lab.data.dataset_json import check_robot_matches, read_info
+from svae_lab.data.run_checks import RunProblem, find_problem, first_row
+from svae_lab.data.schema import (
+    COLUMNS,
+    FORMAT_VERSION,
+    RANGE_SCALE,
+    UNLABELLED,
+    Dataset,
+    DatasetInfo,
+    RunLog,
+    RunLogError,
+    check_run_id,
+)
 from svae_lab.robot import RobotConfig
 
-FORMAT_VERSION = 1
-COLUMNS = ("t", "ranges", "v_left", "v_right", "label", "reset")
-UNLABELLED = -1
-_RANGE_SCALE = {"m": 1.0, "mm": 1e-3}
-RUN_ID_PATTERN = re.compile(r"[A-Za-z0-9_\-][A-Za-z0-9_.\-]*")
-
-
-class RunLogError(ValueError):
-    """A dataset on disk is malformed; the message names the file, row and field."""
-
-
-@dataclass
-class RunLog:
-    """One run: T time steps at the system rate. Ranges are in metres, +inf for no return."""
-
-    run_id: str
-    t: np.ndarray  # (T,) float64, seconds, strictly increasing
-    ranges: np.ndarray  # (T, H) float32, metres
-    v_left: np.ndarray  # (T,) float32, m/s
-    v_right: np.ndarray  # (T,) float32, m/s
-    label: np.ndarray  # (T,) int8, class index or -1 (unlabelled)
-    reset: np.ndarray  # (T,) bool, the operator repositioned the robot before this step
-
-    @property
-    def n_steps(self) -> int:
-        return len(self.t)
-
-
-@dataclass
-class DatasetInfo:
-    """The contents of `dataset.json`."""
-
-    robot: str
-    n_beams: int
-    angle_min_deg: float
-    angle_increment_deg: float
-    class_names: list[str]
-    system_rate_hz: float
-    runs: dict[str, int] = field(default_factory=dict)  # run_id -> number of steps
-    range_units: str = "m"
-    format_version: int = FORMAT_VERSION
-    source: dict[str, Any] = field(default_factory=dict)  # where the data came from
-
-    @classmethod
-    def for_robot(cls, robot: RobotConfig, source: dict[str, Any] | None = None) -> DatasetInfo:
-        return cls(
-            robot=robot.name,
-            n_beams=robot.lidar.n_beams,
-            angle_min_deg=robot.lidar.angle_min_deg,
-            angle_increment_deg=robot.lidar.angle_increment_deg,
-            class_names=list(robot.class_names),
-            system_rate_hz=robot.system_rate_hz,
-            source=dict(source or {}),
-        )
-
-
-@dataclass
-class Dataset:
-    root: Path
-    info: DatasetInfo
-    runs: list[RunLog]
-
-    @property
-    def n_steps(self) -> int:
-        return sum(run.n_steps for run in self.runs)
-
-    def class_counts(self) -> dict[str, int]:
-        labels = np.concatenate([run.label for run in self.runs])
-        return {name: int((labels == i).sum()) for i, name in enumerate(self.info.class_names)}
+__all__ = [
+    "COLUMNS",
+    "FORMAT_VERSION",
+    "UNLABELLED",
+    "Dataset",
+    "DatasetInfo",
+    "RunLog",
+    "RunLogError",
+    "RunProblem",
+    "check_robot_matches",
+    "check_run_id",
+    "find_problem",
+    "numeric_array",
+    "read_dataset",
+    "read_info",
+    "write_dataset",
+    "write_run",
+]
 
 
 def numeric_array(column: pa.Array | pa.ChunkedArray) -> np.ndarray:
@@ -143,93 +106,6 @@ def write_run(path: Path, run: RunLog, n_beams: int) -> None:
     pq.write_table(table, path, compression="zstd")
 
 
-# field of dataset.json -> (accepted JSON types, what the message says is expected)
-_INFO_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
-    "robot": ((str,), "a string"),
-    "n_beams": ((int,), "a positive integer"),
-    "angle_min_deg": ((int, float), "a number"),
-    "angle_increment_deg": ((int, float), "a number"),
-    "class_names": ((list,), "a list of strings"),
-    "system_rate_hz": ((int, float), "a positive number"),
-    "runs": ((dict,), "an object mapping run ids to step counts"),
-    "range_units": ((str,), "'m' or 'mm'"),
-    "format_version": ((int,), "an integer"),
-    "source": ((dict,), "an object"),
-}
-
-
-def read_info(root: str | Path) -> DatasetInfo:
-    """Read and check `dataset.json`: every field present, of its type, and sensible."""
-    path = Path(root) / "dataset.json"
-    if not path.is_file():
-        raise RunLogError(f"{path}: missing; a run-log dataset needs a dataset.json")
-    try:
-        raw = json.loads(path.read_text())
-    except json.JSONDecodeError as error:
-        raise RunLogError(f"{path}: not valid JSON ({error})") from None
-    if not isinstance(raw, dict):
-        raise RunLogError(f"{path}: expected a JSON object at the top level")
-    required = ("robot", "n_beams", "angle_min_deg", "angle_increment_deg", "class_names")
-    for key in (*required, "system_rate_hz", "runs"):
-        if key not in raw:
-            raise RunLogError(f"{path}: field '{key}' is missing")
-    unknown = set(raw) - set(DatasetInfo.__dataclass_fields__)
-    if unknown:
-        raise RunLogError(f"{path}: unknown field(s) {sorted(unknown)}")
-    for key, value in raw.items():
-        types, expected = _INFO_TYPES[key]
-        if isinstance(value, bool) or not isinstance(value, types):
-            raise RunLogError(f"{path}: field '{key}' is {value!r}, expected {expected}")
-    info = DatasetInfo(**raw)
-    if info.format_version != FORMAT_VERSION:
-        raise RunLogError(
-            f"{path}: field 'format_version' is {info.format_version}, "
-            f"this svae_lab reads version {FORMAT_VERSION}"
-        )
-    if info.n_beams <= 0:
-        raise RunLogError(f"{path}: field 'n_beams' must be a positive integer, got {info.n_beams}")
-    if not math.isfinite(info.system_rate_hz) or info.system_rate_hz <= 0:
-        raise RunLogError(
-            f"{path}: field 'system_rate_hz' must be a positive number, got {info.system_rate_hz}"
-        )
-    if not info.class_names or not all(isinstance(name, str) for name in info.class_names):
-        raise RunLogError(
-            f"{path}: field 'class_names' is {info.class_names!r}, expected a list of strings"
-        )
-    if info.range_units not in _RANGE_SCALE:
-        raise RunLogError(
-            f"{path}: field 'range_units' must be 'm' or 'mm', got {info.range_units}"
-        )
-    if not info.runs:
-        raise RunLogError(f"{path}: field 'runs' must map run ids to step counts, and not be empty")
-    for run_id, n_steps in info.runs.items():
-        check_run_id(run_id, f"{path}: field 'runs'")
-        if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 0:
-            raise RunLogError(
-                f"{path}: field 'runs', run {run_id!r}: {n_steps!r} steps, "
-                "expected a number of steps"
-            )
-    return info
-
-
-def check_robot_matches(info: DatasetInfo, robot: RobotConfig, where: str) -> None:
-    """A dataset is only used with the robot whose beams, classes and rate it was recorded with."""
-    expected = {
-        "n_beams": robot.lidar.n_beams,
-        "angle_min_deg": robot.lidar.angle_min_deg,
-        "angle_increment_deg": robot.lidar.angle_increment_deg,
-        "class_names": list(robot.class_names),
-        "system_rate_hz": float(robot.system_rate_hz),
-    }
-    for key, value in expected.items():
-        actual = getattr(info, key)
-        same = math.isclose(actual, value) if isinstance(value, float) else actual == value
-        if not same:
-            raise RunLogError(
-                f"{where}: field '{key}' is {actual!r} but robot '{robot.name}' has {value!r}"
-            )
-
-
 def read_dataset(root: str | Path, robot: RobotConfig | None = None) -> Dataset:
     """Read and validate a run-log dataset (checked against `robot` when given)."""
     root = Path(root)
@@ -268,7 +144,7 @@ def _read_run(path: Path, run_id: str, info: DatasetInfo) -> RunLog:
             f"{path}: has {n_rows} rows but dataset.json field 'runs' says {info.runs[run_id]}"
         )
     ranges = _read_ranges(path, table.column("ranges"), info.n_beams)
-    ranges *= np.float32(_RANGE_SCALE[info.range_units])
+    ranges *= np.float32(RANGE_SCALE[info.range_units])
     run = RunLog(
         run_id=run_id,
         t=_numeric(path, table, "t", np.float64),
@@ -345,59 +221,6 @@ def _resets(path: Path, table: pa.Table) -> np.ndarray:
             f"{path}: field 'reset' has type {column.type}, expected booleans (or integers 0/1)"
         )
     values = column.to_numpy()
-    if (row := _first((values != 0) & (values != 1))) is not None:
+    if (row := first_row((values != 0) & (values != 1))) is not None:
         raise RunLogError(f"{path}: row {row}, field 'reset': {values[row]}, expected 0 or 1")
     return values.astype(bool)
-
-
-def _first(mask: np.ndarray) -> int | None:
-    rows = np.flatnonzero(mask)
-    return int(rows[0]) if rows.size else None
-
-
-@dataclass(frozen=True)
-class RunProblem:
-    """What is wrong with one run: the row (time step), the field and what was found."""
-
-    row: int
-    field: str
-    message: str
-
-
-def find_problem(run: RunLog, n_classes: int) -> RunProblem | None:
-    """The first problem of a run, or None: the checks every reader and writer applies."""
-    nan_rows = np.isnan(run.ranges).any(axis=1)
-    if (row := _first(nan_rows)) is not None:
-        beam = int(np.flatnonzero(np.isnan(run.ranges[row]))[0])
-        return RunProblem(row, "ranges", f"NaN at beam {beam}")
-    negative = (run.ranges < 0).any(axis=1)
-    if (row := _first(negative)) is not None:
-        beam = int(np.flatnonzero(run.ranges[row] < 0)[0])
-        return RunProblem(row, "ranges", f"negative range {run.ranges[row, beam]:g} at beam {beam}")
-    for name in ("t", "v_left", "v_right"):
-        if (row := _first(~np.isfinite(getattr(run, name)))) is not None:
-            return RunProblem(row, name, "not a finite number")
-    if (row := _first(np.diff(run.t) <= 0)) is not None:
-        return RunProblem(
-            row + 1,
-            "t",
-            f"time {run.t[row + 1]} does not increase (previous row: {run.t[row]})",
-        )
-    bad_label = (run.label < UNLABELLED) | (run.label >= n_classes)
-    if (row := _first(bad_label)) is not None:
-        return RunProblem(
-            row,
-            "label",
-            f"{run.label[row]} is outside the class list "
-            f"(0..{n_classes - 1}, or -1 for unlabelled)",
-        )
-    return None
-
-
-def check_run_id(run_id: object, where: str) -> None:
-    """A run id becomes a file name: letters, digits, `_`, `-`, `.`, not starting with a dot."""
-    if not isinstance(run_id, str) or not RUN_ID_PATTERN.fullmatch(run_id):
-        raise RunLogError(
-            f"{where}: run id {run_id!r} is not a plain file name "
-            "(letters, digits, '_', '-', '.'; not starting with '.')"
-        )

@@ -1,0 +1,103 @@
+"""What a run log is (DESIGN.md §3): the records a dataset holds, in memory and in `dataset.json`.
+
+    from svae_lab.data.schema import DatasetInfo, RunLog
+    info = DatasetInfo.for_robot(robot, source={"simulator": "tiny"})
+
+A dataset is a directory::
+
+    dataset.json            robot, beam geometry, range units, class names, format version, runs
+    runs/<run_id>.parquet   one row per time step: t, ranges, v_left, v_right, label, reset
+
+Reading and writing it is `svae_lab.data.runlog`; the checks of a run's values are in
+`svae_lab.data.run_checks`, those of `dataset.json` in `svae_lab.data.dataset_json`.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from svae_lab.robot import RobotConfig
+
+FORMAT_VERSION = 1
+COLUMNS = ("t", "ranges", "v_left", "v_right", "label", "reset")
+UNLABELLED = -1
+RANGE_SCALE = {"m": 1.0, "mm": 1e-3}  # range_units -> metres
+RUN_ID_PATTERN = re.compile(r"[A-Za-z0-9_\-][A-Za-z0-9_.\-]*")
+
+
+class RunLogError(ValueError):
+    """A dataset on disk is malformed; the message names the file, row and field."""
+
+
+@dataclass
+class RunLog:
+    """One run: T time steps at the system rate. Ranges are in metres, +inf for no return."""
+
+    run_id: str
+    t: np.ndarray  # (T,) float64, seconds, strictly increasing
+    ranges: np.ndarray  # (T, H) float32, metres
+    v_left: np.ndarray  # (T,) float32, m/s
+    v_right: np.ndarray  # (T,) float32, m/s
+    label: np.ndarray  # (T,) int8, class index or -1 (unlabelled)
+    reset: np.ndarray  # (T,) bool, the operator repositioned the robot before this step
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.t)
+
+
+@dataclass
+class DatasetInfo:
+    """The contents of `dataset.json`."""
+
+    robot: str
+    n_beams: int
+    angle_min_deg: float
+    angle_increment_deg: float
+    class_names: list[str]
+    system_rate_hz: float
+    runs: dict[str, int] = field(default_factory=dict)  # run_id -> number of steps
+    range_units: str = "m"
+    format_version: int = FORMAT_VERSION
+    source: dict[str, Any] = field(default_factory=dict)  # where the data came from
+
+    @classmethod
+    def for_robot(cls, robot: RobotConfig, source: dict[str, Any] | None = None) -> DatasetInfo:
+        return cls(
+            robot=robot.name,
+            n_beams=robot.lidar.n_beams,
+            angle_min_deg=robot.lidar.angle_min_deg,
+            angle_increment_deg=robot.lidar.angle_increment_deg,
+            class_names=list(robot.class_names),
+            system_rate_hz=robot.system_rate_hz,
+            source=dict(source or {}),
+        )
+
+
+@dataclass
+class Dataset:
+    root: Path
+    info: DatasetInfo
+    runs: list[RunLog]
+
+    @property
+    def n_steps(self) -> int:
+        return sum(run.n_steps for run in self.runs)
+
+    def class_counts(self) -> dict[str, int]:
+        labels = np.concatenate([run.label for run in self.runs])
+        return {name: int((labels == i).sum()) for i, name in enumerate(self.info.class_names)}
+
+
+def check_run_id(run_id: object, where: str) -> None:
+    """A run id becomes a file name: letters, digits, `_`, `-`, `.`, not starting with a dot."""
+    if not isinstance(run_id, str) or not RUN_ID_PATTERN.fullmatch(run_id):
+        raise RunLogError(
+            f"{where}: run id {run_id!r} is not a plain file name "
+            "(letters, digits, '_', '-', '.'; not starting with '.')"
+        )
