@@ -10,7 +10,8 @@ from rosbags.convert import convert
 from rosbags.typesys import Stores, get_typestore
 
 from svae_lab.data.bag_writer import write_bag, write_messages
-from svae_lab.data.bags import BagError, read_bag, scan_ranges
+from svae_lab.data.bags import BagError, read_bag
+from svae_lab.data.ros_messages import scan_ranges
 from svae_lab.data.runlog import RunLog, read_dataset
 from svae_lab.robot import load_robot
 

@@ -12,7 +12,8 @@ from rosbags.highlevel import AnyReader
 
 from bundle_factory import make_toy_bundle
 from svae_lab.data.bag_writer import write_bag
-from svae_lab.data.bags import BagError, read_bag, stamp_ns
+from svae_lab.data.bags import BagError, read_bag
+from svae_lab.data.ros_messages import stamp_ns
 from svae_lab.data.runlog import DatasetInfo, RunLog, read_dataset, write_dataset
 from svae_lab.deploy import Detector
 from svae_lab.deploy.decision import DecisionSettings, decide

@@ -23,7 +23,13 @@ from pathlib import Path
 import numpy as np
 
 from svae_lab.config import ConfigError
-from svae_lab.data.bags import LABEL_TYPE, RESET_TYPE, SCAN_TYPE, UNLABELLED_NAME, normalise_type
+from svae_lab.data.ros_messages import (
+    LABEL_TYPE,
+    RESET_TYPE,
+    SCAN_TYPE,
+    UNLABELLED_NAME,
+    normalise_type,
+)
 from svae_lab.data.runlog import RunLog
 from svae_lab.robot import RobotConfig
 

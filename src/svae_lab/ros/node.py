@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from svae_lab.config import ConfigError
-from svae_lab.data.bags import BagError, normalise_type, read_field
+from svae_lab.data.ros_messages import BagError, normalise_type, read_field
 from svae_lab.deploy.bundle import BundleError
 from svae_lab.deploy.detector import Detector, ScanError
 from svae_lab.robot import RobotConfig, load_robot

@@ -10,7 +10,7 @@ system period (less half a scan period) after the last step; the scans between a
 (`on_scan` returns None), so a 40 Hz scanner is scored at the 5 Hz the model was trained at. A
 step is one `Detector.step` with the inputs the importer would have written for it, so the
 node's decisions on a played bag equal `svae_lab.predict` on the imported run:
-- the ranges as `svae_lab.data.bags.scan_ranges` reads them (REP 117), after the same geometry
+- the ranges as `svae_lab.data.ros_messages.scan_ranges` reads them (REP 117), after the same geometry
   check; NaN is left to the bundle's `inputs.nan_ranges` policy (its default refuses the scan);
 - the wheel speeds of the latest wheel message stamped at or before the scan (`wheel_alignment:
   latest`; a type without a header: the latest received), in m/s;
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from svae_lab.data.bags import check_scan_geometry, scan_ranges, step_spacing_ns
+from svae_lab.data.ros_messages import check_scan_geometry, scan_ranges, step_spacing_ns
 from svae_lab.deploy.detector import Detector, StepOutput
 from svae_lab.robot import RobotConfig
 
