@@ -84,7 +84,6 @@ def test_networks_are_plain_torch() -> None:
 # Over the limit when it was set (issue 10), each in the middle of its owner's work: to be split
 # by that owner, and then taken off this list.
 OVER_300_LINES = {
-    "svae_lab.data.importers.authors",
     "svae_lab.report.build",
 }
 

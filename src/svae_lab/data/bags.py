@@ -49,6 +49,7 @@ from svae_lab.data.ros_messages import (
     step_spacing_ns,
     where,
 )
+from svae_lab.data.run_checks import first_row
 from svae_lab.data.runlog import UNLABELLED, RunLog
 from svae_lab.robot import RobotConfig
 
@@ -270,8 +271,7 @@ def _align_wheels(
         exact = age_before == 0
         ok = exact | ((age_before <= max_age) & (age_after <= max_age))
         need = "on both sides of"
-    if not ok.all():
-        step = int(np.flatnonzero(~ok)[0])
+    if (step := first_row(~ok)) is not None:
         raise BagError(
             f"{where(path, ros.scan_topic, scan_index[step], 'header.stamp')}: no message on "
             f"{ros.wheel_topic} within ros.wheel_max_age_s: {ros.wheel_max_age_s} s {need} the "

@@ -10,8 +10,9 @@ system period (less half a scan period) after the last step; the scans between a
 (`on_scan` returns None), so a 40 Hz scanner is scored at the 5 Hz the model was trained at. A
 step is one `Detector.step` with the inputs the importer would have written for it, so the
 node's decisions on a played bag equal `svae_lab.predict` on the imported run:
-- the ranges as `svae_lab.data.ros_messages.scan_ranges` reads them (REP 117), after the same geometry
-  check; NaN is left to the bundle's `inputs.nan_ranges` policy (its default refuses the scan);
+- the ranges as `svae_lab.data.ros_messages.scan_ranges` reads them (REP 117), after the same
+  geometry check; NaN is left to the bundle's `inputs.nan_ranges` policy (its default refuses the
+  scan);
 - the wheel speeds of the latest wheel message stamped at or before the scan (`wheel_alignment:
   latest`; a type without a header: the latest received), in m/s;
 - `t`: the scan's stamp, in seconds from the first scan (as the run log's `t`);

@@ -10,7 +10,8 @@ subcommand and its one-line help), `add_arguments(parser)` (its source arguments
 through `writer.DatasetWriter`: every run is checked as the reader checks it, the dataset is
 written into a temporary sibling and renamed into place, and a non-empty DEST is refused unless
 `--overwrite`. Keep heavy or optional imports inside `run`, so one layout's dependencies never
-stop another's subcommand.
+stop another's subcommand. `writer` and `csv_lines` (CSV files read line by line) are shared by
+the layouts, not layouts themselves.
 """
 
 IMPORTERS = ("authors", "rosbag")

@@ -28,19 +28,17 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import warnings
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.csv as pa_csv
 from tqdm import tqdm
 
+from svae_lab.data.importers.csv_lines import parse_lines, read_lines
 from svae_lab.data.importers.writer import DatasetWriter, Locate
-from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, RunProblem, numeric_array
+from svae_lab.data.run_checks import first_row
+from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, RunProblem
 from svae_lab.robot import RobotConfig, load_robot
 
 NAME = "authors"
@@ -49,118 +47,10 @@ HELP = "the authors' published CSV layout (lidar/*.csv and system/*.csv, one fil
 AUTHORS_TO_PAPER_LABEL = {0: 0, 1: 2, 2: 3, 3: 1}
 SYSTEM_LEFT_COLUMN, SYSTEM_RIGHT_COLUMN = 40, 41
 RESET_GAP_PERIODS = 3.0
-_COLUMN_NAME = re.compile(r'\s*"?[A-Za-z_][\w .:/()\[\]-]*"?\s*')
 
 
 class PairingWarning(UserWarning):
     """LiDAR and system files were paired by sorted order although their names differ."""
-
-
-@dataclass
-class CsvLines:
-    """The data lines of one CSV file, located by their newlines and not parsed."""
-
-    path: Path
-    data: bytes
-    starts: list[int]  # offset of each data line, then one past the end of the last
-    first_line: int  # line number (1-based) of the first data line: 2 after a header
-
-    def __len__(self) -> int:
-        return len(self.starts) - 1
-
-    def line_number(self, index: int) -> int:
-        return self.first_line + index
-
-    def text(self, index: int) -> str:
-        return self.data[self.starts[index] : self.starts[index + 1] - 1].decode(errors="replace")
-
-    def n_cells(self, index: int) -> int:
-        return self.data.count(b",", self.starts[index], self.starts[index + 1] - 1) + 1
-
-    def join(self, indices: range) -> bytes:
-        """The lines at `indices`, one per line."""
-        view, starts = memoryview(self.data), self.starts
-        return b"\n".join([view[starts[i] : starts[i + 1] - 1] for i in indices]) + b"\n"
-
-
-def read_lines(path: Path) -> CsvLines:
-    """Find the lines of `path` (trailing blank lines are none); skip a header of column names."""
-    data = path.read_bytes()
-    end = len(data)
-    while end and data[end - 1] in b" \t\r\n":
-        end -= 1
-    if end == 0:
-        raise RunLogError(f"{path}: no data lines")
-    starts = [0]
-    find = data.find
-    position = find(b"\n", 0, end)
-    while position != -1:
-        starts.append(position + 1)
-        position = find(b"\n", position + 1, end)
-    starts.append(end + 1)  # as if the last line ended in a newline
-    lines = CsvLines(path, data, starts, first_line=1)
-    cells = lines.text(0).split(",")
-    if all(_COLUMN_NAME.fullmatch(cell) for cell in cells):
-        lines.starts, lines.first_line = starts[1:], 2
-        if not len(lines):
-            raise RunLogError(f"{path}: a header line and no data lines")
-    return lines
-
-
-def parse_lines(lines: CsvLines, indices: range, columns: dict[int, str]) -> np.ndarray:
-    """Parse the lines at `indices` into a (lines, cells) float64 table.
-
-    `columns` names the cells that are used (index → field name), for the messages; a cell
-    that is not a number is an error wherever it is.
-
-    Every line must have as many cells as the first. The cells of all lines are parsed as one
-    column of numbers (each comma becomes a line break), which is several times faster for
-    pyarrow than a table of a thousand columns.
-    """
-    n_columns = lines.n_cells(indices[0])
-    missing = [k for k in columns if k >= n_columns]
-    if missing:
-        raise RunLogError(
-            f"{lines.path}: line {lines.line_number(indices[0])}: {n_columns} columns, "
-            f"expected column {missing[0]} ({columns[missing[0]]})"
-        )
-    for index in indices:
-        if (n_cells := lines.n_cells(index)) != n_columns:
-            empty = " (an empty line)" if not lines.text(index).strip() else ""
-            raise RunLogError(
-                f"{lines.path}: line {lines.line_number(index)}: {n_cells} columns, "
-                f"the lines before have {n_columns}{empty}"
-            )
-    try:
-        cells = pa_csv.read_csv(
-            pa.py_buffer(lines.join(indices).replace(b",", b"\n")),
-            read_options=pa_csv.ReadOptions(column_names=["cell"], block_size=1 << 26),
-            parse_options=pa_csv.ParseOptions(quote_char=False, ignore_empty_lines=False),
-            convert_options=pa_csv.ConvertOptions(
-                column_types={"cell": pa.float64()}, null_values=[""], strings_can_be_null=False
-            ),
-        ).column(0)
-    except pa.ArrowInvalid as error:
-        _raise_first_bad_cell(lines, indices, columns)
-        raise RunLogError(f"{lines.path}: {error}") from None
-    if cells.null_count:
-        cell = int(np.flatnonzero(cells.is_null().to_numpy(zero_copy_only=False))[0])
-        _raise_first_bad_cell(lines, [indices[cell // n_columns]], columns)
-    return numeric_array(cells).reshape(len(indices), n_columns)
-
-
-def _raise_first_bad_cell(lines: CsvLines, indices, columns: dict[int, str]) -> None:
-    """Raise an error naming the first cell among `indices` that is not a number."""
-    for index in indices:
-        for column, cell in enumerate(lines.text(index).split(",")):
-            try:
-                float(cell)
-            except ValueError:
-                field = columns.get(column, "unused")
-                raise RunLogError(
-                    f"{lines.path}: line {lines.line_number(index)}, column {column} ({field}): "
-                    f"{cell!r} is not a number"
-                ) from None
 
 
 def _pair_files(
@@ -225,9 +115,7 @@ def import_run(
     lidar_table = parse_lines(lidar, range(0, stride * n_steps, stride), lidar_fields)
 
     raw_label = system_table[:, system_last]
-    known = np.isin(raw_label, list(AUTHORS_TO_PAPER_LABEL))
-    if not known.all():
-        row = int(np.flatnonzero(~known)[0])
+    if (row := first_row(~np.isin(raw_label, list(AUTHORS_TO_PAPER_LABEL)))) is not None:
         raise RunLogError(
             f"{system_path}: line {system.line_number(row)}, last column (label): "
             f"{system.text(row).rsplit(',', 1)[-1]!r}, expected one of the authors' labels "
