@@ -81,20 +81,7 @@ def test_networks_are_plain_torch() -> None:
             assert not any(m.endswith("lightning_model") for m in reachable(name)), name
 
 
-# Over the limit when it was set (issue 10), each in the middle of its owner's work: to be split
-# by that owner, and then taken off this list.
-OVER_300_LINES = {
-    "svae_lab.report.build",
-}
-
-
-@pytest.mark.parametrize("module", sorted(set(MODULES) - OVER_300_LINES))
+@pytest.mark.parametrize("module", sorted(MODULES))
 def test_no_file_is_over_300_lines(module: str) -> None:
     n_lines = len(MODULES[module].read_text().splitlines())
     assert n_lines <= 300, f"{MODULES[module].name}: {n_lines} lines; split it by idea"
-
-
-def test_the_files_allowed_over_300_lines_still_are():
-    """An entry comes off `OVER_300_LINES` once its file is split."""
-    for module in OVER_300_LINES:
-        assert len(MODULES[module].read_text().splitlines()) > 300, module

@@ -5,8 +5,9 @@
     python -m svae_lab.report --group-by model.loss.alpha_factor      # rows per swept param value
 
 Modules: `runs` (the sweep's runs, grouped into rows), `stats` (mean ± std, merged obstacles),
-`tables` (Markdown, CSV, LaTeX), `figures` (PNG from the runs' artefacts), `build`
-(`write_report`, which puts them together in `report.md`).
+`tables` (Markdown, CSV, LaTeX), `figures` (PNG from the runs' artefacts), `markdown`
+(`report.md` section by section), `header`, `appendix_a`, `evaluation`, `robustness` and `paper`
+(the report's sections), `build` (`write_report`, which puts them together in `report.md`).
 """
 
 from svae_lab.report.build import write_report

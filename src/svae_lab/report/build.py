@@ -12,205 +12,28 @@ to the sweep's parent run under `report/`.
 from __future__ import annotations
 
 import csv
-import re
 import shutil
 import tempfile
-from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
 
 from svae_lab import tracking
 from svae_lab.report import figures
+from svae_lab.report.appendix_a import add_appendix_a
 from svae_lab.report.evaluation import add_event_sections
+from svae_lab.report.header import STD_NOTE, header_lines, report_name
+from svae_lab.report.markdown import Markdown
 from svae_lab.report.paper import beside_paper
 from svae_lab.report.robustness import add_robustness_section
 from svae_lab.report.runs import (
     Group,
-    Sweep,
     group_runs,
     load_sweep,
     sweep_class_names,
     sweep_obstacle_classes,
 )
-from svae_lab.report.stats import merge_obstacles, percent_predicted_by_actual, simplified_classes
-from svae_lab.report.tables import (
-    confusion_table,
-    cost_table,
-    results_table,
-    to_markdown,
-    write_table,
-)
-from svae_lab.robot import OBSTACLE_EVENTS
-
-STD_NOTE = {
-    0: "the population standard deviation over seeds (ddof=0)",
-    1: "the sample standard deviation over seeds (ddof=1; undefined, so left out, for one seed)",
-}
-
-
-@dataclass
-class Markdown:
-    """report.md, section by section, with links relative to the report folder."""
-
-    root: Path
-    parts: list[str] = field(default_factory=list)
-
-    def add(self, *lines: str) -> None:
-        self.parts.append("\n".join(lines).rstrip("\n") + "\n")
-
-    def image(self, path: Path, caption: str) -> None:
-        self.add(f"![{caption}]({path.relative_to(self.root).as_posix()})")
-
-    def files(self, paths: dict[str, Path]) -> None:
-        links = [
-            f"[{suffix}]({path.relative_to(self.root).as_posix()})"
-            for suffix, path in paths.items()
-        ]
-        self.add(f"Files: {', '.join(links)}")
-
-
-def report_name(sweep: Sweep) -> str:
-    """The sweep's experiment config name (`experiment=…`) where recorded, else its sweep id."""
-    parent = sweep.parent
-    overrides = re.search(r"(?:^|\s)\+?experiment=(\S+)", parent.tags.get("svae_lab.overrides", ""))
-    child_names = {run.params.get("experiment_name") for run in sweep.runs} - {None, "", "None"}
-    candidates = [
-        parent.tags.get("svae_lab.experiment"),
-        parent.params.get("experiment_name"),
-        overrides.group(1) if overrides else None,
-        child_names.pop() if len(child_names) == 1 else None,
-    ]
-    names = [figures.slug(c) for c in (*candidates, sweep.sweep_id) if c and c != "None"]
-    return next((name for name in names if name), figures.slug(sweep.parent.run_id))
-
-
-SECTOR_READINGS = {
-    "mean": "mean distance per sector (the paper's text)",
-    "authors_flags": "25 cm clearance flags per sector (the authors' code)",
-}
-
-
-def _sector_reading(runs: list) -> str:
-    """Which reading of x_l's sector features the runs used (runs from before the option: mean)."""
-    used = sorted({run.params.get("data.sector_features", "mean") for run in runs})
-    return "x_l sector features: " + ", ".join(SECTOR_READINGS.get(u, u) for u in used)
-
-
-def _header(sweep: Sweep, groups: list[Group], name: str, group_by: str, ddof: int) -> list[str]:
-    runs = sweep.runs
-    commits = {run.tags.get("git_commit") for run in [sweep.parent, *runs]} - {None}
-    counted = sum(len(group.counted) for group in groups)
-    statuses = {}
-    for run in runs:
-        statuses[run.status] = statuses.get(run.status, 0) + 1
-    started = datetime.fromtimestamp(sweep.parent.start_time / 1000, UTC)
-    lines = []
-    profile = sweep.parent.tags.get("svae_lab.profile")
-    lines += [f"Profile: {'; '.join(filter(None, [profile, _sector_reading(runs)]))}", ""]
-    lines += [
-        f"# svae_lab report: {name}",
-        "",
-        "| | |",
-        "|---|---|",
-        f"| sweep | `{sweep.sweep_id}` (parent run `{sweep.parent.run_id}`, "
-        f"experiment `{sweep.experiment}`) |",
-        f"| date | report {datetime.now(UTC):%Y-%m-%d %H:%M} UTC; "
-        f"sweep started {started:%Y-%m-%d %H:%M} UTC |",
-        f"| git commit | {', '.join(sorted(commits)) or 'unknown'} |",
-        f"| robot | {', '.join(sorted({r.tags.get('robot', '?') for r in runs}))} |",
-        f"| dataset fingerprint | "
-        f"{', '.join(sorted({r.tags.get('dataset_fingerprint', '?') for r in runs}))} |",
-        f"| runs | {len(runs)} ({', '.join(f'{n} {s}' for s, n in sorted(statuses.items()))}); "
-        f"{counted} counted |",
-        f"| rows | grouped by `{group_by}` |",
-        "",
-        f"Values are mean ± std over seeds, where std is {STD_NOTE[ddof]}. "
-        "Accuracy per class is the recall of the actual class, in %; average is their mean. "
-        "Only FINISHED runs with every test metric count; n is the number of seeds in a row.",
-    ]
-    return lines
-
-
-def _confusions(
-    group: Group, artifacts: figures.Artifacts, class_names: list[str]
-) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """(S, C, C) percent (columns actual), (S, C, C) counts (rows actual), runs without one."""
-    matrices, lacking = [], []
-    for run in group.counted:
-        if "confusion.json" in artifacts.names(run):
-            matrices.append(artifacts.confusion(run, class_names))
-        else:
-            lacking.append(f"seed {run.seed} ({run.name}) has no confusion.json")
-    shape = (len(matrices), len(class_names), len(class_names))
-    percent = np.array([m["percent_predicted_by_actual"] for m in matrices], dtype=float)
-    counts = np.array([m["counts_actual_by_predicted"] for m in matrices], dtype=float)
-    return percent.reshape(shape), counts.reshape(shape), lacking
-
-
-def _appendix_a(
-    doc: Markdown,
-    groups: list[Group],
-    best: Group,
-    artifacts: figures.Artifacts,
-    class_names: list[str],
-    obstacles: list[str],
-    ddof: int,
-) -> None:
-    doc.add(
-        "## Appendix A: confusion matrices",
-        "",
-        "In % of the actual class: columns actual, rows predicted.",
-    )
-    confusions = {group.label: _confusions(group, artifacts, class_names) for group in groups}
-    for group in groups:
-        percent, _, lacking = confusions[group.label]
-        doc.add(f"### {group.label} (n = {len(percent)})")
-        if lacking:
-            doc.add("Not included: " + "; ".join(lacking) + ".")
-        if not len(percent):
-            doc.add("No finished run with a confusion matrix.")
-            continue
-        stem = f"confusion_{figures.slug(group.label)}"
-        table = confusion_table(
-            f"Confusion matrix of {group.label} (%)", percent, class_names, ddof
-        )
-        doc.add(to_markdown(table))
-        doc.files(write_table(table, doc.root / "tables", stem))
-        png = doc.root / "figures" / f"{stem}.png"
-        title = f"{group.label}, mean ± std over {len(percent)} seeds"
-        doc.image(figures.confusion_figure(table.mean, table.std, class_names, title, png), title)
-
-    doc.add(f"### Simplified matrix (obstacles merged): {best.label}")
-    merged_names = simplified_classes(class_names, obstacles)
-    if merged_names is None:
-        doc.add(
-            f"Skipped: the robot labels its obstacle situations ({', '.join(OBSTACLE_EVENTS)}) "
-            f"as {obstacles or 'no recorded class'} of the classes {class_names} "
-            "(`robot.event_classes`), so there is nothing to merge."
-        )
-        return
-    doc.add(
-        "The best row by mean average accuracy. Each seed's counts are merged, then "
-        "normalised per actual class, then averaged."
-    )
-    counts = confusions[best.label][1]
-    if not len(counts):
-        doc.add(f"No confusion matrix of {best.label} to merge.")
-        return
-    percent = np.array(
-        [percent_predicted_by_actual(merge_obstacles(c, class_names, obstacles)) for c in counts]
-    )
-    title = f"Simplified confusion matrix of {best.label} (%)"
-    table = confusion_table(title, percent, merged_names, ddof)
-    stem = f"confusion_simplified_{figures.slug(best.label)}"
-    doc.add(to_markdown(table))
-    doc.files(write_table(table, doc.root / "tables", stem))
-    png = figures.confusion_figure(
-        table.mean, table.std, merged_names, title, doc.root / "figures" / f"{stem}.png"
-    )
-    doc.image(png, title)
+from svae_lab.report.tables import cost_table, results_table, to_markdown, write_table
 
 
 def _figures(
@@ -331,7 +154,7 @@ def write_report(
     report_dir = report_folder(out, name)
     _clear(report_dir)
     doc = Markdown(report_dir)
-    doc.add(*_header(sweep, groups, name, group_by, ddof))
+    doc.add(*header_lines(sweep, groups, name, group_by, ddof))
 
     table = results_table(groups, class_names, ddof, corner=group_by)
     doc.add("## Table 1: classification results", "", to_markdown(table))
@@ -351,7 +174,7 @@ def write_report(
         add_event_sections(doc, groups, artifacts, class_names, ddof, corner=group_by)
         add_robustness_section(doc, groups, sweep.evaluations, ddof)
         obstacles = sweep_obstacle_classes(sweep.runs)
-        _appendix_a(doc, groups, best, artifacts, class_names, obstacles, ddof)
+        add_appendix_a(doc, groups, best, artifacts, class_names, obstacles, ddof)
         _figures(doc, groups, artifacts, class_names)
     _write_runs_csv(groups, report_dir / "runs.csv")
     doc.add("Every run of the sweep and whether it counted: [runs.csv](runs.csv)")
