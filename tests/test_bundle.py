@@ -62,6 +62,25 @@ def test_step_matches_the_torch_graph(toy):
     assert not out.held and out.probs.sum() == pytest.approx(1.0, abs=1e-6)
 
 
+def test_every_form_of_a_scan_gives_the_same_answer(toy):
+    """`step`'s shortcut for a float (H,) array agrees with the general input checks."""
+    detector = Detector(toy["root"] / "toy")
+    ranges = scan()
+    expected = detector.predict_proba(ranges[None], np.array([[0.3, 0.31]]))["probs"][0]
+    forms = [ranges, ranges.astype(np.float64), ranges.tolist(), ranges[None], ranges[::-1][::-1]]
+    for form in forms:
+        np.testing.assert_array_equal(detector.step(form, 0.3, 0.31).probs, expected)
+    signed = ranges.copy()
+    signed[4] = 0.0
+    zero = detector.step(signed, 0.3, 0.31).probs
+    signed[4] = -0.0  # a float's sign bit alone does not make a range negative
+    np.testing.assert_array_equal(detector.step(signed, 0.3, 0.31).probs, zero)
+    for bad, message in [(-np.nan, "NaN range"), (-1e-30, "negative range")]:
+        signed[4] = bad
+        with pytest.raises(ScanError, match=f"beam 4: {message}"):
+            detector.step(signed, 0.3, 0.31)
+
+
 def test_wrong_scan_length(toy):
     detector = Detector(toy["root"] / "toy")
     with pytest.raises(ScanError, match="1079 ranges per scan.*1080 beams"):

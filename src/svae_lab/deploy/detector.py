@@ -38,6 +38,9 @@ from svae_lab.deploy.bundle import (
 from svae_lab.deploy.decision import DecisionState
 from svae_lab.robot import RobotConfig, load_robot
 
+FLOAT32_INF_BITS = np.float32(np.inf).view(np.uint32)
+"""+inf as a uint32 (0x7F800000): the largest bit pattern of a float32 range >= 0."""
+
 
 class ScanError(ValueError):
     """A scan or wheel speed the detector cannot score; the message says which value and why."""
@@ -169,6 +172,11 @@ class Detector:
         for name, array in self._results.items():
             self._bound.append(ort.OrtValue.ortvalue_from_numpy(array))
             self._binding.bind_ortvalue_output(name, self._bound[-1])
+        # Row views of the buffers, made once: `step` indexes nothing per scan.
+        self._scan, self._speed_pair = self._ranges[0], self._speeds[0]  # (H,), (2,)
+        self._scan_bits = self._scan.view(np.uint32)  # (H,) the same memory
+        self._probs = self._results["probs"][0]  # (C,)
+        self._latent = [self._results[name][0] for name in self._outputs[1:]]  # [mu, log_var] or []
 
     def clear(self) -> None:
         """Forget the decision state: the next scan starts a new run."""
@@ -187,20 +195,36 @@ class Detector:
         Raises:
             ScanError: for a scan or speed the model cannot score; the state is left unchanged.
         """
-        scans = check_scans(ranges, self.n_beams, self.spec.inputs.nan_ranges, self._where)
-        if scans.shape[0] != 1:
-            raise ScanError(f"{self._where}: step takes one scan, got {scans.shape[0]}")
+        # The common scan, a float (H,) array of ranges >= 0 or +inf, costs one copy into the
+        # bound buffer and one argmax: as unsigned integers, float32 values from +0 to +inf are
+        # the bit patterns 0 to 0x7F800000, and every NaN and negative value lies above. An
+        # argmax is the cheapest numpy pass there is (a ufunc reduction such as min() costs
+        # 3-4 µs more per scan before the graph runs, a tenth of the SVAE's latency); everything
+        # else goes through `check_scans`, which names what is wrong.
+        scan = self._scan
+        common = type(ranges) is np.ndarray and ranges.shape == scan.shape
+        if common and ranges.dtype.kind == "f":
+            np.copyto(scan, ranges)  # cast to float32 as np.asarray(dtype=np.float32) does
+            bits = self._scan_bits
+            common = bits[bits.argmax()] <= FLOAT32_INF_BITS
+        if not common:
+            scans = check_scans(ranges, self.n_beams, self.spec.inputs.nan_ranges, self._where)
+            if scans.shape[0] != 1:
+                raise ScanError(f"{self._where}: step takes one scan, got {scans.shape[0]}")
+            np.copyto(scan, scans[0])
         if not (math.isfinite(v_left) and math.isfinite(v_right)):
             raise ScanError(f"{self._where}: wheel speeds must be finite, got {v_left}, {v_right}")
-        np.copyto(self._ranges, scans)
-        self._speeds[0, 0], self._speeds[0, 1] = v_left, v_right
+        self._speed_pair[0] = v_left
+        self._speed_pair[1] = v_right
         self.session.run_with_iobinding(self._binding)
-        probs = self._results["probs"][0].copy()  # (C,); the buffer is reused next scan
-        raw_class = int(probs.argmax())
+        raw_class = int(self._probs.argmax())
         decision = self.state.step(raw_class, t, reset)
-        if self.spec.generative:
-            mu, log_var = self._results["mu"][0].copy(), self._results["log_var"][0].copy()
-            return StepOutput(probs, raw_class, decision, self.state.holding, mu, log_var)
+        probs = self._probs.copy()  # copies: the buffers are overwritten by the next scan
+        if self._latent:
+            mu, log_var = self._latent
+            return StepOutput(
+                probs, raw_class, decision, self.state.holding, mu.copy(), log_var.copy()
+            )
         return StepOutput(probs, raw_class, decision, self.state.holding)
 
     def predict_proba(self, ranges: np.ndarray, wheel_speeds: np.ndarray) -> dict[str, np.ndarray]:
