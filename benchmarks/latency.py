@@ -12,13 +12,16 @@ the values of its weights, so no trained run is needed. It writes the method's b
   input checks and decision state around it;
 each call on the next scan of simulated runs (`conf/simulator/tiny.yaml`, no-return beams and
 all), with the system period as the time step. It prints p50, p99, p99.9 and the worst call in
-µs of wall-clock time, the p50 and p99 of the thread's CPU time per call (what the code needs
-while it has a core; the wall-clock tail adds the time other processes held it), and the batch
-throughput of `Detector.predict_proba` (what `svae_lab.predict` calls, 4096 scans per call) on
-`--batch-threads` threads in scans/s.
+µs of wall-clock time, the same percentiles of the thread's CPU time per call (what the code
+needs while it has a core; the wall-clock tail adds the time other processes held it), the
+number of garbage collections that ran while timing (0: the step allocates nothing that
+survives it), and the batch throughput of `Detector.predict_proba` (what `svae_lab.predict`
+calls, 4096 scans per call) on `--batch-threads` threads in scans/s.
 
 The wall-clock p99 and beyond measure the machine as much as the code: on a shared machine other
-processes preempt the benchmark. The load average before and after is printed with the figures.
+processes preempt the benchmark. The CPU, the load average before and after are printed with
+the figures. The default, 10 000 scans for each of the five methods, takes a few minutes, most
+of it svae_uni's (about 3-4 ms a scan).
 """
 
 from __future__ import annotations
@@ -76,10 +79,11 @@ class EagerDetector:
 
 def time_steps(
     step, ranges: np.ndarray, speeds: np.ndarray, period_s: float, n: int
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, int]:
     """(n,) wall-clock and (n,) on-CPU seconds per call of `step(ranges, v_left, v_right, t=…)`,
-    cycling over the scans. The on-CPU time (the thread's CPU clock) leaves out the time the
-    thread was preempted, i.e. what the code needs when it has a core to itself."""
+    cycling over the scans, and the number of garbage collections while timing. The on-CPU time
+    (the thread's CPU clock) leaves out the time the thread was preempted, i.e. what the code
+    needs when it has a core to itself."""
     n_scans = len(ranges)
     wall, cpu = time.perf_counter_ns, time.thread_time_ns
     for i in range(WARMUP):
@@ -87,13 +91,15 @@ def time_steps(
         step(ranges[j], float(speeds[j, 0]), float(speeds[j, 1]), t=i * period_s)
     elapsed, on_cpu = np.empty(n), np.empty(n)
     gc.collect()
+    collections = sum(generation["collections"] for generation in gc.get_stats())
     for i in range(n):
         j = i % n_scans
         v_left, v_right, t = float(speeds[j, 0]), float(speeds[j, 1]), (WARMUP + i) * period_s
         start, start_cpu = wall(), cpu()
         step(ranges[j], v_left, v_right, t=t)
         on_cpu[i], elapsed[i] = cpu() - start_cpu, wall() - start
-    return elapsed * 1e-9, on_cpu * 1e-9
+    collections = sum(generation["collections"] for generation in gc.get_stats()) - collections
+    return elapsed * 1e-9, on_cpu * 1e-9, collections
 
 
 def summary_us(elapsed: np.ndarray) -> list[float]:
@@ -162,17 +168,22 @@ def main() -> None:
             for backend, step in [("onnxruntime", detector.step), ("torch eager", eager.step)]:
                 detector.clear()
                 eager.state.clear()
-                elapsed, on_cpu = time_steps(step, ranges, speeds, period_s, args.scans)
-                rows.append([method, backend, *summary_us(elapsed), *summary_us(on_cpu)[:2]])
+                elapsed, on_cpu, collections = time_steps(
+                    step, ranges, speeds, period_s, args.scans
+                )
+                rows.append([method, backend, *summary_us(elapsed), *summary_us(on_cpu)[:3]])
+                rows[-1].append(collections)
             batch = Detector(bundle, threads=args.batch_threads)
             rows[-2].append(batch_throughput(batch, ranges, speeds))
             rows[-1].append(None)
     load_after = os.getloadavg()[0]
     print("| method | backend | p50 µs | p99 µs | p99.9 µs | worst µs | on-CPU p50 µs | "
-          f"on-CPU p99 µs | predict scans/s ({args.batch_threads} threads) |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|")
-    for method, backend, *figures, throughput in rows:
+          "on-CPU p99 µs | on-CPU p99.9 µs | GC runs | "
+          f"predict scans/s ({args.batch_threads} threads) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for method, backend, *figures, collections, throughput in rows:
         cells = [f"{value:.1f}" if value < 1000 else f"{value:,.0f}" for value in figures]
+        cells.append(str(collections))
         cells.append(f"{throughput:,.0f}" if throughput else "")
         print(f"| {method} | {backend} | {' | '.join(cells)} |")
     print(f"\nload average after: {load_after:.1f} (the figures above p50 mostly measure it)")
