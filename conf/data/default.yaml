@@ -22,3 +22,10 @@ sector_noise: 0.4         # copies: sector features × (1 + 0.4 ε)
 #   mean (default): the paper's text, eq. 6: [v_left, v_right, mean clipped distance per sector]
 #   authors_flags:  the authors' code: [25 cm clearance flag per sector, v_left, v_right]
 sector_features: mean
+# Where the scans live while training (DESIGN.md §3; README "Data"): the batches are the same.
+#   memory: every run read into float32 arrays (fastest while they fit)
+#   mmap:   an Arrow IPC cache of the run logs, written once beside them (cache/), memory-mapped;
+#           only per-step x_l and labels in memory, each batch's scans gathered by index
+#   auto:   mmap when the scans as float32 pass mmap_threshold_gb (TerraSentia: ≈ 250 000 steps)
+storage: auto
+mmap_threshold_gb: 1.0

@@ -42,7 +42,7 @@ def verify_parity(client: MlflowClient, run_id: str, bundle: Path) -> dict[str, 
     test = datamodule.test_split
     x_l = datamodule.stats.apply(test.x_l)
     with torch.no_grad():
-        logits = network(torch.from_numpy(test.x_h), torch.from_numpy(x_l))
+        logits = network(torch.from_numpy(np.asarray(test.x_h)), torch.from_numpy(x_l))
     platform = torch.softmax(logits, dim=1).numpy()  # (N, C)
 
     detector = Detector(bundle, robot=robot)

@@ -168,24 +168,24 @@ def log_metrics(client: MlflowClient, run_id: str, metrics: Mapping[str, float],
         retry(lambda s=start: client.log_batch(run_id, metrics=entries[s : s + 500]))
 
 
-# Keys that change how a run is watched or where it is stored, not what it computes.
+# Keys that change how a run is watched, where it is stored or where its scans are held
+# (`data.storage`: the same batches either way), not what it computes.
 NOT_IN_CONFIG_HASH = (
-    "tracking",
-    "threads",
-    "reuse_freed_memory",
-    "skip_finished",
-    "sweep_key",
-    "profile",
+    *("tracking", "threads", "reuse_freed_memory", "skip_finished", "sweep_key", "profile"),
+    *("trainer.enable_progress_bar", "data.storage", "data.mmap_threshold_gb"),
 )
 
 
 def config_hash(cfg: DictConfig, dataset_fingerprint: str) -> str:
-    """Identity of a run's computation: the resolved config (less `NOT_IN_CONFIG_HASH` and the
-    progress bar) and the data, so a restarted sweep recognises the runs it already finished."""
+    """Identity of a run's computation: the resolved config (less `NOT_IN_CONFIG_HASH`) and the
+    data, so a restarted sweep recognises the runs it already finished."""
     resolved = OmegaConf.to_container(cfg, resolve=True)
     for key in NOT_IN_CONFIG_HASH:
-        resolved.pop(key, None)
-    resolved["trainer"].pop("enable_progress_bar", None)
+        *parents, name = key.split(".")
+        node = resolved
+        for parent in parents:
+            node = node.get(parent, {})
+        node.pop(name, None)
     text = json.dumps([resolved, dataset_fingerprint], sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 

@@ -86,10 +86,50 @@ def noisy_copies(
     sectors: slice,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(N, H) x_h and (N, L) x_l of the rows to copy → their noisy copies, clipped to [0, 1];
-    `sectors` are the columns of x_l that hold sector means (`svae_lab.data.features.SECTORS`)."""
+    `sectors` are the columns of x_l that hold sector means (`svae_lab.data.features.SECTORS`).
+    The draws: the (N, H) range noise first, then the sectors' (`CopyNoise` relies on it)."""
+    x_h = noisy_scans(x_h, rng.standard_normal(x_h.shape, dtype=np.float32), range_noise)
+    return x_h, noisy_sectors(x_l, rng, sector_noise, sectors)
+
+
+def noisy_scans(x_h: np.ndarray, epsilon: np.ndarray, range_noise: float) -> np.ndarray:
+    """(N, H) x_h × (1 + range_noise · ε) for (N, H) float32 ε, clipped to [0, 1]."""
+    return np.clip(x_h * (1 + range_noise * epsilon), 0.0, 1.0)
+
+
+def noisy_sectors(
+    x_l: np.ndarray, rng: np.random.Generator, sector_noise: float, sectors: slice
+) -> np.ndarray:
+    """(N, L) x_l with its sector columns × (1 + sector_noise · ε), clipped to [0, 1]."""
     x_l = x_l.copy()
-    x_h = x_h * (1 + range_noise * rng.standard_normal(x_h.shape, dtype=np.float32))
     means = x_l[:, sectors]
     x_l[:, sectors] = means * (1 + sector_noise * rng.standard_normal(means.shape))
     x_l[:, sectors] = np.clip(x_l[:, sectors], 0.0, 1.0)
-    return np.clip(x_h, 0.0, 1.0), x_l
+    return x_l
+
+
+class CopyNoise:
+    """The range noise of `noisy_copies`, drawn again for any copy, in any order.
+
+    `noisy_copies` draws the (N, H) noise of all N copies in one call; a copy's H values depend
+    on every draw before it (the normal sampler rejects a variable number of draws). This walks
+    the same stream once, keeping the generator's state where each copy's noise begins, so a
+    batch regenerates the noise of its own copies, bit for bit, without holding (N, H) floats.
+    `rng` is then where `noisy_copies` would draw the sector noise.
+    """
+
+    def __init__(self, rng: np.random.Generator, n_copies: int, n_beams: int):
+        self.n_beams = n_beams
+        self.states = []
+        for _ in range(n_copies):
+            self.states.append(rng.bit_generator.state)
+            rng.standard_normal(n_beams, dtype=np.float32)
+        self._rng = np.random.Generator(type(rng.bit_generator)())
+
+    def __call__(self, copies: np.ndarray) -> np.ndarray:
+        """(n,) copy numbers → (n, H) float32 ε, as `noisy_copies` drew them."""
+        epsilon = np.empty((len(copies), self.n_beams), np.float32)
+        for row, copy in enumerate(copies):
+            self._rng.bit_generator.state = self.states[copy]
+            epsilon[row] = self._rng.standard_normal(self.n_beams, dtype=np.float32)
+        return epsilon

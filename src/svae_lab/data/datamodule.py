@@ -9,13 +9,19 @@ Balancing (paper §4.2) touches the training set only: each class keeps a fracti
 collision and traversable) with multiplicative Gaussian noise — ranges ×(1 + 0.1ε), sector means
 ×(1 + 0.4ε), clipped to [0, 1]. With `augmentation="fresh"` the noise is drawn anew every epoch;
 `"fixed"` draws the copies once, as the authors' code does; `"none"` repeats them unchanged.
+
+Storage (`data.storage`): `memory` reads every run into float32 arrays and slices batches from
+tensors gathered once per epoch; `mmap` writes an Arrow IPC cache of the run logs once
+(`svae_lab.data.scan_cache`), keeps only per-step x_l, labels and row numbers, and gathers each
+batch's scans from the memory-mapped cache, the noisy copies' noise regenerated per batch;
+`auto` (the default) takes `mmap` when the scans as float32 would pass `mmap_threshold_gb`.
+Both give the same batches, bit for bit, in the same order.
 """
 
 from __future__ import annotations
 
 import hashlib
 import math
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,18 +32,30 @@ import torch
 from hydra.core.config_store import ConfigStore
 
 from svae_lab.config import ConfigError
-from svae_lab.data.balance import ClassBalance, balance_plan, balance_rules, noisy_copies
-from svae_lab.data.features import (
-    FeatureStats,
-    check_sector_features,
-    run_features,
-    sector_columns,
+from svae_lab.data.balance import (
+    ClassBalance,
+    CopyNoise,
+    balance_plan,
+    balance_rules,
+    noisy_copies,
+    noisy_sectors,
 )
-from svae_lab.data.runlog import Dataset, read_dataset
+from svae_lab.data.batches import IndexedBatches, InMemoryBatches
+from svae_lab.data.features import FeatureStats, check_sector_features, sector_columns
+from svae_lab.data.runlog import Dataset, DatasetInfo, read_dataset, read_info
+from svae_lab.data.scan_cache import ScanStore, ensure_scan_cache
+from svae_lab.data.split_steps import (
+    Split,
+    balanced_batches,
+    mapped_split,
+    memory_split,
+    split_batches,
+)
 from svae_lab.data.splits import RunSplit, split_runs
 from svae_lab.robot import RobotConfig
 
 AUGMENTATION_MODES = ("fresh", "fixed", "none")
+STORAGE_MODES = ("memory", "mmap", "auto")
 
 
 @dataclass
@@ -59,55 +77,19 @@ class DataConfig:
     range_noise: float = 0.1
     sector_noise: float = 0.4
     sector_features: str = "mean"
+    storage: str = "auto"
+    mmap_threshold_gb: float = 1.0
 
 
 ConfigStore.instance().store(group="data", name="base_data", node=DataConfig)
 
 
-@dataclass
-class Split:
-    """The steps of one split, features unstandardised: x_h (N, H), x_l (N, L), y (N,)."""
-
-    x_h: np.ndarray
-    x_l: np.ndarray
-    y: np.ndarray
-    run_ids: list[str]
-    run_index: np.ndarray  # (N,) index into run_ids
-    t: np.ndarray  # (N,)
-    reset: np.ndarray  # (N,)
-
-    def __len__(self) -> int:
-        return len(self.y)
-
-
-class InMemoryBatches:
-    """Batches sliced from tensors held in memory (no per-sample `__getitem__` + collate).
-
-    `make_epoch(epoch)` supplies the epoch's (x_h, x_l, y) tensors, so augmentation can be
-    drawn afresh each time the loader is iterated.
-    """
-
-    def __init__(self, make_epoch, n_rows: int, batch_size: int, shuffle: bool, seed: int):
-        self.make_epoch = make_epoch
-        self.n_rows = n_rows
-        self.batch_size = batch_size
-        self.shuffle = shuffle
-        self.generator = torch.Generator().manual_seed(seed)
-        self.epoch = 0
-
-    def __len__(self) -> int:
-        return math.ceil(self.n_rows / self.batch_size)
-
-    def __iter__(self) -> Iterator[dict[str, torch.Tensor]]:
-        x_h, x_l, y = self.make_epoch(self.epoch)
-        self.epoch += 1
-        if self.shuffle:
-            # One gather per epoch; each batch is then a view, not a copy of its rows.
-            order = torch.randperm(len(y), generator=self.generator)
-            x_h, x_l, y = x_h[order], x_l[order], y[order]
-        for start in range(0, len(y), self.batch_size):
-            rows = slice(start, start + self.batch_size)
-            yield {"x_h": x_h[rows], "x_l": x_l[rows], "y": y[rows]}
+def storage_for(info: DatasetInfo, storage: str, mmap_threshold_gb: float) -> str:
+    """`memory` or `mmap`: `auto` maps the scans when, as float32, they pass the threshold."""
+    if storage != "auto":
+        return storage
+    scans_bytes = sum(info.runs.values()) * info.n_beams * np.dtype(np.float32).itemsize
+    return "mmap" if scans_bytes > mmap_threshold_gb * 2**30 else "memory"
 
 
 class FieldDataModule(L.LightningDataModule):
@@ -121,6 +103,7 @@ class FieldDataModule(L.LightningDataModule):
             training seed varies only the weights, as in the paper.
         seed: seed of the shuffling and the augmentation noise.
         balance: per class name `{keep, copies}`; None uses the robot config's `balance`.
+        storage: `memory`, `mmap` or `auto` (module docstring); `storage_used` says which.
 
     After `setup`, `dataset` keeps the data's root and manifest but not its raw runs: the
     train/val/test splits hold the features, and the raw scans would double the memory.
@@ -141,8 +124,16 @@ class FieldDataModule(L.LightningDataModule):
         range_noise: float = 0.1,
         sector_noise: float = 0.4,
         sector_features: str = "mean",
+        storage: str = "auto",
+        mmap_threshold_gb: float = 1.0,
     ):
         super().__init__()
+        if storage not in STORAGE_MODES:
+            raise ConfigError(
+                f"data.storage: must be one of {list(STORAGE_MODES)}, got {storage!r}"
+            )
+        if not mmap_threshold_gb > 0:
+            raise ConfigError(f"data.mmap_threshold_gb: must be > 0, got {mmap_threshold_gb}")
         if augmentation not in AUGMENTATION_MODES:
             raise ConfigError(
                 f"data.augmentation: must be one of {list(AUGMENTATION_MODES)}, "
@@ -165,58 +156,56 @@ class FieldDataModule(L.LightningDataModule):
         self.range_noise = range_noise
         self.sector_noise = sector_noise
         self.sector_features = sector_features
+        self.storage = storage
+        self.mmap_threshold_gb = mmap_threshold_gb
+        self.storage_used: str | None = None
         self.dataset: Dataset | None = None
 
     def setup(self, stage: str | None = None) -> None:
         if self.dataset is not None:
             return
-        self.dataset = read_dataset(self.path, self.robot)
-        runs = self.dataset.runs
+        info = read_info(self.path)
+        self.storage_used = storage_for(info, self.storage, self.mmap_threshold_gb)
+        if self.storage_used == "mmap":
+            scans = ScanStore(ensure_scan_cache(self.path, self.robot))
+            runs = scans.runs
+
+            def gather(ids):
+                return mapped_split(scans, ids, self.robot, self.sector_features)
+        else:
+            runs = read_dataset(self.path, self.robot).runs
+            by_id = {run.run_id: run for run in runs}
+
+            def gather(ids):
+                return memory_split([by_id[i] for i in ids], self.robot, self.sector_features)
+
         self.run_split: RunSplit = split_runs(
             runs, self.robot.n_classes, self.test_fraction, self.val_fraction, self.split_seed
         )
-        by_id = {run.run_id: run for run in runs}
-        self.train_split = self._gather([by_id[i] for i in self.run_split.train])
-        self.val_split = self._gather([by_id[i] for i in self.run_split.val])
-        self.test_split = self._gather([by_id[i] for i in self.run_split.test])
-        self.dataset = Dataset(self.dataset.root, self.dataset.info, runs=[])  # see docstring
+        self.train_split = gather(self.run_split.train)
+        self.val_split = gather(self.run_split.val)
+        self.test_split = gather(self.run_split.test)
+        self.dataset = Dataset(self.path, info, runs=[])  # see docstring
         self.stats = FeatureStats.fit(self.train_split.x_l)
         self._balanced_originals, self._copy_rows = balance_plan(
             self.train_split.y, self.balance, self.split_seed
         )
         if self.augmentation != "fresh":  # drawn once; "fresh" draws them each epoch instead
-            self._fixed_copies = self._noisy_copies(np.random.default_rng(self.seed))
+            self._fixed_copies = self._copies(np.random.default_rng(self.seed))
 
-    def _gather(self, runs: list) -> Split:
-        parts = [run_features(run, self.robot, self.sector_features) for run in runs]
-        labelled = [run.label >= 0 for run in runs]
-        if not runs:
-            return Split(
-                np.zeros((0, self.robot.n_beams), np.float32),
-                np.zeros((0, self.robot.n_low_dim), np.float32),
-                np.zeros(0, np.int64),
-                [],
-                np.zeros(0, np.int64),
-                np.zeros(0),
-                np.zeros(0, bool),
-            )
-        return Split(
-            x_h=np.concatenate([x_h[m] for (x_h, _), m in zip(parts, labelled)]),
-            x_l=np.concatenate([x_l[m] for (_, x_l), m in zip(parts, labelled)]),
-            y=np.concatenate([run.label[m] for run, m in zip(runs, labelled)]).astype(np.int64),
-            run_ids=[run.run_id for run in runs],
-            run_index=np.concatenate(
-                [np.full(int(m.sum()), i) for i, m in enumerate(labelled)]
-            ).astype(np.int64),
-            t=np.concatenate([run.t[m] for run, m in zip(runs, labelled)]),
-            reset=np.concatenate([run.reset[m] for run, m in zip(runs, labelled)]),
-        )
-
-    def _noisy_copies(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        x_h, x_l = self.train_split.x_h[self._copy_rows], self.train_split.x_l[self._copy_rows]
+    def _copies(self, rng: np.random.Generator) -> tuple:
+        """The epoch's copies: in memory (x_h, x_l) arrays; memory-mapped the `CopyNoise` of
+        their scans (None without noise) and their x_l, from the same draws."""
+        x_l = self.train_split.x_l[self._copy_rows]
+        columns = sector_columns(self.robot, self.sector_features)
+        if self.storage_used == "mmap":
+            if self.augmentation == "none":
+                return None, x_l.copy()
+            noise = CopyNoise(rng, len(self._copy_rows), self.robot.n_beams)
+            return noise, noisy_sectors(x_l, rng, self.sector_noise, columns)
+        x_h = self.train_split.x_h[self._copy_rows]
         if self.augmentation == "none":
             return x_h, x_l.copy()
-        columns = sector_columns(self.robot, self.sector_features)
         return noisy_copies(x_h, x_l, rng, self.range_noise, self.sector_noise, columns)
 
     @property
@@ -248,12 +237,13 @@ class FieldDataModule(L.LightningDataModule):
             torch.from_numpy(np.asarray(y, dtype=np.int64)),
         )
 
-    def _train_epoch(self, epoch: int):
+    def _epoch_copies(self, epoch: int) -> tuple:
         if self.augmentation == "fresh":
-            rng = np.random.default_rng([self.seed, epoch])
-            copy_x_h, copy_x_l = self._noisy_copies(rng)
-        else:
-            copy_x_h, copy_x_l = self._fixed_copies
+            return self._copies(np.random.default_rng([self.seed, epoch]))
+        return self._fixed_copies
+
+    def _train_epoch(self, epoch: int):
+        copy_x_h, copy_x_l = self._epoch_copies(epoch)
         originals = self._balanced_originals
         split = self.train_split
         return self._tensors(
@@ -262,10 +252,22 @@ class FieldDataModule(L.LightningDataModule):
             np.concatenate([split.y[originals], split.y[self._copy_rows]]),
         )
 
+    def _mapped_train_epoch(self, epoch: int):
+        noise, copy_x_l = self._epoch_copies(epoch)
+        originals, rows, stats = self._balanced_originals, self._copy_rows, self.stats
+        split, range_noise = self.train_split, self.range_noise
+        return balanced_batches(split, originals, rows, noise, copy_x_l, stats, range_noise)
+
     def train_dataloader(self) -> InMemoryBatches:
+        if self.storage_used == "mmap":
+            epoch = self._mapped_train_epoch
+            return IndexedBatches(epoch, self.n_train, self.batch_size, True, self.seed)
         return InMemoryBatches(self._train_epoch, self.n_train, self.batch_size, True, self.seed)
 
     def _eval_loader(self, split: Split) -> InMemoryBatches:
+        if self.storage_used == "mmap":
+            batch_of = split_batches(split, self.stats)
+            return IndexedBatches(lambda _: batch_of, len(split), self.eval_batch_size, False, 0)
         tensors = self._tensors(split.x_h, split.x_l, split.y)
         return InMemoryBatches(lambda _: tensors, len(split), self.eval_batch_size, False, 0)
 

@@ -16,6 +16,7 @@ and the field; nothing is silently dropped or reordered. The records are in
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from dataclasses import asdict
 from pathlib import Path
 
@@ -53,6 +54,8 @@ __all__ = [
     "numeric_array",
     "read_dataset",
     "read_info",
+    "read_run_table",
+    "run_files",
     "write_dataset",
     "write_run",
 ]
@@ -75,8 +78,9 @@ def numeric_array(column: pa.Array | pa.ChunkedArray) -> np.ndarray:
     return np.frombuffer(data, dtype, count=len(array), offset=array.offset * dtype.itemsize)
 
 
-def write_dataset(root: str | Path, info: DatasetInfo, runs: list[RunLog]) -> Path:
-    """Write runs and `dataset.json` under `root` (created; existing run files are replaced)."""
+def write_dataset(root: str | Path, info: DatasetInfo, runs: Iterable[RunLog]) -> Path:
+    """Write runs and `dataset.json` under `root` (created; existing run files are replaced);
+    each run is written as it comes, so `runs` may be a generator."""
     root = Path(root)
     (root / "runs").mkdir(parents=True, exist_ok=True)
     info.runs = {}
@@ -112,6 +116,12 @@ def read_dataset(root: str | Path, robot: RobotConfig | None = None) -> Dataset:
     info = read_info(root)
     if robot is not None:
         check_robot_matches(info, robot, str(root / "dataset.json"))
+    runs = [_read_run(path, run_id, info) for run_id, path in run_files(root, info).items()]
+    return Dataset(root=root, info=info, runs=runs)
+
+
+def run_files(root: Path, info: DatasetInfo) -> dict[str, Path]:
+    """The Parquet file of each run of `dataset.json`, in its order; every file must be listed."""
     files = {p.stem for p in (root / "runs").glob("*.parquet")}
     listed = set(info.runs)
     if listed - files:
@@ -124,11 +134,15 @@ def read_dataset(root: str | Path, robot: RobotConfig | None = None) -> Dataset:
             f"{root / 'runs'}: file(s) {sorted(f + '.parquet' for f in files - listed)} "
             f"are not listed in dataset.json field 'runs'"
         )
-    runs = [_read_run(root / "runs" / f"{run_id}.parquet", run_id, info) for run_id in info.runs]
-    return Dataset(root=root, info=info, runs=runs)
+    return {run_id: root / "runs" / f"{run_id}.parquet" for run_id in info.runs}
 
 
 def _read_run(path: Path, run_id: str, info: DatasetInfo) -> RunLog:
+    return read_run_table(path, run_id, info)[0]
+
+
+def read_run_table(path: Path, run_id: str, info: DatasetInfo) -> tuple[RunLog, pa.Table]:
+    """One run file, validated, and the Parquet table it came from (ranges in the file's units)."""
     try:
         table = pq.read_table(path)
     except (OSError, pa.ArrowException) as error:
@@ -157,7 +171,7 @@ def _read_run(path: Path, run_id: str, info: DatasetInfo) -> RunLog:
     if (problem := find_problem(run, len(info.class_names))) is not None:
         raise RunLogError(f"{path}: row {problem.row}, field '{problem.field}': {problem.message}")
     run.label = run.label.astype(np.int8)
-    return run
+    return run, table
 
 
 def _read_ranges(path: Path, column: pa.ChunkedArray, n_beams: int) -> np.ndarray:
