@@ -63,26 +63,35 @@ def generate_runs(
     robot: RobotConfig, sim: SimulatorConfig, progress: bool = False, workers: int | None = None
 ) -> list[RunLog]:
     """All runs of a benchmark, in run order (identical whatever the number of workers)."""
+    return list(iter_runs(robot, sim, progress, workers))
+
+
+def iter_runs(
+    robot: RobotConfig, sim: SimulatorConfig, progress: bool = False, workers: int | None = None
+) -> Iterator[RunLog]:
+    """The runs of `generate_runs` one at a time, as they are simulated: writing them as they
+    come keeps a season-sized benchmark (`benchmarks/scale_data.py`) out of memory."""
     jobs = [(robot, sim, i) for i in range(sim.n_runs)]
     expected_steps = sim.n_runs * sum(sim.run_steps) / 2
     workers = workers or min(os.cpu_count() or 1, sim.n_runs)
     bar = tqdm(total=sim.n_runs, desc=f"simulating {sim.name}", unit="run", disable=not progress)
-    runs: Iterator[RunLog]
     if workers > 1 and expected_steps >= PARALLEL_MIN_STEPS:
         with ProcessPoolExecutor(workers) as pool:
-            runs = pool.map(_simulate, jobs, chunksize=1)
-            result = [run for run in runs if bar.update(1) or True]
+            for run in pool.map(_simulate, jobs, chunksize=1):
+                bar.update(1)
+                yield run
     else:
-        result = [run for run in map(_simulate, jobs) if bar.update(1) or True]
+        for run in map(_simulate, jobs):
+            bar.update(1)
+            yield run
     bar.close()
-    return result
 
 
 def write_benchmark(
     robot: RobotConfig, sim: SimulatorConfig, root: Path, progress: bool = False
 ) -> Path:
     """Simulate and write a dataset to `root` (not atomic; see `ensure_benchmark`)."""
-    runs = generate_runs(robot, sim, progress=progress)
+    runs = iter_runs(robot, sim, progress=progress)
     source: dict[str, Any] = {
         "kind": "simulator",
         "simulator": sim.name,
