@@ -30,6 +30,7 @@ from svae_lab.figures import (
     plot_latent_space,
     plot_reconstructions,
     plot_timeline,
+    shown_scans,
 )
 from svae_lab.models.base import FailureIdentifier
 from svae_lab.models.networks import save_network
@@ -98,10 +99,15 @@ def write_artifacts(
     if model.is_generative:
         test = datamodule.test_split
         x_l = datamodule.stats.apply(test.x_l)
-        reconstruction = _in_chunks(model.reconstruct, test.x_h, x_l)
+        # Only the scans the figure shows: a season's test split need not fit in memory twice.
+        rows = np.concatenate(list(shown_scans(test.y).values()))
+        x_h = np.asarray(test.x_h[rows])
+        reconstruction = _in_chunks(model.reconstruct, x_h, x_l[rows])
         angles = robot.beam_angles_rad
-        _save(plot_reconstructions(test.x_h, reconstruction, test.y, class_names, angles,
-                                   robot.clip_m), out / "reconstructions.png")  # fmt: skip
+        figure = plot_reconstructions(
+            x_h, reconstruction, test.y[rows], class_names, angles, robot.clip_m, indices=rows
+        )
+        _save(figure, out / "reconstructions.png")
         mu = _in_chunks(lambda a, b: model.encode(a, b)[0], test.x_h, x_l)
         _save(plot_latent_space(mu, test.y, class_names), out / "latent_space.png")
         if model.latent_dim == 2:

@@ -9,7 +9,12 @@ Figures are built with `matplotlib.figure.Figure`, never pyplot, so no global st
 
 from svae_lab.figures.latent import plot_latent_space
 from svae_lab.figures.matrices import plot_confusion_matrix
-from svae_lab.figures.scans import plot_latent_grid, plot_reconstructions, scan_to_xy
+from svae_lab.figures.scans import (
+    plot_latent_grid,
+    plot_reconstructions,
+    scan_to_xy,
+    shown_scans,
+)
 from svae_lab.figures.timeline import hold_over_resets, plot_sensitivity, plot_timeline
 
 __all__ = [
@@ -21,4 +26,5 @@ __all__ = [
     "plot_sensitivity",
     "plot_timeline",
     "scan_to_xy",
+    "shown_scans",
 ]

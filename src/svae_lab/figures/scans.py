@@ -67,6 +67,17 @@ def _draw_scan(
     ax.scatter(x[clipped], y[clipped], s=size, color=color, alpha=CLIPPED_ALPHA, linewidths=0)
 
 
+def shown_scans(labels: np.ndarray, per_class: int = 3, seed: int = 0) -> dict[int, np.ndarray]:
+    """The scans `plot_reconstructions` shows: class → its chosen indices, for each class
+    present, so a caller can compute the reconstructions of those alone (and pass `indices`)."""
+    rng = np.random.default_rng(seed)
+    chosen = {}
+    for k in np.unique(labels[labels >= 0]).tolist():
+        members = np.flatnonzero(labels == k)
+        chosen[k] = np.sort(rng.choice(members, size=min(per_class, members.size), replace=False))
+    return chosen
+
+
 def plot_reconstructions(
     x_h: np.ndarray,
     x_h_hat: np.ndarray,
@@ -76,6 +87,7 @@ def plot_reconstructions(
     clip_m: float,
     per_class: int = 3,
     seed: int = 0,
+    indices: np.ndarray | None = None,
 ) -> Figure:
     """Test scans and their reconstructions overlaid, `per_class` of each class present.
 
@@ -88,6 +100,8 @@ def plot_reconstructions(
         clip_m: clip distance in metres.
         per_class: scans shown per class (fewer if the class has fewer).
         seed: seed of the reproducible choice of scans.
+        indices: (N,) the scans' numbers for the titles (default 0 … N − 1): with the rows of
+            `shown_scans` alone, the figure is the one of the whole set.
 
     Returns:
         A figure with one row per class present and `per_class` columns; each panel's title
@@ -103,16 +117,13 @@ def plot_reconstructions(
         raise ValueError(f"plot_reconstructions: {labels.shape[0]} labels for {x_h.shape[0]} scans")
     if per_class < 1:
         raise ValueError(f"plot_reconstructions: per_class must be ≥ 1, got {per_class}")
-    present = [k for k in range(len(class_names)) if (labels == k).any()]
-    if not present:
+    shown = shown_scans(labels, per_class, seed)
+    if not shown:
         raise ValueError("plot_reconstructions: no labelled scans to show")
 
-    rng = np.random.default_rng(seed)
-    fig = Figure(figsize=(2.4 * per_class, 2.5 * len(present) + 0.6), layout="constrained")
-    axes = fig.subplots(len(present), per_class, squeeze=False, sharex=True, sharey=True)
-    for row, k in enumerate(present):
-        members = np.flatnonzero(labels == k)
-        chosen = np.sort(rng.choice(members, size=min(per_class, members.size), replace=False))
+    fig = Figure(figsize=(2.4 * per_class, 2.5 * len(shown) + 0.6), layout="constrained")
+    axes = fig.subplots(len(shown), per_class, squeeze=False, sharex=True, sharey=True)
+    for row, (k, chosen) in enumerate(shown.items()):
         for col, ax in enumerate(axes[row]):
             style_scan_axes(ax, clip_m)
             if col >= chosen.size:
@@ -125,7 +136,7 @@ def plot_reconstructions(
                 ax, x_h_hat[i], angles, clip_m, RECONSTRUCTION_COLOR, "reconstruction", size=1.5
             )
             mae_m = float(np.abs(x_h[i] - x_h_hat[i]).mean() * clip_m)
-            ax.set_title(f"#{i}  MAE {mae_m:.2f} m", fontsize=8)
+            ax.set_title(f"#{i if indices is None else indices[i]}  MAE {mae_m:.2f} m", fontsize=8)
         axes[row, 0].set_ylabel(display_name(class_names[k], width=24), fontsize=9)
     fig.legend(
         *axes[0, 0].get_legend_handles_labels(),
