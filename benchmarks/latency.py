@@ -42,11 +42,11 @@ import torch
 from svae_lab.builders import build_model
 from svae_lab.data.features import FeatureStats, run_features
 from svae_lab.deploy import Detector
-from svae_lab.deploy.bundle import DetectorSpec, Source
 from svae_lab.deploy.decision import DecisionState
 from svae_lab.deploy.detector import check_scans
 from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.preprocessing import Preprocessing
+from svae_lab.deploy.spec import DetectorSpec, Source
 from svae_lab.deploy.writer import write_bundle
 from svae_lab.models.base import TaskSpec
 from svae_lab.robot import RobotConfig, load_robot

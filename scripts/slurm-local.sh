@@ -17,13 +17,9 @@ DIR="${SLURM_LOCAL_DIR:-$PROJECT_DIR/.slurm}"
 CONF="$DIR/slurm.conf"
 SOCKET="$DIR/munge/munge.socket"
 
-die() { echo "slurm-local: $*" >&2; exit 1; }
-
-free_port() {
-    python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
-}
-
-alive() { [[ -f "$1" ]] && kill -0 "$(cat "$1")" 2>/dev/null; }
+SCRIPT_NAME=slurm-local
+# shellcheck source=scripts/lib.sh
+source "$PROJECT_DIR/scripts/lib.sh"  # die, free_port, alive
 
 stop_pid_file() {  # stop the daemon of a PID file, waiting up to 20 s before SIGKILL
     local pid_file="$1" name="$2" pid

@@ -29,11 +29,9 @@ PG_USER="${SERVER_PG_USER:-postgres}"
 PYTHON="${PYTHON:-$PROJECT_DIR/.venv/bin/python}"
 PG_DATA="$DIR/postgres"
 
-die() { echo "tracking-server: $*" >&2; exit 1; }
-
-free_port() {
-    python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
-}
+SCRIPT_NAME=tracking-server
+# shellcheck source=scripts/lib.sh
+source "$PROJECT_DIR/scripts/lib.sh"  # die, free_port, alive
 
 pg_bin() {
     local bin
@@ -63,7 +61,6 @@ credential() {  # credential username|password: from the environment, else ~/.ml
     echo "$value"
 }
 
-alive() { [[ -f "$1" ]] && kill -0 "$(head -n 1 "$1")" 2>/dev/null; }
 
 stop_pid() {  # stop_pid TARGET NAME: SIGTERM, then SIGKILL after 30 s (TARGET: PID, or -PGID)
     local target="$1" name="$2"

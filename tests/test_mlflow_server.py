@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 from mlflow.tracking import MlflowClient
 
+from svae_lab.provenance import pid_running
 from svae_lab.tracking import PROJECT_DIR
 
 
@@ -135,19 +136,11 @@ def tracking_server():
     finally:
         pids |= set(_server_pids(state))
         _script(env, "down")
-        still = [pid for pid in pids if _alive(pid)]
+        still = [pid for pid in pids if pid_running(pid)]
         for pid in still:
             os.kill(pid, signal.SIGKILL)
         shutil.rmtree(state, ignore_errors=True)
         assert not still, f"tracking-server.sh down left PIDs {still} running"
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 def _status(uri: str, path: str, auth: tuple[str, str] | None = None) -> int:

@@ -151,7 +151,7 @@ def test_manifest_fields(dataset, robot, tmp_path):
     with pytest.raises(RunLogError, match=r"dataset.json: field 'class_names' is missing"):
         read_dataset(root, robot)
     (root / "dataset.json").write_text("{not json")
-    with pytest.raises(RunLogError, match=r"dataset.json: not valid JSON"):
+    with pytest.raises(RunLogError, match=r"dataset.json: line 1: not valid JSON"):
         read_dataset(root, robot)
     with pytest.raises(RunLogError, match=r"dataset.json: missing"):
         read_dataset(tmp_path / "nowhere", robot)

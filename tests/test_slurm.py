@@ -11,6 +11,7 @@ from mlflow.tracking import MlflowClient
 
 from conftest import tiny_sweep_command
 from svae_lab.cluster import job_cpus
+from svae_lab.provenance import pid_running
 from svae_lab.tracking import PROJECT_DIR
 
 SCRIPT = PROJECT_DIR / "scripts" / "slurm-local.sh"
@@ -24,14 +25,6 @@ def _pids(state: Path) -> dict[str, int]:
         "munged": state / "munge" / "munged.pid",
     }
     return {name: int(path.read_text()) for name, path in files.items() if path.is_file()}
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 @pytest.fixture()
@@ -57,7 +50,7 @@ def slurm_cluster():
     finally:
         subprocess.run(["bash", str(SCRIPT), "down"], env=env, capture_output=True, timeout=120)
         pids = pids or _pids(state)
-        still = {name: pid for name, pid in pids.items() if _alive(pid)}
+        still = {name: pid for name, pid in pids.items() if pid_running(pid)}
         for pid in still.values():  # the script failed to stop them: do not leave daemons behind
             os.kill(pid, 9)
         shutil.rmtree(state, ignore_errors=True)

@@ -31,16 +31,10 @@ from mlflow.tracking import MlflowClient
 from svae_lab import tracking
 from svae_lab.config import ConfigError
 from svae_lab.data.features import FeatureStats
-from svae_lab.deploy.bundle import (
-    NAN_POLICIES,
-    BundleError,
-    DetectorSpec,
-    InputPolicy,
-    Source,
-)
 from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.preprocessing import Preprocessing
+from svae_lab.deploy.spec import NAN_POLICIES, BundleError, DetectorSpec, InputPolicy, Source
 from svae_lab.deploy.writer import write_bundle
 from svae_lab.model_registry import log_bundle
 from svae_lab.models.networks import read_network

@@ -25,7 +25,9 @@ import pyarrow.parquet as pq
 import torch
 from tqdm import tqdm
 
+from svae_lab.cli import run_command
 from svae_lab.config import ConfigError
+from svae_lab.data.dataset_json import first_mismatch
 from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, read_dataset, read_info
 from svae_lab.deploy.bundle import BundleError, DetectorSpec, read_spec
 from svae_lab.deploy.decision import decide
@@ -46,14 +48,12 @@ def check_dataset(spec: DetectorSpec, info: DatasetInfo, where: str) -> None:
         "angle_increment_deg": spec.robot.angle_increment_deg,
         "class_names": spec.class_names,
     }
-    for key, value in mine.items():
-        theirs = getattr(info, key)
-        same = np.isclose(theirs, value) if isinstance(value, float) else theirs == value
-        if not same:
-            raise BundleError(
-                f"{where}: field '{key}' is {theirs!r}, but the bundle is for robot "
-                f"'{spec.robot.name}' with {key} = {value!r}"
-            )
+    if (mismatch := first_mismatch(info, mine)) is not None:
+        key, theirs = mismatch
+        raise BundleError(
+            f"{where}: field '{key}' is {theirs!r}, but the bundle is for robot "
+            f"'{spec.robot.name}' with {key} = {mine[key]!r}"
+        )
 
 
 def predict_run(detector: Detector, run: RunLog) -> dict[str, np.ndarray]:
@@ -163,7 +163,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    try:
+
+    def run() -> str:
         data = args.data
         if data is None:
             from svae_lab.simulate.benchmark import ensure_benchmark
@@ -171,12 +172,12 @@ def main(argv: list[str] | None = None) -> int:
             robot = load_robot(read_spec(args.bundle).robot.name)
             data = ensure_benchmark(robot, "default", progress=not args.no_progress)
         summary = predict(args.bundle, data, args.out, args.threads, not args.no_progress)
-    except (BundleError, ConfigError, RunLogError, ScanError) as error:
-        print(f"svae_lab.predict: {error}", file=sys.stderr)
-        return 2
-    print(format_metrics(summary))
-    print(f"[svae_lab] predictions of {summary['method']} written to {args.out}")
-    return 0
+        return (
+            f"{format_metrics(summary)}\n"
+            f"[svae_lab] predictions of {summary['method']} written to {args.out}"
+        )
+
+    return run_command("svae_lab.predict", run, (BundleError, ConfigError, RunLogError, ScanError))
 
 
 if __name__ == "__main__":

@@ -44,6 +44,19 @@ def _process_start(pid: int) -> str | None:
     return None if fields[0] in ("Z", "X") else fields[19]
 
 
+def pid_running(pid: int) -> bool:
+    """Whether process `pid` runs on this machine; one that ended (a zombie, too) does not."""
+    if Path("/proc/self/stat").is_file():
+        return _process_start(pid) is not None
+    try:  # no /proc: ask the kernel
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def _boot_id() -> str:
     """This machine's boot (Linux), so that two machines of one host name are told apart."""
     try:

@@ -6,9 +6,10 @@ check_robot_matches(info, robot, where=str(root / "dataset.json"))
 
 from __future__ import annotations
 
-import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from svae_lab.data.schema import (
     FORMAT_VERSION,
@@ -17,6 +18,7 @@ from svae_lab.data.schema import (
     RunLogError,
     check_run_id,
 )
+from svae_lab.json_file import read_json_file
 from svae_lab.robot import RobotConfig
 
 # field of dataset.json -> (accepted JSON types, what the message says is expected)
@@ -37,12 +39,7 @@ _INFO_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
 def read_info(root: str | Path) -> DatasetInfo:
     """Read and check `dataset.json`: every field present, of its type, and sensible."""
     path = Path(root) / "dataset.json"
-    if not path.is_file():
-        raise RunLogError(f"{path}: missing; a run-log dataset needs a dataset.json")
-    try:
-        raw = json.loads(path.read_text())
-    except json.JSONDecodeError as error:
-        raise RunLogError(f"{path}: not valid JSON ({error})") from None
+    raw = read_json_file(path, RunLogError, "a run-log dataset needs a dataset.json")
     if not isinstance(raw, dict):
         raise RunLogError(f"{path}: expected a JSON object at the top level")
     required = ("robot", "n_beams", "angle_min_deg", "angle_increment_deg", "class_names")
@@ -88,6 +85,16 @@ def read_info(root: str | Path) -> DatasetInfo:
     return info
 
 
+def first_mismatch(info: DatasetInfo, expected: Mapping[str, Any]) -> tuple[str, Any] | None:
+    """The first field of `info` that differs from `expected` (floats: up to rounding), with its
+    value in `info`; None if all agree."""
+    for key, value in expected.items():
+        actual = getattr(info, key)
+        if not (math.isclose(actual, value) if isinstance(value, float) else actual == value):
+            return key, actual
+    return None
+
+
 def check_robot_matches(info: DatasetInfo, robot: RobotConfig, where: str) -> None:
     """A dataset is only used with the robot whose beams, classes and rate it was recorded with."""
     expected = {
@@ -97,10 +104,8 @@ def check_robot_matches(info: DatasetInfo, robot: RobotConfig, where: str) -> No
         "class_names": list(robot.class_names),
         "system_rate_hz": float(robot.system_rate_hz),
     }
-    for key, value in expected.items():
-        actual = getattr(info, key)
-        same = math.isclose(actual, value) if isinstance(value, float) else actual == value
-        if not same:
-            raise RunLogError(
-                f"{where}: field '{key}' is {actual!r} but robot '{robot.name}' has {value!r}"
-            )
+    if (mismatch := first_mismatch(info, expected)) is not None:
+        key, actual = mismatch
+        raise RunLogError(
+            f"{where}: field '{key}' is {actual!r} but robot '{robot.name}' has {expected[key]!r}"
+        )

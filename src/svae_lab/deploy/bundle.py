@@ -20,26 +20,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-from svae_lab.deploy.spec import (
-    FORMAT_VERSION,
-    METADATA_KEY,
-    NAN_POLICIES,
-    ONNX_FILE,
-    SPEC_FILE,
-    BundleError,
-    DetectorSpec,
-    GraphInfo,
-    InputPolicy,
-    RobotGeometry,
-    Source,
-)
+from svae_lab.deploy.spec import METADATA_KEY, ONNX_FILE, SPEC_FILE, BundleError, DetectorSpec
 from svae_lab.deploy.spec_reader import parse_spec
-
-__all__ = [
-    "FORMAT_VERSION", "METADATA_KEY", "NAN_POLICIES", "ONNX_FILE", "SPEC_FILE", "BundleError",
-    "DetectorSpec", "GraphInfo", "InputPolicy", "RobotGeometry", "Source", "check_graph_file",
-    "compare_with_graph", "file_sha256", "parse_spec", "read_spec", "write_spec",
-]  # fmt: skip
+from svae_lab.json_file import read_json_file
 
 
 def write_spec(spec: DetectorSpec, bundle: Path) -> Path:
@@ -62,12 +45,7 @@ def read_spec(bundle: str | Path) -> DetectorSpec:
     if not bundle.is_dir():
         raise BundleError(f"{bundle}: no such bundle folder")
     path = bundle / SPEC_FILE
-    if not path.is_file():
-        raise BundleError(f"{path}: missing; a bundle holds {SPEC_FILE} and {ONNX_FILE}")
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as error:
-        raise BundleError(f"{path}: line {error.lineno}: not valid JSON ({error.msg})") from None
+    data = read_json_file(path, BundleError, f"a bundle holds {SPEC_FILE} and {ONNX_FILE}")
     return parse_spec(path, data)
 
 

@@ -68,6 +68,12 @@ class _Reader:
             return None
         return _Reader(self.path, self.get(key, dict), f"{self.prefix}{key}.")
 
+    def fields(self, record: type, kinds: dict[str, Any]) -> dict[str, Any]:
+        """The value of each key of `kinds`, of its kind; this object may hold no key that is
+        not a field of the dataclass `record`."""
+        self.unknown(set(record.__dataclass_fields__))
+        return {key: self.get(key, kind) for key, kind in kinds.items()}
+
     def unknown(self, known: set[str]) -> None:
         extra = sorted(set(self.data) - known)
         if extra:
@@ -94,18 +100,10 @@ def parse_spec(path: Path, data: Any) -> DetectorSpec:
         top.fail(f"this svae_lab reads format {FORMAT_VERSION}, got {version}", "format_version")
     top.unknown({f for f in DetectorSpec.__dataclass_fields__})
     robot = top.child("robot")
-    robot.unknown(set(RobotGeometry.__dataclass_fields__))
-    geometry = RobotGeometry(
-        name=robot.get("name", str),
-        n_beams=robot.get("n_beams", int),
-        angle_min_deg=robot.get("angle_min_deg", float),
-        angle_increment_deg=robot.get("angle_increment_deg", float),
-        range_max_m=robot.get("range_max_m", float),
-        clip_m=robot.get("clip_m", float),
-        system_rate_hz=robot.get("system_rate_hz", float),
-        sectors_deg=robot.get("sectors_deg", [[float]]),
-        sector_beams=robot.get("sector_beams", [[int]]),
-    )
+    kinds = {"name": str, "n_beams": int, "angle_min_deg": float, "angle_increment_deg": float}
+    kinds |= {"range_max_m": float, "clip_m": float, "system_rate_hz": float}
+    kinds |= {"sectors_deg": [[float]], "sector_beams": [[int]]}
+    geometry = RobotGeometry(**robot.fields(RobotGeometry, kinds))
     if geometry.n_beams < 1 or not geometry.clip_m > 0 or not geometry.system_rate_hz > 0:
         robot.fail("n_beams, clip_m and system_rate_hz must be > 0", "robot")
     for i, beams in enumerate(geometry.sector_beams):
@@ -140,11 +138,8 @@ def parse_spec(path: Path, data: Any) -> DetectorSpec:
     source = top.child("source")
     source.unknown(set(Source.__dataclass_fields__))
     model = top.child("model")
-    model.unknown(set(GraphInfo.__dataclass_fields__))
     graph = GraphInfo(
-        file=model.get("file", str),
-        sha256=model.get("sha256", str),
-        opset=model.get("opset", int),
+        **model.fields(GraphInfo, {"file": str, "sha256": str, "opset": int}),
         inputs=_dims(model, "inputs"),
         outputs=_dims(model, "outputs"),
     )

@@ -20,7 +20,12 @@ import onnx
 import torch
 
 from svae_lab.data.features import FeatureStats, x_l_names
-from svae_lab.deploy.bundle import (
+from svae_lab.deploy.bundle import file_sha256, write_spec
+from svae_lab.deploy.decision import DecisionSettings
+from svae_lab.deploy.detector import open_session
+from svae_lab.deploy.graph import DetectorGraph
+from svae_lab.deploy.preprocessing import Preprocessing
+from svae_lab.deploy.spec import (
     METADATA_KEY,
     ONNX_FILE,
     DetectorSpec,
@@ -28,13 +33,7 @@ from svae_lab.deploy.bundle import (
     InputPolicy,
     RobotGeometry,
     Source,
-    file_sha256,
-    write_spec,
 )
-from svae_lab.deploy.decision import DecisionSettings
-from svae_lab.deploy.detector import open_session
-from svae_lab.deploy.graph import DetectorGraph
-from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.robot import RobotConfig
 
 OPSET = 17

@@ -7,6 +7,7 @@ import os
 import sys
 
 from svae_lab import tracking
+from svae_lab.cli import run_command
 from svae_lab.report.build import write_report
 from svae_lab.report.runs import SweepNotFoundError
 
@@ -54,7 +55,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     # One progress bar per downloaded artefact would bury the report's own output.
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
-    try:
+
+    def report() -> str:
         report_dir = write_report(
             args.sweep,
             experiment=args.experiment,
@@ -65,11 +67,9 @@ def main(argv: list[str] | None = None) -> int:
             ddof=args.ddof,
             log_to_mlflow=not args.no_log,
         )
-    except (SweepNotFoundError, ValueError) as error:
-        print(f"svae_lab.report: {error}", file=sys.stderr)
-        return 2
-    print(f"[svae_lab] report written to {report_dir / 'report.md'}")
-    return 0
+        return f"[svae_lab] report written to {report_dir / 'report.md'}"
+
+    return run_command("svae_lab.report", report, (SweepNotFoundError, ValueError))
 
 
 if __name__ == "__main__":

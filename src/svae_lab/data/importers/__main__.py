@@ -7,6 +7,7 @@ import importlib
 import sys
 from pathlib import Path
 
+from svae_lab.cli import run_command
 from svae_lab.config import ConfigError
 from svae_lab.data.importers import IMPORTERS
 from svae_lab.data.runlog import RunLogError
@@ -35,13 +36,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    try:
-        path = args.run(args)
-    except (RunLogError, ConfigError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 1
-    print(f"wrote {path}")
-    return 0
+    return run_command(
+        "svae_lab.data.importers",
+        lambda: f"wrote {args.run(args)}",
+        (RunLogError, ConfigError),
+        status=1,
+    )
 
 
 if __name__ == "__main__":
