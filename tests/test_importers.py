@@ -1,9 +1,17 @@
+import json
+import signal
+import subprocess
+import sys
+import time
+
 import numpy as np
 import pytest
 
 from authors_factory import write_authors_run
 from svae_lab.data.importers.authors import import_authors_csv
+from svae_lab.data.importers.writer import OWNER_FILE
 from svae_lab.data.runlog import RunLogError, read_dataset
+from svae_lab.provenance import process_tags
 from svae_lab.robot import load_robot
 
 
@@ -107,3 +115,48 @@ def test_pair_by_order_and_drop_trailing_lidar_import_what_they_say(tmp_path):
     assert run.run_id == "run_lidar"
     np.testing.assert_array_equal(run.label, [0, 2, 3])
     np.testing.assert_allclose(run.t, 100.0 + 8 * np.arange(3) / 40, atol=1e-6)
+
+
+# An import that hangs once it has written a run, to be killed there (SIGKILL: no cleanup runs).
+HANGING_IMPORT = """
+import sys, time
+from svae_lab.data.importers import writer
+from svae_lab.data.importers.__main__ import main
+add = writer.DatasetWriter.add
+def add_then_hang(self, run, locate=None):
+    add(self, run, locate)
+    time.sleep(600)
+writer.DatasetWriter.add = add_then_hang
+main(["authors", sys.argv[1], sys.argv[2]])
+"""
+
+
+def test_the_partial_sibling_of_a_killed_import_is_removed_by_the_next_import(tmp_path):
+    source, destination = tmp_path / "authors", tmp_path / "dataset"
+    for name in ("run_a", "run_b"):
+        write_authors_run(source, name, [0, 0, 1, 1, 0, 0])
+    hanging = subprocess.Popen([sys.executable, "-c", HANGING_IMPORT, source, destination])
+    try:
+        deadline = time.monotonic() + 300
+        while not list(tmp_path.glob(".dataset.partial-*/runs/*.parquet")):
+            assert hanging.poll() is None, "the import ended before it could be killed"
+            assert time.monotonic() < deadline, "the import wrote no run in 300 s"
+            time.sleep(0.05)
+    finally:
+        hanging.send_signal(signal.SIGKILL)
+        hanging.wait()
+    (killed,) = tmp_path.glob(".dataset.partial-*")
+    assert json.loads((killed / OWNER_FILE).read_text())["svae_lab.pid"] == str(hanging.pid)
+    assert not destination.exists()
+    # Siblings of a writer that still runs (this process), or whose owner is unknown, stay.
+    running = tmp_path / ".dataset.partial-running"
+    (running / "runs").mkdir(parents=True)
+    (running / OWNER_FILE).write_text(json.dumps(process_tags()))
+    unknown = tmp_path / ".dataset.partial-unknown"
+    unknown.mkdir()
+
+    import_authors_csv(source, destination)
+    assert not killed.exists()
+    assert running.is_dir() and unknown.is_dir()
+    assert list(read_dataset(destination).info.runs) == ["run_a", "run_b"]
+    assert sorted(p.name for p in destination.iterdir()) == ["dataset.json", "runs"]

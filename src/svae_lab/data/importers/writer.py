@@ -8,7 +8,9 @@ a hidden sibling folder (`.<name>.partial-<random>`), and only a complete datase
 place. A failure (bad data, a full disk, Ctrl-C) removes the sibling and leaves `destination` as
 it was. `destination` must be missing or empty; with `overwrite=True` an existing run-log dataset
 (a folder with a `dataset.json`) is replaced, and nothing else ever is. A process killed with
-SIGKILL can leave the hidden sibling behind, never a half-written `destination`.
+SIGKILL can leave the hidden sibling behind, never a half-written `destination`; the sibling
+names its owner (`OWNER_FILE`: host, boot and process), and the next writer of the same
+destination removes the siblings whose owner is gone (`remove_stale_partials`).
 """
 
 from __future__ import annotations
@@ -32,9 +34,29 @@ from svae_lab.data.runlog import (
     find_problem,
     write_run,
 )
+from svae_lab.provenance import process_gone, process_tags
 
 Locate = Callable[[RunProblem], str]
 """Where a problem is in the source (file, line, column, field), for the error message."""
+
+OWNER_FILE = ".owner.json"
+"""In a partial sibling: `provenance.process_tags()` of the process writing it."""
+
+
+def remove_stale_partials(destination: Path) -> list[Path]:
+    """Remove the hidden siblings that writers of `destination` killed before they finished left
+    behind: those whose owner (`OWNER_FILE`) is certainly gone. A sibling whose owner may still
+    run, runs on another host or is not recorded yet is left alone. Returns what was removed."""
+    removed = []
+    for partial in sorted(destination.parent.glob(f".{destination.name}.partial-*")):
+        try:
+            owner = json.loads((partial / OWNER_FILE).read_text())
+        except (OSError, ValueError):
+            continue  # being created, or not ours
+        if isinstance(owner, dict) and process_gone(owner):
+            shutil.rmtree(partial, ignore_errors=True)
+            removed.append(partial)
+    return removed
 
 
 def check_destination(destination: Path, overwrite: bool) -> None:
@@ -74,11 +96,13 @@ class DatasetWriter:
 
     def __enter__(self) -> DatasetWriter:
         self.destination.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_partials(self.destination)
         self._partial = Path(
             tempfile.mkdtemp(
                 prefix=f".{self.destination.name}.partial-", dir=self.destination.parent
             )
         )
+        (self._partial / OWNER_FILE).write_text(json.dumps(process_tags()))
         (self._partial / "runs").mkdir()
         return self
 
@@ -120,6 +144,7 @@ class DatasetWriter:
         if not self._runs:
             raise RunLogError(f"{self.destination}: nothing to write, no run was imported")
         self.info.runs = dict(sorted(self._runs.items()))
+        (partial / OWNER_FILE).unlink()
         (partial / "dataset.json").write_text(json.dumps(asdict(self.info), indent=2) + "\n")
         check_destination(self.destination, self.overwrite)  # again: time has passed
         if self.destination.exists() and any(self.destination.iterdir()):
