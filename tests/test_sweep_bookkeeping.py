@@ -13,7 +13,7 @@ from mlflow.tracking import MlflowClient
 from svae_lab import tracking
 from svae_lab.provenance import process_tags
 from svae_lab.sweep import SweepCallback
-from svae_lab.train import compose_config
+from svae_lab.train import compose_config, train
 
 
 def _sweep_command(dataset: Path, seeds: str, sweep_dir: Path) -> list[str]:
@@ -111,6 +111,27 @@ def test_a_later_sweep_closes_runs_whose_process_is_gone(tiny_dataset, tmp_path)
     assert status[alive] == status[elsewhere] == status[same_name] == "RUNNING"
     reason = client.get_run(killed_job.info.run_id).data.tags["svae_lab.killed"]
     assert "process was gone" in reason
+
+
+def test_a_plain_run_closes_runs_whose_process_is_gone_as_a_sweep_does(tiny_dataset, tmp_path):
+    """`python -m svae_lab.train` outside a sweep (a rerun after a kill) closes what the killed
+    process left RUNNING, and leaves alone a RUNNING run whose process is alive."""
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    client = tracking.open_client(uri)
+    experiment_id = tracking.get_experiment_id(client, "svae_lab")
+    killed = client.create_run(experiment_id, tags=_dead_process_tags(), run_name="pca_mlr-seed0")
+    alive = client.create_run(experiment_id, tags=process_tags())
+    cfg = compose_config(
+        ["model=pca_mlr", f"data.path={tiny_dataset}", f"tracking.tracking_uri={uri}",
+         "tracking.log_artifacts=false", "trainer.enable_progress_bar=false"]
+    )  # fmt: skip
+    train(cfg)
+    assert client.get_run(killed.info.run_id).info.status == "KILLED"
+    assert client.get_run(alive.info.run_id).info.status == "RUNNING"
+    reason = client.get_run(killed.info.run_id).data.tags["svae_lab.killed"]
+    assert reason == "its process was gone when a later run started"
+    finished = client.search_runs([experiment_id], "attributes.status = 'FINISHED'")
+    assert [run.info.run_name for run in finished] == ["pca_mlr-seed0"]
 
 
 def test_a_sweep_whose_records_fail_stops_the_command(tiny_dataset, tmp_path, capsys, monkeypatch):

@@ -35,6 +35,7 @@ from svae_lab.models.base import TaskSpec
 from svae_lab.models.components import dense_weights
 from svae_lab.provenance import git_commit, process_tags
 from svae_lab.robot import load_robot
+from svae_lab.stale_runs import close_stale_runs
 from svae_lab.sweep_progress import children, summary
 from svae_lab.tracking import get_experiment_id, retry
 
@@ -181,12 +182,7 @@ class SweepCallback(Callback):
         store = config.tracking
         client = tracking.open_client(store.tracking_uri)
         experiment_id = get_experiment_id(client, store.experiment_name, store.artifact_location)
-        stale = tracking.stale_runs(client, experiment_id)
-        if stale:
-            names = ", ".join(run.info.run_name or run.info.run_id for run in stale)
-            tracking.mark_killed(client, stale, "its process was gone when a later sweep started")
-            print(f"[svae_lab] marked KILLED {len(stale)} RUNNING runs whose process is gone: "
-                  f"{names}", flush=True)  # fmt: skip
+        close_stale_runs(client, experiment_id, by="a later sweep")
         sweep_dir = Path(config.hydra.sweep.dir)
         key = config.get("sweep_key")
         parent = _find_parent(client, experiment_id, key) if key else None

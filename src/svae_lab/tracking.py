@@ -10,8 +10,8 @@ artefacts in `mlruns/artifacts`); `MLFLOW_TRACKING_URI` or `tracking.tracking_ur
 A SQLite store's artefacts go to `artifacts/` beside its database file, whatever the current
 directory; a tracking server's go to its artefact store. `open_client` creates a new SQLite
 store under a file lock, so processes started together never migrate its schema at once. Runs
-record their host and process (`svae_lab.provenance`): `stale_runs` finds those killed. Sweeps
-(one parent run, jobs nested under it) are in `svae_lab.sweep`.
+record their host and process (`svae_lab.provenance`): `svae_lab.stale_runs` closes those killed.
+Sweeps (one parent run, jobs nested under it) are in `svae_lab.sweep`.
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ import fcntl
 import hashlib
 import json
 import os
-import socket
 import tempfile
 import time
 import traceback
@@ -38,7 +37,7 @@ from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
 
 from svae_lab.paths import PROJECT_DIR
-from svae_lab.provenance import git_commit, process_gone, process_tags
+from svae_lab.provenance import git_commit, process_tags
 
 T = TypeVar("T")
 
@@ -279,22 +278,3 @@ class RunRecord:
 
     def log_artifacts(self, folder: Path) -> None:
         self.client.log_artifacts(self.run_id, str(folder))
-
-
-def stale_runs(client: MlflowClient, experiment_id: str) -> list:
-    """RUNNING runs of the experiment whose process is gone (killed, or its machine rebooted)."""
-    running = client.search_runs(
-        [experiment_id],
-        filter_string=(
-            f"attributes.status = 'RUNNING' and tags.`svae_lab.host` = '{socket.gethostname()}'"
-        ),
-        max_results=50000,
-    )
-    return [run for run in running if process_gone(run.data.tags)]
-
-
-def mark_killed(client: MlflowClient, runs: list, reason: str) -> None:
-    """Close `runs` as KILLED, saying why in their `svae_lab.killed` tag."""
-    for run in runs:
-        retry(lambda r=run: client.set_tag(r.info.run_id, "svae_lab.killed", reason))
-        retry(lambda r=run: client.set_terminated(r.info.run_id, "KILLED"))

@@ -40,6 +40,7 @@ from svae_lab.config_checks import check_config
 from svae_lab.evaluation.run_scores import run_test_scores
 from svae_lab.paths import CONF_DIR
 from svae_lab.robot import load_robot
+from svae_lab.stale_runs import close_stale_runs
 from svae_lab.sweep import sweep_record
 from svae_lab.sweep_progress import progress_line
 from svae_lab.tracking import RunRecord
@@ -56,6 +57,8 @@ def train(cfg: DictConfig) -> dict[str, float]:
     datamodule.setup()
     method, sweep = method_name(cfg), current_sweep()
     record = RunRecord(cfg, method, robot.name, datamodule.fingerprint(), sweep)
+    if sweep is None:  # a sweep closes them once, at its start, before its jobs
+        close_stale_runs(record.client, record.experiment_id, by="a later run")
     report = Progress(sweep, record, run_label(method, cfg, sweep))
     if cfg.skip_finished and (done := record.finished()):
         report(f"already finished in run {done.info.run_id}, skipped")
