@@ -6,14 +6,18 @@ import pickle
 import shutil
 
 import numpy as np
+import onnx
 import pytest
 import torch
 
-from bundle_factory import make_toy_bundle
+from bundle_factory import make_toy_bundle, toy_graph
 from svae_lab.deploy import Detector
-from svae_lab.deploy.bundle import BundleError, read_spec
+from svae_lab.deploy.bundle import BundleError, file_sha256, read_spec
 from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.deploy.detector import ScanError
+from svae_lab.deploy.graph import DetectorGraph
+from svae_lab.deploy.spec import METADATA_KEY, Source
+from svae_lab.deploy.writer import write_bundle
 from svae_lab.robot import load_robot
 
 ROBOT = load_robot("terrasentia")
@@ -148,7 +152,15 @@ def test_missing_or_broken_detector_json(bundle):
         (lambda d: d["inputs"].update(nan_ranges="zero"), r"'inputs.nan_ranges': must be one of"),
         (lambda d: d.update(colour="red"), r"'colour': unknown key"),
         (lambda d: d.pop("x_l"), r"'x_l': missing"),
-        (lambda d: d.update(format_version=2), r"'format_version': this svae_lab reads format 1"),
+        (
+            lambda d: d.update(format_version=3),
+            r"'format_version': this svae_lab reads formats 1, 2",
+        ),
+        (
+            lambda d: d["calibration"].update(temperature=2.0),
+            r"must be 1 when calibration.method is 'none'",
+        ),
+        (lambda d: d.pop("calibration"), r"'calibration': missing"),
     ],
 )
 def test_edited_detector_json_names_the_key(bundle, change, match):
@@ -194,3 +206,51 @@ def test_loading_never_unpickles(toy, monkeypatch):
     monkeypatch.setattr(torch, "load", refuse)
     detector = Detector(toy["root"] / "toy")
     assert detector.step(scan(), 0.3, 0.3).probs.shape == (ROBOT.n_classes,)
+
+
+def test_temperature_is_inside_the_graph(tmp_path):
+    """A calibrated graph's probabilities are softmax(logits / T), for every consumer."""
+    plain = toy_graph(ROBOT, seed=0)
+    graph = DetectorGraph(plain.preprocessing, plain.network, temperature=2.5).eval()
+    source = Source(run_id=None, git_commit="test", dataset_fingerprint=None)
+    spec = write_bundle(graph, tmp_path / "hot", method="toy", robot=ROBOT, source=source)
+    assert (spec.calibration.method, spec.calibration.temperature) == ("temperature", 2.5)
+    ranges = scan()
+    with torch.no_grad():
+        x_h, x_l = plain.preprocessing(torch.from_numpy(ranges)[None], torch.tensor([[0.3, 0.3]]))
+        logits = plain.network(x_h, x_l)
+    detector = Detector(tmp_path / "hot")
+    probs = detector.step(ranges, 0.3, 0.3).probs
+    np.testing.assert_allclose(probs, torch.softmax(logits / 2.5, dim=1)[0].numpy(), atol=1e-6)
+    assert np.abs(probs - torch.softmax(logits, dim=1)[0].numpy()).max() > 1e-3
+    edit(tmp_path / "hot", lambda d: d["calibration"].update(temperature=1.5))
+    with pytest.raises(BundleError, match=r"'calibration.temperature' = 1.5 does not match"):
+        Detector(tmp_path / "hot")
+
+
+def test_format_1_bundles_are_still_read(bundle, toy):
+    """A bundle written before format 2 (no calibration, in its JSON or its graph) reads as
+    uncalibrated, which its graph is."""
+    model = onnx.load(str(bundle / "model.onnx"))
+    (entry,) = [entry for entry in model.metadata_props if entry.key == METADATA_KEY]
+    embedded = json.loads(entry.value)
+    del embedded["calibration"]
+    entry.value = json.dumps({**embedded, "format_version": 1}, sort_keys=True)
+    onnx.save(model, str(bundle / "model.onnx"))
+    sha256 = file_sha256(bundle / "model.onnx")
+
+    def to_format_1(data):
+        del data["calibration"]
+        data.update(format_version=1)
+        data["model"].update(sha256=sha256)
+
+    edit(bundle, to_format_1)
+    old = Detector(bundle)
+    assert old.spec.format_version == 1 and old.spec.calibration.method == "none"
+    new = Detector(toy["root"] / "toy")
+    np.testing.assert_array_equal(
+        old.step(scan(), 0.3, 0.3).probs, new.step(scan(), 0.3, 0.3).probs
+    )
+    edit(bundle, lambda d: d.update(calibration={"method": "none", "temperature": 1.0}))
+    with pytest.raises(BundleError, match=r"'calibration': unknown key"):
+        Detector(bundle)

@@ -17,9 +17,11 @@ SMALL = {  # svae_uni at full size is 35 M weights; parity does not depend on th
     "svae_uni": ["model.latent_dim=8", "model.encoder_hidden=[64,32]",
                  "model.decoder_hidden=[32,64]"],
 }  # fmt: skip
-# (name, method, overrides): every method, and the SVAE on the authors' x_l reading
+# (name, method, overrides): every method, the SVAE on the authors' x_l reading, and an SVAE
+# with temperature scaling (issue 13 item 3), whose bundle must give the calibrated probabilities
 CASES = [(method, method, SMALL.get(method, [])) for method in METHODS] + [
-    ("svae_authors_flags", "svae", ["data.sector_features=authors_flags"])
+    ("svae_authors_flags", "svae", ["data.sector_features=authors_flags"]),
+    ("svae_temperature", "svae", ["model.calibrate=temperature"]),
 ]
 
 
@@ -60,10 +62,18 @@ def test_every_method_exports_with_parity(trained, case, tmp_path):
     assert spec.decision.max_gap_s == pytest.approx(3 / robot.system_rate_hz)
     assert spec.source.dataset_fingerprint and spec.source.git_commit
     assert spec.sector_features == ("authors_flags" if "flags" in case else "mean")
+    fitted = trained["runs"][case]["metrics"].get("test/calibrated/temperature")
+    if case == "svae_temperature":
+        assert spec.calibration.method == "temperature"
+        assert spec.calibration.temperature == pytest.approx(fitted, rel=1e-12)
+        assert abs(fitted - 1.0) > 0.05  # far enough from 1 that an unscaled graph fails parity
+    else:
+        assert (spec.calibration.method, spec.calibration.temperature) == ("none", 1.0)
 
     # The platform's own test predictions (the run's network on its data module's test split)
     # against the bundle under ONNX Runtime on the raw test runs (ranges in metres, +inf and all).
     parity = verify_parity(client, run_id, tmp_path / method)
+    assert parity["temperature"] == spec.calibration.temperature
     assert parity["n_steps"] > 100
     assert parity["argmax_agreement"] == 1.0  # 100 % of test steps
     assert parity["max_abs_diff"] <= 1e-5

@@ -7,10 +7,12 @@ The bundle (DESIGN.md §7, `svae_lab.deploy.bundle`) holds `model.onnx`, whose g
 robot's raw ranges in metres (+inf: no return) and the two wheel speeds with a dynamic batch, does
 the preprocessing inside (clip, normalise, sector means, standardisation with the run's training
 statistics) and returns the class probabilities (and mu, log σ² for the generative methods), and
-`detector.json`. It is also logged to its run as an MLflow Model (ONNX flavour, with a signature;
-`detector.json` beside it) under `detector/`, the exact bundle folder under `bundle/`, and
-registered in the Model Registry under the robot's name (a new version per export, tagged with
-the method and the run).
+`detector.json`. A run trained with `model.calibrate=temperature` exports its calibrated
+probabilities: the graph divides the logits by the run's T (`model/calibration.json`) before its
+softmax, and `detector.json` says so (`calibration`). The bundle is also logged to its run as an
+MLflow Model (ONNX flavour, with a signature; `detector.json` beside it) under `detector/`, the
+exact bundle folder under `bundle/`, and registered in the Model Registry under the robot's name
+(a new version per export, tagged with the method and the run).
 
 `--sweep` takes a sweep id (`svae_lab.sweep_id`) or a sweep key (`sweep_key=…` of the reproduce
 profiles) and picks the method's run of median test kappa, as the report does.
@@ -36,6 +38,7 @@ from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.deploy.spec import NAN_POLICIES, BundleError, DetectorSpec, InputPolicy, Source
 from svae_lab.deploy.writer import write_bundle
+from svae_lab.evaluation.run_scores import read_temperature
 from svae_lab.model_registry import log_bundle
 from svae_lab.models.networks import read_network
 from svae_lab.parity import verify_parity
@@ -117,6 +120,7 @@ def export_run(
             network = read_network(local)
             robot = load_robot(local / "robot.yaml")
             stats = FeatureStats.load(local / "feature_stats.json")
+            temperature = read_temperature(local)  # 1.0 unless model.calibrate=temperature
         except (ValueError, ConfigError, TypeError, OSError) as error:
             raise ExportError(f"run {run_id}: {error}") from None
     settings = DecisionSettings(
@@ -134,7 +138,7 @@ def export_run(
         preprocessing = Preprocessing.for_robot(robot, stats, sector_features)
     except (ValueError, ConfigError) as error:
         raise ExportError(f"run {run_id}: {error}") from None
-    graph = DetectorGraph(preprocessing, network).eval()
+    graph = DetectorGraph(preprocessing, network, temperature).eval()
     source = Source(
         run_id=run_id,
         git_commit=run.data.tags.get("git_commit", "unknown"),
@@ -215,7 +219,8 @@ def main(argv: list[str] | None = None) -> int:
             parity = verify_parity(client, run_id, args.out)
             print(
                 f"[svae_lab] parity on {parity['n_steps']} test steps: same class on "
-                f"{100 * parity['argmax_agreement']:.3f} %, max |Δp| {parity['max_abs_diff']:.1e}; "
+                f"{100 * parity['argmax_agreement']:.3f} %, max |Δp| {parity['max_abs_diff']:.1e} "
+                f"(temperature {parity['temperature']:.4g}); "
                 f"kappa {parity['kappa']:.4f} (the run logged {parity['logged_kappa']:.4f})"
             )
         if not args.no_log:

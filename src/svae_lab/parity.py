@@ -17,6 +17,8 @@ from omegaconf import OmegaConf
 from svae_lab.builders import build_datamodule
 from svae_lab.data.runlog import read_dataset
 from svae_lab.deploy.detector import Detector
+from svae_lab.evaluation.run_scores import read_temperature
+from svae_lab.evaluation.scoring import probabilities
 from svae_lab.models.metrics import scores
 from svae_lab.models.networks import read_network
 from svae_lab.robot import load_robot
@@ -26,24 +28,27 @@ def verify_parity(client: MlflowClient, run_id: str, bundle: Path) -> dict[str, 
     """Compare the bundle under ONNX Runtime with the platform's own test predictions.
 
     The platform side is the run's network (`model/`) on its data module's test split, rebuilt
-    from the run's `config.yaml` (same data, same split), as `train` tests it; the bundle side
-    takes the raw ranges and wheel speeds of the same test steps.
+    from the run's `config.yaml` (same data, same split), as `train` tests it, with the
+    temperature the run fitted (`model.calibrate=temperature`) as its calibrated scores apply
+    it; the bundle side takes the raw ranges and wheel speeds of the same test steps.
 
     Returns:
         n_steps, argmax_agreement (fraction of steps), max_abs_diff of the probabilities, the
-        bundle's kappa on the test split and the `test/kappa` the run logged.
+        temperature, the bundle's kappa on the test split and the `test/kappa` the run logged.
     """
     with tempfile.TemporaryDirectory(prefix="svae_lab-verify-") as tmp:
         cfg = OmegaConf.load(client.download_artifacts(run_id, "config.yaml", tmp))
-        network = read_network(client.download_artifacts(run_id, "model", tmp))
+        model_dir = client.download_artifacts(run_id, "model", tmp)
+        network = read_network(model_dir)
+        temperature = read_temperature(Path(model_dir))
     robot = load_robot(cfg.robot)
     datamodule = build_datamodule(cfg, robot)
     datamodule.setup()
     test = datamodule.test_split
     x_l = datamodule.stats.apply(test.x_l)
     with torch.no_grad():
-        logits = network(torch.from_numpy(np.asarray(test.x_h)), torch.from_numpy(x_l))
-    platform = torch.softmax(logits, dim=1).numpy()  # (N, C)
+        logits = network(torch.from_numpy(np.asarray(test.x_h)), torch.from_numpy(x_l))  # (N, C)
+    platform = probabilities(logits.numpy(), temperature)  # (N, C) softmax(logits / T)
 
     detector = Detector(bundle, robot=robot)
     logs = {run.run_id: run for run in read_dataset(datamodule.dataset.root, robot).runs}
@@ -64,6 +69,7 @@ def verify_parity(client: MlflowClient, run_id: str, bundle: Path) -> dict[str, 
         "n_steps": len(probs),
         "argmax_agreement": float((probs.argmax(axis=1) == platform.argmax(axis=1)).mean()),
         "max_abs_diff": float(np.abs(probs - platform).max()),
+        "temperature": temperature,
         "kappa": float(scores(torch.from_numpy(counts))["kappa"]),
         "logged_kappa": float(client.get_run(run_id).data.metrics.get("test/kappa", np.nan)),
     }

@@ -4,11 +4,12 @@
     spec.check_robot(load_robot("terrasentia"))
 
 `detector.json` says what the graph was built for: the robot's beam geometry, class names, the
-x_l layout and its standardisation, the method, where it came from (run, commit, dataset), and
-how decisions are made (hold and debounce, `deploy.decision`) and what the detector does with an
-invalid reading (`inputs.nan_ranges`). The graph carries a copy of everything but `decision` and
-`inputs` in its metadata, and the JSON carries the graph's sha256, so an edited JSON or a swapped
-graph is refused with the key that differs. `decision` and `inputs` may be edited by hand.
+x_l layout and its standardisation, the temperature inside the graph (`calibration`), the
+method, where it came from (run, commit, dataset), how decisions are made (hold and debounce,
+`deploy.decision`) and what the detector does with an invalid reading (`inputs.nan_ranges`).
+The graph carries a copy of everything but `decision` and `inputs` in its metadata, and the JSON
+carries the graph's sha256, so an edited JSON or a swapped graph is refused with the key that
+differs. `decision` and `inputs` may be edited by hand.
 
 Nothing here unpickles: the graph is protobuf (read by ONNX Runtime), the rest JSON.
 """

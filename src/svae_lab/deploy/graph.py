@@ -3,12 +3,17 @@
     graph = DetectorGraph(Preprocessing.for_robot(robot, stats), network)
     probs, mu, log_var = graph(ranges, wheel_speeds)       # generative networks
     (probs,) = graph(ranges, wheel_speeds)                  # mlp, pca_mlr
+    graph = DetectorGraph(preprocessing, network, temperature=1.7)   # softmax(logits / 1.7)
 
 The network is a method's plain `svae_lab.models.components.Network`; the probabilities are the
-softmax of its logits, as the platform's own `predict_proba`.
+softmax of its logits, as the platform's own `predict_proba`, or with a temperature T (fitted by
+`model.calibrate=temperature`) the softmax of logits / T, as the platform's calibrated scores
+(`evaluation.scoring.probabilities`). T keeps every argmax; T = 1 adds no operator.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 from torch import Tensor, nn
@@ -20,10 +25,15 @@ from svae_lab.models.components import Network
 class DetectorGraph(nn.Module):
     """Preprocessing then the network; what `model.onnx` computes."""
 
-    def __init__(self, preprocessing: Preprocessing, network: Network) -> None:
+    def __init__(
+        self, preprocessing: Preprocessing, network: Network, temperature: float = 1.0
+    ) -> None:
         super().__init__()
+        if not (math.isfinite(temperature) and temperature > 0):
+            raise ValueError(f"temperature: must be a finite number > 0, got {temperature}")
         self.preprocessing = preprocessing
         self.network = network
+        self.temperature = float(temperature)
         self.generative = network.is_generative
         self.latent_dim = getattr(network, "latent_dim", None) if self.generative else None
 
@@ -37,5 +47,11 @@ class DetectorGraph(nn.Module):
         if self.generative:
             mu, log_var = self.network.encode(x_h, x_l)  # (B, d) each
             logits = self.network.classify(mu, log_var, x_l)  # (B, C)
-            return torch.softmax(logits, dim=1), mu, log_var
-        return (torch.softmax(self.network(x_h, x_l), dim=1),)
+            return self.softmax(logits), mu, log_var
+        return (self.softmax(self.network(x_h, x_l)),)
+
+    def softmax(self, logits: Tensor) -> Tensor:
+        """(B, C) logits → probabilities, with the temperature where there is one."""
+        if self.temperature != 1.0:
+            logits = logits / self.temperature
+        return torch.softmax(logits, dim=1)

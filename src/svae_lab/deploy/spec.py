@@ -1,6 +1,9 @@
-"""What `detector.json` holds (format 1): the dataclasses of a bundle's description.
+"""What `detector.json` holds (format 2): the dataclasses of a bundle's description.
 
 `svae_lab.deploy.bundle` reads and checks bundles; `spec_reader` validates the JSON into these.
+Format 2 added `calibration`, the temperature the graph divides the logits by before its
+softmax. Format 1 bundles are still read: their graphs apply no temperature, so they read as
+`calibration.method = "none"`.
 """
 
 from __future__ import annotations
@@ -12,13 +15,16 @@ from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.deploy.preprocessing import robot_sector_beams
 from svae_lab.robot import RobotConfig
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_FORMATS = (1, 2)
 SPEC_FILE = "detector.json"
 ONNX_FILE = "model.onnx"
 METADATA_KEY = "svae_lab.detector"
 """The key of the graph's metadata entry holding the JSON of `DetectorSpec.graph_fields()`."""
 NAN_POLICIES = ("reject", "no_return")
 """`reject`: a scan with a NaN range is refused (ScanError); `no_return`: NaN reads as +inf."""
+CALIBRATIONS = ("none", "temperature")
+"""As `model.calibrate` of the run: `temperature` graphs compute softmax(logits / T)."""
 
 
 class BundleError(ValueError):
@@ -60,6 +66,14 @@ class InputPolicy:
 
 
 @dataclass
+class Calibration:
+    """The temperature scaling inside the graph (the run's `model/calibration.json`)."""
+
+    method: str = "none"
+    temperature: float = 1.0  # T fitted on the run's validation steps; 1 with method "none"
+
+
+@dataclass
 class GraphInfo:
     """The ONNX file: its name, hash, opset and tensor shapes (None: the dynamic batch)."""
 
@@ -94,6 +108,7 @@ class DetectorSpec:
     model: GraphInfo
     decision: DecisionSettings = field(default_factory=DecisionSettings)
     inputs: InputPolicy = field(default_factory=InputPolicy)
+    calibration: Calibration = field(default_factory=Calibration)
     format_version: int = FORMAT_VERSION
 
     @property
@@ -105,11 +120,10 @@ class DetectorSpec:
 
     def graph_fields(self) -> dict[str, Any]:
         """What the graph is built on (stored in its metadata): all but decision, inputs, model."""
-        return {
-            key: value
-            for key, value in self.to_dict().items()
-            if key not in ("decision", "inputs", "model")
-        }
+        left_out = {"decision", "inputs", "model"}
+        if self.format_version == 1:
+            left_out.add("calibration")  # format 1 had none, in its JSON or its graph's copy
+        return {key: value for key, value in self.to_dict().items() if key not in left_out}
 
     def check_robot(self, robot: RobotConfig, where: str = "robot") -> None:
         """Raise BundleError unless `robot` has this bundle's name, beam geometry and classes."""

@@ -10,9 +10,12 @@ from typing import Any
 from svae_lab.data.features import SECTOR_FEATURES
 from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.deploy.spec import (
+    CALIBRATIONS,
     FORMAT_VERSION,
     NAN_POLICIES,
+    READABLE_FORMATS,
     BundleError,
+    Calibration,
     DetectorSpec,
     GraphInfo,
     InputPolicy,
@@ -96,9 +99,14 @@ def parse_spec(path: Path, data: Any) -> DetectorSpec:
     """Validate the parsed `detector.json` at `path`; BundleError names the key on failure."""
     top = _Reader(path, data)
     version = top.get("format_version", int)
-    if version != FORMAT_VERSION:
-        top.fail(f"this svae_lab reads format {FORMAT_VERSION}, got {version}", "format_version")
-    top.unknown({f for f in DetectorSpec.__dataclass_fields__})
+    if version not in READABLE_FORMATS:
+        top.fail(
+            f"this svae_lab reads formats {', '.join(map(str, READABLE_FORMATS))}, got {version} "
+            f"(export the run again with this svae_lab: it writes format {FORMAT_VERSION})",
+            "format_version",
+        )
+    known = set(DetectorSpec.__dataclass_fields__) - ({"calibration"} if version == 1 else set())
+    top.unknown(known)
     robot = top.child("robot")
     kinds = {"name": str, "n_beams": int, "angle_min_deg": float, "angle_increment_deg": float}
     kinds |= {"range_max_m": float, "clip_m": float, "system_rate_hz": float}
@@ -168,6 +176,9 @@ def parse_spec(path: Path, data: Any) -> DetectorSpec:
         if policy.nan_ranges not in NAN_POLICIES:
             inputs.fail(f"must be one of {list(NAN_POLICIES)}", "inputs.nan_ranges")
 
+    calibration = Calibration()  # format 1: the graph applies no temperature
+    if version >= 2:
+        calibration = _calibration(top.child("calibration"))
     return DetectorSpec(
         method=top.get("method", str),
         generative=generative,
@@ -186,5 +197,17 @@ def parse_spec(path: Path, data: Any) -> DetectorSpec:
         model=graph,
         decision=settings,
         inputs=policy,
+        calibration=calibration,
         format_version=version,
     )
+
+
+def _calibration(reader: _Reader) -> Calibration:
+    calibration = Calibration(**reader.fields(Calibration, {"method": str, "temperature": float}))
+    if calibration.method not in CALIBRATIONS:
+        reader.fail(f"must be one of {list(CALIBRATIONS)}", "calibration.method")
+    if not calibration.temperature > 0:
+        reader.fail(f"must be > 0, got {calibration.temperature}", "calibration.temperature")
+    if calibration.method == "none" and calibration.temperature != 1.0:
+        reader.fail("must be 1 when calibration.method is 'none'", "calibration.temperature")
+    return calibration

@@ -5,8 +5,10 @@
 
 `graph` (`deploy.graph.DetectorGraph`) maps (ranges (B, H) metres, wheel_speeds (B, 2) m/s) to
 class probabilities (B, C) and, for generative networks, (mu, log_var) (B, d) each. The feature
-statistics written to `detector.json` are the float32 values inside the graph. The bundle is
-opened again under ONNX Runtime before this returns, so a bundle that is written also loads.
+statistics written to `detector.json` are the float32 values inside the graph, and so is its
+temperature (`calibration`: method "temperature" where the graph divides the logits by T). The
+bundle is opened again under ONNX Runtime before this returns, so a bundle that is written also
+loads.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.deploy.spec import (
     METADATA_KEY,
     ONNX_FILE,
+    Calibration,
     DetectorSpec,
     GraphInfo,
     InputPolicy,
@@ -93,6 +96,11 @@ def write_bundle(
         model=GraphInfo(file=ONNX_FILE, sha256="", opset=OPSET, inputs={}, outputs={}),
         decision=decision or DecisionSettings(),
         inputs=inputs or InputPolicy(),
+        calibration=(
+            Calibration("temperature", graph.temperature)
+            if graph.temperature != 1.0
+            else Calibration()
+        ),
     )
     partial = out / f".{ONNX_FILE}.partial"
     export_onnx(graph, partial, robot.n_beams, outputs)

@@ -28,6 +28,8 @@ from svae_lab.evaluation.calibration import fit_temperature
 from svae_lab.evaluation.scoring import EvaluationSettings, score_outputs
 
 CALIBRATIONS = ("none", "temperature")
+CALIBRATION_FILE = "calibration.json"
+"""Beside the run's network in `model/`: {"method": "temperature", "temperature": T}."""
 
 
 def test_scores(
@@ -67,10 +69,33 @@ def test_scores(
                 json.dumps(calibrated.reliability.to_dict())
             )
             (out_dir / "model").mkdir(exist_ok=True)
-            (out_dir / "model" / "calibration.json").write_text(
+            (out_dir / "model" / CALIBRATION_FILE).write_text(
                 json.dumps({"method": "temperature", "temperature": temperature}, indent=2) + "\n"
             )
     return metrics
+
+
+def read_temperature(model_dir: Path) -> float:
+    """The temperature a run fitted (its `model/calibration.json`); 1.0 if it fitted none.
+
+    Raises:
+        ValueError: naming the file and the key, for a file that does not hold a T > 0.
+    """
+    path = Path(model_dir) / CALIBRATION_FILE
+    if not path.is_file():
+        return 1.0
+    try:
+        saved = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path}: line {error.lineno}: not valid JSON ({error.msg})") from None
+    if not isinstance(saved, dict) or saved.get("method") != "temperature":
+        raise ValueError(f"{path}: key 'method': expected 'temperature', got {saved!r}")
+    temperature = saved.get("temperature")
+    if isinstance(temperature, bool) or not isinstance(temperature, int | float):
+        raise ValueError(f"{path}: key 'temperature': expected a number, got {temperature!r}")
+    if not (np.isfinite(temperature) and temperature > 0):
+        raise ValueError(f"{path}: key 'temperature': must be finite and > 0, got {temperature}")
+    return float(temperature)
 
 
 @torch.no_grad()
