@@ -22,6 +22,7 @@ A scan's latency is from its callback's start to its three outputs published.
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 import time
@@ -208,6 +209,10 @@ def main() -> None:
         publish_decision.publish(Int8(data=out.decision))
         latency.add(message.header.stamp.to_nsec(), time.perf_counter() - start)
 
+    # What is loaded by now (torch, ONNX Runtime, the bundle: ~190 000 objects) goes to the
+    # permanent generation, so a full collection during a scan walks only what scans make
+    # (62 ms before, 0.004 ms after, measured in a process that imports the Detector).
+    gc.freeze()
     rospy.Subscriber(ros.wheel_topic, wheel_class, on_wheel, queue_size=10)
     if ros.reset_topic:
         rospy.Subscriber(ros.reset_topic, Empty, on_reset, queue_size=10)
