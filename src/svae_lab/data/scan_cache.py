@@ -13,8 +13,9 @@ is written, so reading the cache checks nothing again.
 
 `ScanStore` reads the file through `pyarrow.memory_map` and copies only the rows asked for. The
 pages a process has touched in a mapping count as its resident memory until the mapping goes,
-so after `MAP_BUDGET_BYTES` of rows the store drops its mapping and maps the file again: the
-operating system's page cache keeps the data, and the process's memory stays bounded.
+and Linux maps `FAULT_AROUND_BYTES` around each page it faults in (a random 4 kB row costs
+64 kB), so once `MAP_BUDGET_BYTES` may be mapped the store drops its mapping and maps the file
+again: the operating system's page cache keeps the data, and the process's memory stays bounded.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from svae_lab.robot import RobotConfig
 CACHE_VERSION = 1  # bump when the cache's layout changes
 CACHE_DIR = "cache"
 MAP_BUDGET_BYTES = 256 * 2**20
+FAULT_AROUND_BYTES = 64 * 2**10  # Linux maps this much of a file around each page it faults in
 STEP_COLUMNS = ("t", "v_left", "v_right", "label", "reset")
 
 
@@ -140,7 +142,9 @@ class ScanStore:
         reader = self._open()
         metadata = reader.schema.metadata
         self.range_scale = np.float32(RANGE_SCALE[metadata[b"range_units"].decode()])
-        self.n_beams = reader.schema.field("ranges").type.list_size
+        ranges_type = reader.schema.field("ranges").type
+        self.n_beams = ranges_type.list_size
+        self.row_bytes = self.n_beams * ranges_type.value_type.bit_width // 8
         self.runs = []
         for index, run_id in enumerate(metadata[b"run_ids"].decode().split("\n")):
             batch = reader.get_batch(index)
@@ -188,9 +192,11 @@ class ScanStore:
         bounds = np.flatnonzero(np.diff(runs[order])) + 1
         for group in np.split(order, bounds) if len(rows) else []:
             run = int(runs[group[0]])
-            view = self._view(run)
-            out[group] = view[rows[group] - self.starts[run]]
-            self._touched += len(group) * view.strides[0]
+            out[group] = self._view(run)[rows[group] - self.starts[run]]
+        # The windows the rows' pages are mapped in (by position in the dataset: close enough).
+        first_bytes = rows * self.row_bytes
+        windows = np.r_[first_bytes, first_bytes + self.row_bytes - 1] // FAULT_AROUND_BYTES
+        self._touched += len(np.unique(windows)) * FAULT_AROUND_BYTES
         out *= self.range_scale  # as `read_dataset` scales: float32 values × float32 factor
         return out
 
