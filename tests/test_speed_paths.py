@@ -49,6 +49,29 @@ def test_reused_memory_is_not_page_faulted_again():
     assert reused < default / 4
 
 
+RELEASE = """
+import sys, numpy as np
+from svae_lab.allocator import release_freed_memory, reuse_freed_memory
+def rss_mb():
+    return int(open("/proc/self/statm").read().split()[1]) * 4096 / 2**20
+assert reuse_freed_memory()
+block = np.ones(50_000_000)  # 400 MB from the heap, touched
+del block
+kept = rss_mb()
+release_freed_memory()
+print(kept, rss_mb())
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_memory_kept_for_reuse_is_given_back_at_the_end_of_a_job():
+    done = subprocess.run(
+        [sys.executable, "-c", RELEASE], capture_output=True, text=True, check=True
+    )
+    kept, released = map(float, done.stdout.split())
+    assert kept - released > 300  # the freed 400 MB stayed in the process until released
+
+
 def draws(tiny_dataset, interval_s: float, monkeypatch) -> tuple[int, int]:
     """(redraws of the training bar, batches per epoch) over 2 epochs."""
     calls = []

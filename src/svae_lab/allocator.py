@@ -25,6 +25,7 @@ M_MMAP_MAX = -4
 INT_MAX = 2**31 - 1
 
 _applied = False
+_libc = None
 
 
 def reuse_freed_memory() -> bool:
@@ -37,6 +38,7 @@ def reuse_freed_memory() -> bool:
     shrinking, so the pages of last step's gradients serve the next step's. The cost is that a
     process keeps its peak memory until it exits, and fragments it more: ≈ 3 % more peak RSS over
     80 svae_uni steps, but 2.1 GB instead of 1.7 GB for the largest job process of the paper sweep.
+    `release_freed_memory` at the end of each job gives the heap back before the next one.
 
     Returns:
         True where the setting is in force (glibc), False where the C library has no `mallopt`.
@@ -53,6 +55,16 @@ def reuse_freed_memory() -> bool:
         return False
     mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
     mallopt.restype = ctypes.c_int
+    global _libc
+    _libc = libc
     libc.malloc_trim(0)
     _applied = bool(mallopt(M_MMAP_MAX, 0)) and bool(mallopt(M_TRIM_THRESHOLD, INT_MAX))
     return _applied
+
+
+def release_freed_memory() -> None:
+    """Hand the heap's free pages back to the system (`malloc_trim(0)`), where
+    `reuse_freed_memory` is in force: at the end of a job, so that the next job a reused worker
+    process runs starts from the memory it needs, not from the last job's peak."""
+    if _libc is not None:
+        _libc.malloc_trim(0)

@@ -11,6 +11,7 @@ wraps it and returns the selection metric for sweepers. The weights of the epoch
 
 from __future__ import annotations
 
+import gc
 import sys
 import tempfile
 import time
@@ -24,7 +25,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig, OmegaConf
 
-from svae_lab.allocator import reuse_freed_memory
+from svae_lab.allocator import release_freed_memory, reuse_freed_memory
 from svae_lab.artifacts import write_artifacts
 from svae_lab.builders import (
     build_datamodule,
@@ -90,6 +91,9 @@ def train(cfg: DictConfig) -> dict[str, float]:
             write_artifacts(model, datamodule, robot, Path(tmp) / "out")
             run.log_artifacts(Path(tmp) / "out")
             run.log_artifacts(Path(tmp) / "scores")  # PR curve, reliability bins
+    del model, trainer, datamodule, best
+    gc.collect()  # Lightning's trainer and module refer to each other
+    release_freed_memory()  # a reused worker process's next job starts from what it needs
     report(
         f"kappa {metrics['test/kappa']:.3f}, avg acc {metrics['test/avg_acc']:.3f}, "
         f"{metrics['time/train_s']:.0f} s (run {record.run_id})"
