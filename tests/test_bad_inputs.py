@@ -227,7 +227,7 @@ def all_steps_as_test_fraction(tmp_path):
 
 CASES = [
     # item 2: the destination of an import
-    (non_empty_destination, r"out: not empty; importing into it would mix old and new files"),
+    (non_empty_destination, r"out: not empty; writing into it would mix old and new files"),
     (overwrite_of_a_folder_that_is_no_dataset, r"out: not empty and not a run-log dataset"),
     (existing_dataset_without_overwrite, r"out: not empty.*pass --overwrite"),
     # item 3: no line is taken for a header unless it is made of column names

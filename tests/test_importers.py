@@ -9,8 +9,8 @@ import pytest
 
 from authors_factory import write_authors_run
 from svae_lab.data.importers.authors import import_authors_csv
-from svae_lab.data.importers.writer import OWNER_FILE
 from svae_lab.data.runlog import RunLogError, read_dataset
+from svae_lab.data.swap import OWNER_FILE
 from svae_lab.provenance import process_tags
 from svae_lab.robot import load_robot
 
@@ -138,7 +138,7 @@ def test_the_partial_sibling_of_a_killed_import_is_removed_by_the_next_import(tm
     hanging = subprocess.Popen([sys.executable, "-c", HANGING_IMPORT, source, destination])
     try:
         deadline = time.monotonic() + 300
-        while not list(tmp_path.glob(".dataset.partial-*/runs/*.parquet")):
+        while not list(tmp_path.glob(".dataset.partial-*/dataset/runs/*.parquet")):
             assert hanging.poll() is None, "the import ended before it could be killed"
             assert time.monotonic() < deadline, "the import wrote no run in 300 s"
             time.sleep(0.05)
@@ -150,7 +150,7 @@ def test_the_partial_sibling_of_a_killed_import_is_removed_by_the_next_import(tm
     assert not destination.exists()
     # Siblings of a writer that still runs (this process), or whose owner is unknown, stay.
     running = tmp_path / ".dataset.partial-running"
-    (running / "runs").mkdir(parents=True)
+    (running / "dataset" / "runs").mkdir(parents=True)
     (running / OWNER_FILE).write_text(json.dumps(process_tags()))
     unknown = tmp_path / ".dataset.partial-unknown"
     unknown.mkdir()

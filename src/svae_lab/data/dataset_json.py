@@ -18,6 +18,7 @@ from svae_lab.data.schema import (
     RunLogError,
     check_run_id,
 )
+from svae_lab.data.swap import recover_interrupted
 from svae_lab.json_file import read_json_file
 from svae_lab.robot import RobotConfig
 
@@ -39,6 +40,8 @@ _INFO_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
 def read_info(root: str | Path) -> DatasetInfo:
     """Read and check `dataset.json`: every field present, of its type, and sensible."""
     path = Path(root) / "dataset.json"
+    if not path.exists():  # a writer killed while swapping datasets may have left none here
+        recover_interrupted(Path(root))
     raw = read_json_file(path, RunLogError, "a run-log dataset needs a dataset.json")
     if not isinstance(raw, dict):
         raise RunLogError(f"{path}: expected a JSON object at the top level")

@@ -1,24 +1,24 @@
-"""The one way importers write a dataset: validated, into a temporary sibling, renamed into place.
+"""The one way importers and the simulator write a dataset: validated, into a temporary sibling,
+renamed into place.
 
     with DatasetWriter(destination, info, overwrite=False) as writer:
         writer.add(run, locate)        # validated with the reader's checks, then written
 
 Nothing is written at `destination` until every run has been added and checked: the runs go to
 a hidden sibling folder (`.<name>.partial-<random>`), and only a complete dataset is renamed into
-place. A failure (bad data, a full disk, Ctrl-C) removes the sibling and leaves `destination` as
-it was. `destination` must be missing or empty; with `overwrite=True` an existing run-log dataset
-(a folder with a `dataset.json`) is replaced, and nothing else ever is. A process killed with
-SIGKILL can leave the hidden sibling behind, never a half-written `destination`; the sibling
-names its owner (`OWNER_FILE`: host, boot and process), and the next writer of the same
-destination removes the siblings whose owner is gone (`remove_stale_partials`).
+place (`swap.move_into_place`). A failure (bad data, a full disk, Ctrl-C) removes the sibling and
+leaves `destination` as it was. `destination` must be missing or empty; with `overwrite=True` an
+existing run-log dataset (a folder with a `dataset.json`) is replaced, and nothing else ever is.
+A process killed with SIGKILL can leave hidden siblings behind, never a half-written
+`destination`; each names its owner (host, boot and process), and the next writer (or reader) of
+the same destination removes those whose owner is gone, finishing or undoing a swap that was
+cut between its two renames (`swap.recover_interrupted`).
 """
 
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import tempfile
 import threading
 from collections.abc import Callable
 from dataclasses import asdict
@@ -34,29 +34,15 @@ from svae_lab.data.runlog import (
     find_problem,
     write_run,
 )
-from svae_lab.provenance import process_gone, process_tags
+from svae_lab.data.swap import (
+    CONTENT,
+    move_into_place,
+    new_sibling,
+    recover_interrupted,
+)
 
 Locate = Callable[[RunProblem], str]
 """Where a problem is in the source (file, line, column, field), for the error message."""
-
-OWNER_FILE = ".owner.json"
-"""In a partial sibling: `provenance.process_tags()` of the process writing it."""
-
-
-def remove_stale_partials(destination: Path) -> list[Path]:
-    """Remove the hidden siblings that writers of `destination` killed before they finished left
-    behind: those whose owner (`OWNER_FILE`) is certainly gone. A sibling whose owner may still
-    run, runs on another host or is not recorded yet is left alone. Returns what was removed."""
-    removed = []
-    for partial in sorted(destination.parent.glob(f".{destination.name}.partial-*")):
-        try:
-            owner = json.loads((partial / OWNER_FILE).read_text())
-        except (OSError, ValueError):
-            continue  # being created, or not ours
-        if isinstance(owner, dict) and process_gone(owner):
-            shutil.rmtree(partial, ignore_errors=True)
-            removed.append(partial)
-    return removed
 
 
 def check_destination(destination: Path, overwrite: bool) -> None:
@@ -69,7 +55,7 @@ def check_destination(destination: Path, overwrite: bool) -> None:
         return
     if not overwrite:
         raise RunLogError(
-            f"{destination}: not empty; importing into it would mix old and new files. "
+            f"{destination}: not empty; writing into it would mix old and new files. "
             "Choose a new folder, or pass --overwrite to replace the dataset there"
         )
     if not (destination / "dataset.json").is_file():
@@ -89,6 +75,7 @@ class DatasetWriter:
         self.destination = Path(destination).absolute()
         self.info = info
         self.overwrite = overwrite
+        recover_interrupted(self.destination)  # first: a swap cut short may have left no dataset
         check_destination(self.destination, overwrite)
         self._runs: dict[str, int] = {}
         self._lock = threading.Lock()
@@ -96,14 +83,8 @@ class DatasetWriter:
 
     def __enter__(self) -> DatasetWriter:
         self.destination.parent.mkdir(parents=True, exist_ok=True)
-        remove_stale_partials(self.destination)
-        self._partial = Path(
-            tempfile.mkdtemp(
-                prefix=f".{self.destination.name}.partial-", dir=self.destination.parent
-            )
-        )
-        (self._partial / OWNER_FILE).write_text(json.dumps(process_tags()))
-        (self._partial / "runs").mkdir()
+        self._partial = new_sibling(self.destination, "partial")
+        (self._partial / CONTENT / "runs").mkdir(parents=True)
         return self
 
     def add(self, run: RunLog, locate: Locate | None = None) -> None:
@@ -125,7 +106,9 @@ class DatasetWriter:
             if run.run_id in self._runs:
                 raise RunLogError(f"run {run.run_id!r}: two runs have this id")
             self._runs[run.run_id] = run.n_steps
-        write_run(self._partial / "runs" / f"{run.run_id}.parquet", run, self.info.n_beams)
+        write_run(
+            self._partial / CONTENT / "runs" / f"{run.run_id}.parquet", run, self.info.n_beams
+        )
 
     def __exit__(
         self,
@@ -144,20 +127,8 @@ class DatasetWriter:
         if not self._runs:
             raise RunLogError(f"{self.destination}: nothing to write, no run was imported")
         self.info.runs = dict(sorted(self._runs.items()))
-        (partial / OWNER_FILE).unlink()
-        (partial / "dataset.json").write_text(json.dumps(asdict(self.info), indent=2) + "\n")
+        # written last: a `dataset.json` marks the new dataset complete (`recover_interrupted`)
+        text = json.dumps(asdict(self.info), indent=2) + "\n"
+        (partial / CONTENT / "dataset.json").write_text(text)
         check_destination(self.destination, self.overwrite)  # again: time has passed
-        if self.destination.exists() and any(self.destination.iterdir()):
-            # swap: the old dataset moves aside whole, the new one takes its name, the old goes
-            replaced = Path(
-                tempfile.mkdtemp(
-                    prefix=f".{self.destination.name}.old-", dir=self.destination.parent
-                )
-            )
-            os.replace(self.destination, replaced / "dataset")
-            os.replace(partial, self.destination)
-            shutil.rmtree(replaced, ignore_errors=True)
-        else:
-            if self.destination.exists():
-                self.destination.rmdir()
-            os.replace(partial, self.destination)
+        move_into_place(partial, self.destination)

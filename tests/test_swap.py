@@ -1,0 +1,99 @@
+"""A writer killed while it swaps a new dataset in for an old one (issue 11): the states it can
+leave on disk, built by hand with a dead owner, and what the next reader or writer makes of them."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from runlog_factory import make_dataset
+from svae_lab.data.importers.writer import DatasetWriter
+from svae_lab.data.runlog import DatasetInfo, RunLogError, read_dataset
+from svae_lab.data.swap import CONTENT, NEW_KEY, OWNER_FILE
+from svae_lab.provenance import process_tags
+from svae_lab.robot import load_robot
+
+ROBOT = load_robot("terrasentia")
+INFO = DatasetInfo.for_robot(ROBOT, source={"factory": "tests"})
+
+
+def dead_owner(**more: str) -> dict[str, str]:
+    """The process tags of a process of this host that has ended."""
+    ended = subprocess.Popen([sys.executable, "-c", ""])
+    ended.wait()
+    return {**process_tags(), "svae_lab.pid": str(ended.pid), **more}
+
+
+def sibling(parent, name, dataset_runs, owner):
+    """A hidden sibling `name` holding `owner` and, if `dataset_runs`, a dataset of that many."""
+    folder = parent / name
+    folder.mkdir()
+    (folder / OWNER_FILE).write_text(json.dumps(owner))
+    if dataset_runs:
+        make_dataset(folder / CONTENT, ROBOT, n_runs=dataset_runs, n_steps=12)
+    return folder
+
+
+def interrupted(tmp_path, state, owner=None):
+    """`DEST` and its siblings as a writer replacing a 2-run dataset by a 3-run one leaves them
+    when killed at `state`."""
+    destination = tmp_path / "dataset"
+    owner = owner or dead_owner(**{NEW_KEY: ".dataset.partial-k1"})
+    if state == "before the swap":  # `.old-` made, nothing moved yet
+        make_dataset(destination, ROBOT, n_runs=2, n_steps=12)
+        sibling(tmp_path, ".dataset.old-k1", 0, owner)
+        sibling(tmp_path, ".dataset.partial-k1", 3, owner)
+    elif state == "between the renames":  # the old one moved aside, the new one not yet in
+        sibling(tmp_path, ".dataset.old-k1", 2, owner)
+        sibling(tmp_path, ".dataset.partial-k1", 3, owner)
+    elif state == "between the renames, no new dataset":
+        sibling(tmp_path, ".dataset.old-k1", 2, owner)
+    elif state == "after the swap":  # the new one in place, the old one not deleted yet
+        make_dataset(destination, ROBOT, n_runs=3, n_steps=12)
+        sibling(tmp_path, ".dataset.old-k1", 2, owner)
+        sibling(tmp_path, ".dataset.partial-k1", 0, owner)
+    return destination
+
+
+@pytest.mark.parametrize(
+    ("state", "runs"),
+    [
+        ("before the swap", 2),
+        ("between the renames", 3),  # the new dataset was complete: the swap is finished
+        ("between the renames, no new dataset", 2),  # the old one is restored
+        ("after the swap", 3),
+    ],
+)
+def test_a_swap_killed_at_any_point_leaves_one_whole_dataset_and_no_siblings(tmp_path, state, runs):
+    destination = interrupted(tmp_path, state)
+    # Opening it restores a missing dataset; a dataset in place is read as it is.
+    assert len(read_dataset(destination, ROBOT).runs) == runs
+    assert sorted(p.name for p in destination.iterdir()) == ["dataset.json", "runs"]
+    # The next writer of it removes what is left, before it checks the destination.
+    DatasetWriter(destination, INFO, overwrite=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dataset"]
+    assert len(read_dataset(destination, ROBOT).runs) == runs
+
+
+def test_the_next_writer_recovers_before_it_checks_the_destination(tmp_path):
+    destination = interrupted(tmp_path, "between the renames, no new dataset")
+    with pytest.raises(RunLogError, match="not empty.*pass --overwrite"):
+        DatasetWriter(destination, INFO)  # the old dataset is back, so it is not written over
+    assert len(read_dataset(destination).runs) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dataset"]
+
+
+def test_a_swap_whose_owner_may_still_run_is_left_alone(tmp_path):
+    live = {**process_tags(), NEW_KEY: ".dataset.partial-k1"}
+    destination = interrupted(tmp_path, "between the renames", owner=live)
+    unknown = tmp_path / ".dataset.old-unknown"  # no owner recorded yet
+    os.mkdir(unknown)
+    with pytest.raises(RunLogError, match="dataset.json"):
+        read_dataset(destination)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        ".dataset.old-k1",
+        ".dataset.old-unknown",
+        ".dataset.partial-k1",
+    ]
