@@ -1,5 +1,6 @@
 """The field simulator: determinism, sensors, physical sanity, the cached benchmark."""
 
+import json
 import math
 
 import numpy as np
@@ -14,6 +15,7 @@ from svae_lab.data.features import (
     sector_means,
 )
 from svae_lab.data.runlog import RunLog, read_dataset
+from svae_lab.data.swap import OWNER_FILE
 from svae_lab.robot import load_robot
 from svae_lab.simulate import benchmark
 from svae_lab.simulate.benchmark import ensure_benchmark
@@ -195,3 +197,31 @@ def test_bad_simulator_config_names_the_key():
         load_simulator({"field": {"plant_spacing_m": [0.3, 0.1]}})
     with pytest.raises(ConfigError, match=r"simulator\.events\.weights\.crash"):
         load_simulator({"events": {"weights": {"crash": 1.0}}})
+
+
+def test_simulate_out_writes_as_the_importers_do(tmp_path, capsys):
+    from svae_lab.simulate.__main__ import main
+    from test_swap import dead_owner
+
+    config = tmp_path / "tiny3.yaml"
+    config.write_text("name: tiny3\nn_runs: 3\nrun_steps: [5, 8]\n")
+    out = tmp_path / "data"
+    killed = tmp_path / ".data.partial-killed"  # what a run killed while writing leaves
+    (killed / "dataset" / "runs").mkdir(parents=True)
+    (killed / OWNER_FILE).write_text(json.dumps(dead_owner()))
+    main([f"simulator={config}", "--out", str(out)])
+    assert len(read_dataset(out, TERRASENTIA).runs) == 3
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["data", "tiny3.yaml"]
+    # A second run refuses the dataset there, unless --overwrite; other files are never replaced.
+    with pytest.raises(SystemExit, match="data: not empty.*pass --overwrite"):
+        main([f"simulator={config}", "--out", str(out)])
+    config.write_text("name: tiny3\nn_runs: 4\nrun_steps: [5, 8]\n")
+    main([f"simulator={config}", "--out", str(out), "--overwrite"])
+    assert len(read_dataset(out, TERRASENTIA).runs) == 4
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("mine")
+    with pytest.raises(SystemExit, match="mine: not empty and not a run-log dataset"):
+        main([f"simulator={config}", "--out", str(mine), "--overwrite"])
+    assert (mine / "notes.txt").read_text() == "mine"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["data", "mine", "tiny3.yaml"]

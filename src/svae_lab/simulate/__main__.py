@@ -1,12 +1,14 @@
 """Write a simulated dataset (and optionally its preview figure).
 
     python -m svae_lab.simulate [robot=terrasentia] [simulator=default] [--out DIR] [--preview]
-                                [--force] [--bag OUT.bag [--run RUN_ID]]
+                                [--force] [--overwrite] [--bag OUT.bag [--run RUN_ID]]
 
 - `robot=` and `simulator=` name configs under `conf/robot/` and `conf/simulate/` (or YAML paths).
 - Without `--out` the dataset goes to the benchmark cache (`$SVAE_LAB_CACHE`, default
   `.cache/datasets` in the checkout) and is reused if it is already there; `--force` regenerates.
-- With `--out DIR` it is written to DIR (atomically, replacing what is there).
+- With `--out DIR` it is written to DIR as the importers write (`DatasetWriter`): DIR must be
+  new or empty, `--overwrite` replaces a run-log dataset there and nothing else; the dataset
+  appears whole or not at all, and what a killed earlier run left behind is removed.
 - `--preview` also writes `preview.png` (example scans per class, one run's wheel speeds) into
   the dataset directory.
 - `--bag OUT.bag` also writes one run (`--run`, default the first) as a ROS 1 bag with the robot's
@@ -16,17 +18,15 @@
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 from svae_lab.data.bag_writer import write_bag
-from svae_lab.data.runlog import read_dataset
+from svae_lab.data.importers.writer import DatasetWriter
+from svae_lab.data.runlog import RunLogError, read_dataset
 from svae_lab.robot import load_robot
-from svae_lab.simulate.benchmark import ensure_benchmark, write_benchmark
+from svae_lab.simulate.benchmark import benchmark_info, ensure_benchmark, iter_runs
 from svae_lab.simulate.config import load_simulator
 from svae_lab.simulate.preview import write_preview
 
@@ -39,11 +39,18 @@ def parse(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--out", type=Path, help="write the dataset here instead of the cache")
     parser.add_argument("--preview", action="store_true", help="also write preview.png")
     parser.add_argument("--force", action="store_true", help="regenerate a cached dataset")
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the run-log dataset already at --out (nothing else is ever replaced)",
+    )
     parser.add_argument("--bag", type=Path, help="also write one run as a ROS 1 bag here")
     parser.add_argument("--run", help="the run --bag writes (default: the first)")
     args = parser.parse_args(argv)
     if args.run is not None and args.bag is None:
         parser.error("--run names the run that --bag writes; give --bag too")
+    if args.overwrite and args.out is None:
+        parser.error("--overwrite replaces the dataset at --out; give --out too")
     args.robot, args.simulator = "terrasentia", "default"
     for item in args.overrides:
         key, sep, value = item.partition("=")
@@ -61,12 +68,12 @@ def main(argv: list[str] | None = None) -> Path:
         root = ensure_benchmark(robot, sim, force=args.force, progress=True)
     else:
         root = args.out
-        root.parent.mkdir(parents=True, exist_ok=True)
-        temporary = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
-        write_benchmark(robot, sim, temporary, progress=True)
-        if root.exists():
-            shutil.rmtree(root)
-        os.rename(temporary, root)
+        try:
+            with DatasetWriter(root, benchmark_info(robot, sim), args.overwrite) as writer:
+                for run in iter_runs(robot, sim, progress=True):
+                    writer.add(run)
+        except RunLogError as error:  # a DIR it may not write into: as the importers say it
+            sys.exit(f"svae_lab.simulate: {error}")
     dataset = read_dataset(root, robot)
     counts = ", ".join(f"{name} {n}" for name, n in dataset.class_counts().items())
     print(f"{root}: {len(dataset.runs)} runs, {dataset.n_steps} steps ({counts})")

@@ -87,11 +87,8 @@ def iter_runs(
     bar.close()
 
 
-def write_benchmark(
-    robot: RobotConfig, sim: SimulatorConfig, root: Path, progress: bool = False
-) -> Path:
-    """Simulate and write a dataset to `root` (not atomic; see `ensure_benchmark`)."""
-    runs = iter_runs(robot, sim, progress=progress)
+def benchmark_info(robot: RobotConfig, sim: SimulatorConfig) -> DatasetInfo:
+    """The `dataset.json` of a simulated dataset, before its runs are listed."""
     source: dict[str, Any] = {
         "kind": "simulator",
         "simulator": sim.name,
@@ -99,7 +96,15 @@ def write_benchmark(
         "version": SIMULATOR_VERSION,
         "config": asdict(sim),
     }
-    return write_dataset(root, DatasetInfo.for_robot(robot, source=source), runs)
+    return DatasetInfo.for_robot(robot, source=source)
+
+
+def write_benchmark(
+    robot: RobotConfig, sim: SimulatorConfig, root: Path, progress: bool = False
+) -> Path:
+    """Simulate and write a dataset to `root` (not atomic; see `ensure_benchmark`)."""
+    runs = iter_runs(robot, sim, progress=progress)
+    return write_dataset(root, benchmark_info(robot, sim), runs)
 
 
 def ensure_benchmark(
