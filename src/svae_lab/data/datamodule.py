@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import hashlib
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, make_dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, get_type_hints
 
 import lightning as L
 import numpy as np
@@ -58,29 +58,57 @@ AUGMENTATION_MODES = ("fresh", "fixed", "none")
 STORAGE_MODES = ("memory", "mmap", "auto")
 
 
-@dataclass
-class DataConfig:
-    """The schema of conf/data/*.yaml (`defaults: [base_data, _self_]`): the arguments of
-    `FieldDataModule`, and `path` / `simulator` / `cache_dir`, which
-    `svae_lab.builders.dataset_path` resolves to its `path`."""
+@dataclass(frozen=True)
+class DataSettings:
+    """How `FieldDataModule` splits, balances and batches the runs it reads (its keyword
+    arguments; see its docstring), checked on construction with the config key in the error."""
 
-    path: str | None = None
-    simulator: Any = "default"
-    cache_dir: str | None = None
+    # seed of the run split and the under-sampling, fixed by default so that the training seed
+    # varies only the weights, as in the paper
     split_seed: int = 0
     test_fraction: float = 0.2
     val_fraction: float = 0.1
     batch_size: int = 64
     eval_batch_size: int = 1024
-    balance: dict[str, ClassBalance] | None = None
+    balance: dict[str, ClassBalance] | None = None  # per class name; None: the robot config's
     augmentation: str = "fresh"
     range_noise: float = 0.1
     sector_noise: float = 0.4
     sector_features: str = "mean"
-    storage: str = "auto"
+    storage: str = "auto"  # memory, mmap or auto (module docstring); the module's storage_used
     mmap_threshold_gb: float = 1.0
 
+    def __post_init__(self) -> None:
+        if self.storage not in STORAGE_MODES:
+            raise ConfigError(
+                f"data.storage: must be one of {list(STORAGE_MODES)}, got {self.storage!r}"
+            )
+        if not self.mmap_threshold_gb > 0:
+            raise ConfigError(f"data.mmap_threshold_gb: must be > 0, got {self.mmap_threshold_gb}")
+        if self.augmentation not in AUGMENTATION_MODES:
+            raise ConfigError(
+                f"data.augmentation: must be one of {list(AUGMENTATION_MODES)}, "
+                f"got {self.augmentation!r}"
+            )
+        check_sector_features(self.sector_features)
+        if self.batch_size <= 0:
+            raise ConfigError(f"data.batch_size: must be a positive integer, got {self.batch_size}")
 
+
+# The schema of conf/data/*.yaml (`defaults: [base_data, _self_]`): where the runs come from
+# (`path` / `simulator` / `cache_dir`, which `svae_lab.builders.dataset_path` resolves to the
+# module's `path`), then the `DataSettings`, with their defaults, in their order. Mutable, as
+# Hydra needs it; the fields are not written twice.
+_SETTINGS_TYPES = get_type_hints(DataSettings)
+DataConfig = make_dataclass(
+    "DataConfig",
+    [
+        ("path", str | None, None),
+        ("simulator", Any, "default"),
+        ("cache_dir", str | None, None),
+        *((f.name, _SETTINGS_TYPES[f.name], f.default) for f in fields(DataSettings)),
+    ],
+)
 ConfigStore.instance().store(group="data", name="base_data", node=DataConfig)
 
 
@@ -99,88 +127,50 @@ class FieldDataModule(L.LightningDataModule):
         robot: the robot whose logs these are (beam count and classes are checked on read).
         path: a run-log directory (`svae_lab.builders.dataset_path` resolves the config's,
             which may be the simulated benchmark).
-        split_seed: seed of the run split and the under-sampling, fixed by default so that the
-            training seed varies only the weights, as in the paper.
         seed: seed of the shuffling and the augmentation noise.
-        balance: per class name `{keep, copies}`; None uses the robot config's `balance`.
-        storage: `memory`, `mmap` or `auto` (module docstring); `storage_used` says which.
+        **settings: the fields of `DataSettings` (`split_seed`, `batch_size`, `balance`, …),
+            kept as `settings`; `class_balance` is `balance` resolved for the robot's classes.
 
     After `setup`, `dataset` keeps the data's root and manifest but not its raw runs: the
     train/val/test splits hold the features, and the raw scans would double the memory.
     """
 
-    def __init__(
-        self,
-        robot: RobotConfig,
-        path: str | Path,
-        split_seed: int = 0,
-        seed: int = 0,
-        test_fraction: float = 0.2,
-        val_fraction: float = 0.1,
-        batch_size: int = 64,
-        eval_batch_size: int = 1024,
-        balance: dict[str, Any] | None = None,
-        augmentation: str = "fresh",
-        range_noise: float = 0.1,
-        sector_noise: float = 0.4,
-        sector_features: str = "mean",
-        storage: str = "auto",
-        mmap_threshold_gb: float = 1.0,
-    ):
+    def __init__(self, robot: RobotConfig, path: str | Path, seed: int = 0, **settings: Any):
         super().__init__()
-        if storage not in STORAGE_MODES:
-            raise ConfigError(
-                f"data.storage: must be one of {list(STORAGE_MODES)}, got {storage!r}"
-            )
-        if not mmap_threshold_gb > 0:
-            raise ConfigError(f"data.mmap_threshold_gb: must be > 0, got {mmap_threshold_gb}")
-        if augmentation not in AUGMENTATION_MODES:
-            raise ConfigError(
-                f"data.augmentation: must be one of {list(AUGMENTATION_MODES)}, "
-                f"got {augmentation!r}"
-            )
-        check_sector_features(sector_features)
-        if batch_size <= 0:
-            raise ConfigError(f"data.batch_size: must be a positive integer, got {batch_size}")
         self.robot = robot
         self.path = Path(path)
-        self.split_seed = split_seed
         self.seed = seed
-        self.test_fraction = test_fraction
-        self.val_fraction = val_fraction
-        self.batch_size = batch_size
-        self.eval_batch_size = eval_batch_size
-        given = robot.balance if balance is None else balance
-        self.balance = balance_rules(given, robot.class_names, f"robot '{robot.name}'")
-        self.augmentation = augmentation
-        self.range_noise = range_noise
-        self.sector_noise = sector_noise
-        self.sector_features = sector_features
-        self.storage = storage
-        self.mmap_threshold_gb = mmap_threshold_gb
+        self.settings = DataSettings(**settings)
+        given = robot.balance if self.settings.balance is None else self.settings.balance
+        self.class_balance = balance_rules(given, robot.class_names, f"robot '{robot.name}'")
         self.storage_used: str | None = None
         self.dataset: Dataset | None = None
 
     def setup(self, stage: str | None = None) -> None:
         if self.dataset is not None:
             return
+        settings = self.settings
         info = read_info(self.path)
-        self.storage_used = storage_for(info, self.storage, self.mmap_threshold_gb)
+        self.storage_used = storage_for(info, settings.storage, settings.mmap_threshold_gb)
         if self.storage_used == "mmap":
             scans = ScanStore(ensure_scan_cache(self.path, self.robot))
             runs = scans.runs
 
             def gather(ids):
-                return mapped_split(scans, ids, self.robot, self.sector_features)
+                return mapped_split(scans, ids, self.robot, settings.sector_features)
         else:
             runs = read_dataset(self.path, self.robot).runs
             by_id = {run.run_id: run for run in runs}
 
             def gather(ids):
-                return memory_split([by_id[i] for i in ids], self.robot, self.sector_features)
+                return memory_split([by_id[i] for i in ids], self.robot, settings.sector_features)
 
         self.run_split: RunSplit = split_runs(
-            runs, self.robot.n_classes, self.test_fraction, self.val_fraction, self.split_seed
+            runs,
+            self.robot.n_classes,
+            settings.test_fraction,
+            settings.val_fraction,
+            settings.split_seed,
         )
         self.train_split = gather(self.run_split.train)
         self.val_split = gather(self.run_split.val)
@@ -188,25 +178,26 @@ class FieldDataModule(L.LightningDataModule):
         self.dataset = Dataset(self.path, info, runs=[])  # see docstring
         self.stats = FeatureStats.fit(self.train_split.x_l)
         self._balanced_originals, self._copy_rows = balance_plan(
-            self.train_split.y, self.balance, self.split_seed
+            self.train_split.y, self.class_balance, settings.split_seed
         )
-        if self.augmentation != "fresh":  # drawn once; "fresh" draws them each epoch instead
+        if settings.augmentation != "fresh":  # drawn once; "fresh" draws them each epoch instead
             self._fixed_copies = self._copies(np.random.default_rng(self.seed))
 
     def _copies(self, rng: np.random.Generator) -> tuple:
         """The epoch's copies: in memory (x_h, x_l) arrays; memory-mapped the `CopyNoise` of
         their scans (None without noise) and their x_l, from the same draws."""
+        settings = self.settings
         x_l = self.train_split.x_l[self._copy_rows]
-        columns = sector_columns(self.robot, self.sector_features)
+        columns = sector_columns(self.robot, settings.sector_features)
         if self.storage_used == "mmap":
-            if self.augmentation == "none":
+            if settings.augmentation == "none":
                 return None, x_l.copy()
             noise = CopyNoise(rng, len(self._copy_rows), self.robot.n_beams)
-            return noise, noisy_sectors(x_l, rng, self.sector_noise, columns)
+            return noise, noisy_sectors(x_l, rng, settings.sector_noise, columns)
         x_h = self.train_split.x_h[self._copy_rows]
-        if self.augmentation == "none":
+        if settings.augmentation == "none":
             return x_h, x_l.copy()
-        return noisy_copies(x_h, x_l, rng, self.range_noise, self.sector_noise, columns)
+        return noisy_copies(x_h, x_l, rng, settings.range_noise, settings.sector_noise, columns)
 
     @property
     def n_train(self) -> int:
@@ -215,7 +206,7 @@ class FieldDataModule(L.LightningDataModule):
 
     @property
     def n_train_batches(self) -> int:
-        return math.ceil(self.n_train / self.batch_size)
+        return math.ceil(self.n_train / self.settings.batch_size)
 
     def train_class_counts(self) -> dict[str, int]:
         labels = self.train_split.y[np.concatenate([self._balanced_originals, self._copy_rows])]
@@ -238,7 +229,7 @@ class FieldDataModule(L.LightningDataModule):
         )
 
     def _epoch_copies(self, epoch: int) -> tuple:
-        if self.augmentation == "fresh":
+        if self.settings.augmentation == "fresh":
             return self._copies(np.random.default_rng([self.seed, epoch]))
         return self._fixed_copies
 
@@ -255,21 +246,22 @@ class FieldDataModule(L.LightningDataModule):
     def _mapped_train_epoch(self, epoch: int):
         noise, copy_x_l = self._epoch_copies(epoch)
         originals, rows, stats = self._balanced_originals, self._copy_rows, self.stats
-        split, range_noise = self.train_split, self.range_noise
+        split, range_noise = self.train_split, self.settings.range_noise
         return balanced_batches(split, originals, rows, noise, copy_x_l, stats, range_noise)
 
     def train_dataloader(self) -> InMemoryBatches:
+        epoch, batches = self._train_epoch, InMemoryBatches
         if self.storage_used == "mmap":
-            epoch = self._mapped_train_epoch
-            return IndexedBatches(epoch, self.n_train, self.batch_size, True, self.seed)
-        return InMemoryBatches(self._train_epoch, self.n_train, self.batch_size, True, self.seed)
+            epoch, batches = self._mapped_train_epoch, IndexedBatches
+        return batches(epoch, self.n_train, self.settings.batch_size, True, self.seed)
 
     def _eval_loader(self, split: Split) -> InMemoryBatches:
+        size = self.settings.eval_batch_size
         if self.storage_used == "mmap":
             batch_of = split_batches(split, self.stats)
-            return IndexedBatches(lambda _: batch_of, len(split), self.eval_batch_size, False, 0)
+            return IndexedBatches(lambda _: batch_of, len(split), size, False, 0)
         tensors = self._tensors(split.x_h, split.x_l, split.y)
-        return InMemoryBatches(lambda _: tensors, len(split), self.eval_batch_size, False, 0)
+        return InMemoryBatches(lambda _: tensors, len(split), size, False, 0)
 
     def val_dataloader(self) -> InMemoryBatches:
         # Without validation runs, model selection falls back to the training runs (unbalanced).
