@@ -10,8 +10,9 @@ from torch.nn import functional as F
 from torch.utils.data import DataLoader
 from torchmetrics.classification import MulticlassConfusionMatrix
 
+from svae_lab.evaluation import confusion as numpy_scores
 from svae_lab.models.base import FailureIdentifier, TaskSpec
-from svae_lab.models.metrics import average_accuracy, cohen_kappa, recall_per_class
+from svae_lab.models.metrics import average_accuracy, cohen_kappa, recall_per_class, scores
 
 CLASS_NAMES = ["normal", "row_collision", "untraversable_obstacle", "traversable_obstacle"]
 # Class 2 is never predicted; class 3 is predicted for actual 0 and 3.
@@ -41,6 +42,17 @@ def test_class_absent_from_actual_labels_is_left_out_of_the_average() -> None:
     counts = torch.tensor([[3, 1, 0], [1, 1, 0], [0, 0, 0]])
     assert torch.isnan(recall_per_class(counts)[2])
     assert average_accuracy(counts).item() == pytest.approx((0.75 + 0.5) / 2)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_numpy_scores_equal_the_torch_ones(seed: int) -> None:
+    """`evaluation.confusion` (predict, without torch) and `models.metrics` (training) agree."""
+    counts = np.random.default_rng(seed).integers(0, 50, size=(4, 4))
+    counts[seed % 4] = 0  # an absent actual class: NaN recall, left out of the average
+    mine, theirs = numpy_scores.scores(counts), scores(torch.from_numpy(counts))
+    assert mine["kappa"] == theirs["kappa"].item()
+    assert mine["avg_acc"] == theirs["avg_acc"].item()
+    np.testing.assert_array_equal(mine["recall"], theirs["recall"].numpy())
 
 
 class FixedPredictions(FailureIdentifier):

@@ -21,6 +21,7 @@ from typing import Any, TypeVar
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from svae_lab.config_error import ConfigError
 from svae_lab.paths import CONF_DIR
 
 T = TypeVar("T")
@@ -30,10 +31,6 @@ RENAMED_FOLDERS = {"simulate": "simulator", "tracking": "logger"}
 `conf/tracking/` ↔ `svae_lab/tracking.py`), with their old names, still read (with a warning)
 until the next release: files by `load_config`, Hydra groups on the command line by
 `renamed_overrides`."""
-
-
-class ConfigError(ValueError):
-    """A config failed validation; the message names the file (if any) and the key."""
 
 
 def load_config(schema: type[T], source: Any, group: str, folder: str | None = None) -> T:

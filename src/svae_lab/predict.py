@@ -9,6 +9,9 @@ bundle's robot. The Parquet file has one row per step: `run_id`, `step`, `t`, `p
 `label` (-1: unlabelled). Where labels exist it prints, and writes beside the Parquet file as
 `<out>.metrics.json`, the report's scores of the raw classes (kappa, per-class accuracy,
 confusion normalised per actual class) and the same of the held decisions.
+
+With DATA given it needs numpy, ONNX Runtime, pyarrow and tqdm, not torch, Lightning, MLflow or
+Hydra (tests/test_deploy_imports.py), so it runs where the detector runs.
 """
 
 from __future__ import annotations
@@ -22,19 +25,17 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-import torch
 from tqdm import tqdm
 
 from svae_lab.cli import run_command
-from svae_lab.config import ConfigError
+from svae_lab.config_error import ConfigError
 from svae_lab.data.dataset_json import first_mismatch
 from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, read_dataset, read_info
 from svae_lab.deploy.bundle import BundleError, DetectorSpec, read_spec
 from svae_lab.deploy.decision import decide
 from svae_lab.deploy.detector import Detector, ScanError
-from svae_lab.models.metrics import scores
+from svae_lab.evaluation.confusion import scores
 from svae_lab.report.stats import percent_predicted_by_actual
-from svae_lab.robot import load_robot
 
 CHUNK = 4096  # scans per ONNX Runtime call: large enough to amortise the call, small in memory
 
@@ -76,7 +77,7 @@ def metrics(label: np.ndarray, predicted: np.ndarray, class_names: list[str]) ->
     labelled = label >= 0
     counts = np.zeros((n_classes, n_classes), np.int64)  # rows: actual class
     np.add.at(counts, (label[labelled], predicted[labelled]), 1)
-    result = scores(torch.from_numpy(counts))
+    result = scores(counts)
     return {
         "kappa": float(result["kappa"]),
         "avg_acc": float(result["avg_acc"]),
@@ -166,7 +167,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def run() -> str:
         data = args.data
-        if data is None:
+        if data is None:  # the simulator and robot configs: not needed with a dataset
+            from svae_lab.robot import load_robot
             from svae_lab.simulate.benchmark import ensure_benchmark
 
             robot = load_robot(read_spec(args.bundle).robot.name)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from svae_lab.data.schema import (
     FORMAT_VERSION,
@@ -20,7 +20,9 @@ from svae_lab.data.schema import (
 )
 from svae_lab.data.swap import recover_interrupted
 from svae_lab.json_file import read_json_file
-from svae_lab.robot import RobotConfig
+
+if TYPE_CHECKING:
+    from svae_lab.robot import RobotConfig
 
 # field of dataset.json -> (accepted JSON types, what the message says is expected)
 _INFO_TYPES: dict[str, tuple[tuple[type, ...], str]] = {

@@ -20,12 +20,15 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from svae_lab.config import ConfigError
-from svae_lab.data.runlog import RunLog
-from svae_lab.robot import RobotConfig
+from svae_lab.config_error import ConfigError
+
+if TYPE_CHECKING:  # numpy only at import: the bundle reader on the robot uses this module
+    from svae_lab.data.schema import RunLog
+    from svae_lab.robot import RobotConfig
 
 SECTOR_FEATURES = ("mean", "authors_flags")
 CLEARANCE_M = 0.25  # the authors' clearance test: 250 mm
@@ -77,6 +80,16 @@ def sector_columns(robot: RobotConfig, sector_features: str = "mean") -> slice:
     """Where the sector features sit in x_l (the augmentation's noise applies to them)."""
     n_sectors = len(robot.sectors_deg)
     return slice(0, n_sectors) if sector_features == "authors_flags" else slice(2, 2 + n_sectors)
+
+
+def robot_sector_beams(robot: RobotConfig, sector_features: str = "mean") -> list[tuple[int, int]]:
+    """[start, stop) beams of each sector as this reading of x_l indexes them."""
+    slices = (
+        authors_sector_beams(robot)
+        if sector_features == "authors_flags"
+        else robot.sector_beam_slices
+    )
+    return [(part.start, part.stop) for part in slices]
 
 
 def check_sector_features(sector_features: str) -> None:

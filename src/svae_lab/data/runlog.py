@@ -19,6 +19,7 @@ import json
 from collections.abc import Iterable
 from dataclasses import asdict
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
@@ -37,7 +38,9 @@ from svae_lab.data.schema import (
     RunLogError,
     check_run_id,
 )
-from svae_lab.robot import RobotConfig
+
+if TYPE_CHECKING:
+    from svae_lab.robot import RobotConfig
 
 __all__ = [
     "COLUMNS",

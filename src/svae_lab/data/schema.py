@@ -17,11 +17,13 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from svae_lab.robot import RobotConfig
+if TYPE_CHECKING:
+    from svae_lab.robot import RobotConfig
+
 
 FORMAT_VERSION = 1
 COLUMNS = ("t", "ranges", "v_left", "v_right", "label", "reset")

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import onnxruntime as ort
@@ -36,7 +37,9 @@ from svae_lab.deploy.bundle import (
     read_spec,
 )
 from svae_lab.deploy.decision import DecisionState
-from svae_lab.robot import RobotConfig, load_robot
+
+if TYPE_CHECKING:
+    from svae_lab.robot import RobotConfig
 
 FLOAT32_INF_BITS = np.float32(np.inf).view(np.uint32)
 """+inf as a uint32 (0x7F800000): the largest bit pattern of a float32 range >= 0."""
@@ -148,6 +151,10 @@ class Detector:
         self.bundle = Path(bundle)
         self.spec, self.session = open_session(self.bundle, threads)
         if robot is not None:
+            # Only here: a robot config is read with OmegaConf, which the robot need not have
+            # to run a bundle (tests/test_deploy_imports.py).
+            from svae_lab.robot import load_robot
+
             self.spec.check_robot(
                 load_robot(robot), where=f"robot '{getattr(robot, 'name', robot)}'"
             )

@@ -27,8 +27,8 @@ from torch import Tensor, nn
 from svae_lab.data.features import (
     CLEARANCE_M,
     FeatureStats,
-    authors_sector_beams,
     check_sector_features,
+    robot_sector_beams,
 )
 from svae_lab.robot import RobotConfig
 
@@ -103,13 +103,3 @@ class Preprocessing(nn.Module):
         else:
             x_l = torch.cat([wheel_speeds, x_h @ self.sectors], dim=1)  # (B, L)
         return x_h, (x_l - self.mean) / self.std
-
-
-def robot_sector_beams(robot: RobotConfig, sector_features: str = "mean") -> list[tuple[int, int]]:
-    """[start, stop) beams of each sector as `data.features` indexes them for this reading."""
-    slices = (
-        authors_sector_beams(robot)
-        if sector_features == "authors_flags"
-        else robot.sector_beam_slices
-    )
-    return [(part.start, part.stop) for part in slices]

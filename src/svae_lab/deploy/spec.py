@@ -9,11 +9,13 @@ softmax. Format 1 bundles are still read: their graphs apply no temperature, so 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from svae_lab.data.features import robot_sector_beams
 from svae_lab.deploy.decision import DecisionSettings
-from svae_lab.deploy.preprocessing import robot_sector_beams
-from svae_lab.robot import RobotConfig
+
+if TYPE_CHECKING:  # a RobotConfig comes from the caller: reading a bundle needs no OmegaConf
+    from svae_lab.robot import RobotConfig
 
 FORMAT_VERSION = 2
 READABLE_FORMATS = (1, 2)

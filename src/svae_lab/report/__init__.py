@@ -8,9 +8,23 @@ Modules: `runs` (the sweep's runs, grouped into rows), `stats` (mean ± std, mer
 `tables` (Markdown, CSV, LaTeX), `figures` (PNG from the runs' artefacts), `markdown`
 (`report.md` section by section), `header`, `appendix_a`, `evaluation`, `robustness` and `paper`
 (the report's sections), `build` (`write_report`, which puts them together in `report.md`).
+
+`write_report` and `SweepNotFoundError` are imported on first use, so `report.stats` (used by
+`svae_lab.predict` on the robot) does not load MLflow or matplotlib.
 """
 
-from svae_lab.report.build import write_report
-from svae_lab.report.runs import SweepNotFoundError
+from typing import Any
 
 __all__ = ["SweepNotFoundError", "write_report"]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "write_report":
+        from svae_lab.report.build import write_report
+
+        return write_report
+    if name == "SweepNotFoundError":
+        from svae_lab.report.runs import SweepNotFoundError
+
+        return SweepNotFoundError
+    raise AttributeError(f"module 'svae_lab.report' has no attribute {name!r}")
