@@ -16,7 +16,11 @@ all), with the system period as the time step. It prints p50, p99, p99.9 and the
 needs while it has a core; the wall-clock tail adds the time other processes held it), the
 number of garbage collections that ran while timing (0: the step allocates nothing that
 survives it), and the batch throughput of `Detector.predict_proba` (what `svae_lab.predict`
-calls, 4096 scans per call) on `--batch-threads` threads in scans/s.
+calls, 4096 scans per call) on `--batch-threads` threads in scans/s. Then what the runtime costs a
+robot, each in a fresh interpreter: the time to import `svae_lab.deploy` and to import it with
+`Detector` (median of 5), and for each method the peak resident memory (VmHWM) of a process that
+loads the bundle into a `Detector` and steps 100 scans, with the training packages it loaded
+(none: tests/test_deploy_imports.py).
 
 The wall-clock p99 and beyond measure the machine as much as the code: on a shared machine other
 processes preempt the benchmark. The CPU, the load average before and after are printed with
@@ -30,7 +34,9 @@ import argparse
 import gc
 import os
 import platform
+import statistics
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -56,6 +62,22 @@ from svae_lab.train import compose_config
 
 WARMUP = 500
 PERCENTILES = (50.0, 99.0, 99.9)
+TRAINING_STACK = ("torch", "lightning", "mlflow", "hydra", "omegaconf", "onnx")
+IMPORT_TIME = "import time; start = time.perf_counter(); {}; print(time.perf_counter() - start)"
+# The child's peak RSS is VmHWM, not ru_maxrss: Linux carries the peak of the process image an
+# exec replaces into ru_maxrss, so a child of this (torch-sized) process would report ours.
+STEP_100 = """
+import re, sys
+import numpy as np
+from svae_lab.deploy import Detector
+detector = Detector(sys.argv[1])
+ranges, speeds = np.load(sys.argv[2]), np.load(sys.argv[3])
+for i in range(100):
+    detector.step(ranges[i], float(speeds[i, 0]), float(speeds[i, 1]), t=i * float(sys.argv[4]))
+loaded = [name for name in sys.argv[5].split(",") if name in sys.modules]
+peak_kib = re.search(r"VmHWM:\\s+(\\d+) kB", open("/proc/self/status").read()).group(1)
+print(int(peak_kib) / 1024, ",".join(loaded) or "none")
+"""
 
 
 class EagerDetector:
@@ -119,6 +141,26 @@ def batch_throughput(detector: Detector, ranges: np.ndarray, speeds: np.ndarray)
     return len(batch_r) / float(np.median(times))
 
 
+def fresh_python(*args: str) -> str:
+    return subprocess.run(
+        [sys.executable, *args], capture_output=True, text=True, check=True
+    ).stdout
+
+
+def import_ms(statement: str, repeats: int = 5) -> float:
+    """Median wall-clock ms of `statement` in a fresh interpreter."""
+    times = [float(fresh_python("-c", IMPORT_TIME.format(statement))) for _ in range(repeats)]
+    return statistics.median(times) * 1e3
+
+
+def footprint(bundle: Path, scans: list[Path], period_s: float) -> str:
+    """`RSS MiB, loaded training packages` of a fresh process that steps the 100 `scans`
+    (ranges.npy, speeds.npy)."""
+    args = [str(bundle), *map(str, scans), str(period_s)]
+    rss_mib, loaded = fresh_python("-c", STEP_100, *args, ",".join(TRAINING_STACK)).split()
+    return f"{float(rss_mib):.1f} MiB, training packages loaded: {loaded}"
+
+
 def cpu_name() -> str:
     try:
         out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=5).stdout
@@ -156,8 +198,11 @@ def main() -> None:
     print(f"CPU: {cpu_name()}; {os.cpu_count()} cores; onnxruntime {ort.__version__}, "
           f"torch {torch.__version__}; load average before {load_before[0]:.1f}")  # fmt: skip
     print(f"{args.scans} scans one at a time on 1 thread ({len(ranges)} simulated scans, cycled)\n")
-    rows = []
+    rows, footprints = [], []
     with tempfile.TemporaryDirectory(prefix="svae_lab-latency-") as tmp:
+        scans = [Path(tmp) / "ranges.npy", Path(tmp) / "speeds.npy"]
+        np.save(scans[0], ranges[:100])
+        np.save(scans[1], speeds[:100])
         for method in args.methods.split(","):
             graph, robot = method_graph(method, args.robot, runs)
             bundle = Path(tmp) / method
@@ -176,6 +221,11 @@ def main() -> None:
             batch = Detector(bundle, threads=args.batch_threads)
             rows[-2].append(batch_throughput(batch, ranges, speeds))
             rows[-1].append(None)
+            footprints.append((method, footprint(bundle, scans, period_s)))
+        imports = [
+            import_ms("import svae_lab.deploy"),
+            import_ms("from svae_lab.deploy import Detector"),
+        ]
     load_after = os.getloadavg()[0]
     print("| method | backend | p50 µs | p99 µs | p99.9 µs | worst µs | on-CPU p50 µs | "
           "on-CPU p99 µs | on-CPU p99.9 µs | GC runs | "
@@ -187,6 +237,10 @@ def main() -> None:
         cells.append(f"{throughput:,.0f}" if throughput else "")
         print(f"| {method} | {backend} | {' | '.join(cells)} |")
     print(f"\nload average after: {load_after:.1f} (the figures above p50 mostly measure it)")
+    print(f"\nimport svae_lab.deploy: {imports[0]:.0f} ms; with Detector: {imports[1]:.0f} ms "
+          "(fresh interpreter, median of 5)")  # fmt: skip
+    for method, figures in footprints:
+        print(f"{method}: a Detector after 100 scans, peak RSS {figures}")
     svae = [row for row in rows if row[:2] == ["svae", "onnxruntime"]]
     if svae:
         verdict = "met" if svae[0][3] <= 50.0 else "NOT met"
