@@ -21,11 +21,21 @@ training does (`split_runs(..., seed=0)`), and prints
    is easy to tell from every anomaly; the hard part, for a linear model, is telling an
    untraversable obstacle from a row collision, since close plants at the front look alike
    locally and only the corridor's global shape tells them apart (paper §4.3).
+
+The default test split holds only a handful of untraversable episodes, so one split's figures
+move by tens of points with the split and with any physics change that redraws the episodes.
+`spread=SxK` judges a physics change on more than that: it simulates the benchmark with
+simulator seeds 0 … S-1 (in memory, not cached) and prints probe (b)'s per-class accuracy over
+those S benchmarks × split seeds 0 … K-1 (mean, standard deviation, range), and the targets
+checked on the mean matrix:
+
+    python benchmarks/calibrate_simulator.py spread=4x3     # 12 probes, ≈ 2 min on 2 cores
 """
 
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 
 import numpy as np
 from sklearn.decomposition import PCA
@@ -33,12 +43,14 @@ from sklearn.linear_model import LogisticRegression
 from sklearn.metrics import cohen_kappa_score, confusion_matrix
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
+from tqdm import tqdm
 
 from svae_lab.data.features import SECTOR_FEATURES, authors_clearance_flags, run_features
 from svae_lab.data.runlog import read_dataset
 from svae_lab.data.splits import split_runs
 from svae_lab.robot import load_robot
-from svae_lab.simulate.benchmark import ensure_benchmark
+from svae_lab.simulate.benchmark import ensure_benchmark, generate_runs
+from svae_lab.simulate.config import load_simulator
 from svae_lab.simulate.motion import encoder_quantum
 
 PAPER_CLASSES = ["normal", "row_collision", "untraversable_obstacle", "traversable_obstacle"]
@@ -146,54 +158,90 @@ def targets(percent: np.ndarray) -> list[tuple[str, bool]]:
     ]
 
 
-def main(argv: list[str]) -> int:
-    options = dict(arg.split("=", 1) for arg in argv)
-    robot = load_robot(options.get("robot", "terrasentia"))
-    sector_features = options.get("sector_features", "mean")
-    if sector_features not in SECTOR_FEATURES:
-        raise SystemExit(f"sector_features: one of {SECTOR_FEATURES}, got {sector_features!r}")
-    root = ensure_benchmark(robot, options.get("simulator", "default"), progress=True)
-    dataset = read_dataset(root, robot)
-    split = split_runs(dataset.runs, robot.n_classes, seed=0)
-    train_h, train_l, train_y = stack(dataset.runs, robot, split.train, sector_features)
-    test_h, test_l, test_y = stack(dataset.runs, robot, split.test, sector_features)
-    print(f"{root.name}: train {len(train_y)}, test {len(test_y)} steps; x_l {sector_features}")
-    print(f"test class counts: {np.bincount(test_y, minlength=robot.n_classes).tolist()}")
-    physics(dataset.runs, robot)
-
+def logistic(robot) -> LogisticRegression:
+    """Logistic regression with the class weights of the paper's balancing (keep × copies)."""
     weights = {
         label: robot.balance[name].keep * robot.balance[name].copies if name in robot.balance else 1
         for label, name in enumerate(robot.class_names)
     }
+    return LogisticRegression(class_weight=weights, max_iter=2000)
 
-    def logistic():
-        return LogisticRegression(class_weight=weights, max_iter=2000)
 
-    fit_and_score(
-        "(a) LR on x_l",
-        make_pipeline(StandardScaler(), logistic()),
-        (train_l, train_y),
-        (test_l, test_y),
-        robot.class_names,
-    )
+def probes(runs, robot, split_seed, sector_features, quiet=False) -> np.ndarray:
+    """Fit probes (a) and (b) on one split's training runs; returns (b)'s confusion matrix on
+    its test runs (% of actual, rows actual). `quiet`: print nothing, fit (b) only."""
+    split = split_runs(runs, robot.n_classes, seed=split_seed)
+    train_h, train_l, train_y = stack(runs, robot, split.train, sector_features)
+    test_h, test_l, test_y = stack(runs, robot, split.test, sector_features)
+    if not quiet:
+        print(f"train {len(train_y)}, test {len(test_y)} steps; x_l {sector_features}")
+        print(f"test class counts: {np.bincount(test_y, minlength=robot.n_classes).tolist()}")
+        physics(runs, robot)
+        fit_and_score(
+            "(a) LR on x_l",
+            make_pipeline(StandardScaler(), logistic(robot)),
+            (train_l, train_y),
+            (test_l, test_y),
+            robot.class_names,
+        )
     pca = PCA(30, random_state=0).fit(train_h)
     scaler = StandardScaler().fit(train_l)
 
     def joint(x_h, x_l):
         return np.concatenate([pca.transform(x_h), scaler.transform(x_l)], axis=1)
 
-    percent = fit_and_score(
-        "(b) PCA(30) of x_h + x_l, LR",
-        make_pipeline(StandardScaler(), logistic()),
-        (joint(train_h, train_l), train_y),
-        (joint(test_h, test_l), test_y),
-        robot.class_names,
-    )
+    model = make_pipeline(StandardScaler(), logistic(robot))
+    train, test = (joint(train_h, train_l), train_y), (joint(test_h, test_l), test_y)
+    if not quiet:
+        return fit_and_score("(b) PCA(30) of x_h + x_l, LR", model, train, test, robot.class_names)
+    model.fit(*train)
+    counts = confusion_matrix(test[1], model.predict(test[0]), labels=range(robot.n_classes))
+    return 100 * counts / np.maximum(counts.sum(axis=1, keepdims=True), 1)
+
+
+def spread(robot, simulator, text: str, sector_features: str) -> np.ndarray:
+    """Probe (b) over simulator seeds × split seeds (`text` "SxK"); prints the per-class spread,
+    returns the mean confusion matrix (rows actual)."""
+    try:
+        n_seeds, n_splits = (int(n) for n in text.lower().split("x"))
+    except ValueError:
+        raise SystemExit(f"spread: SxK with two integers, e.g. 4x3, got {text!r}") from None
+    if n_seeds < 1 or n_splits < 1:
+        raise SystemExit(f"spread: S and K must be >= 1, got {text!r}")
+    base = load_simulator(simulator)
+    matrices = []
+    for seed in tqdm(range(n_seeds), desc="simulator seeds", unit="benchmark"):
+        runs = generate_runs(robot, replace(base, seed=seed))
+        matrices += [probes(runs, robot, k, sector_features, quiet=True) for k in range(n_splits)]
+    recall = np.array([np.diag(m) for m in matrices])
+    print(f"(b) per-class accuracy over simulator seeds 0-{n_seeds - 1} x split seeds "
+          f"0-{n_splits - 1} ({len(matrices)} probes): mean ± sd [min, max]")  # fmt: skip
+    for c, name in enumerate(robot.class_names):
+        column = recall[:, c]
+        sd = column.std(ddof=1) if len(column) > 1 else 0.0
+        print(f"  {SHORT.get(name, name):10s} {column.mean():5.1f} ± {sd:4.1f}"
+              f"  [{column.min():5.1f}, {column.max():5.1f}]")  # fmt: skip
+    return np.mean(matrices, axis=0)
+
+
+def main(argv: list[str]) -> int:
+    options = dict(arg.split("=", 1) for arg in argv)
+    robot = load_robot(options.get("robot", "terrasentia"))
+    simulator = options.get("simulator", "default")
+    sector_features = options.get("sector_features", "mean")
+    if sector_features not in SECTOR_FEATURES:
+        raise SystemExit(f"sector_features: one of {SECTOR_FEATURES}, got {sector_features!r}")
+    if "spread" in options:
+        percent = spread(robot, simulator, options["spread"], sector_features)
+    else:
+        root = ensure_benchmark(robot, simulator, progress=True)
+        print(f"{root.name}, split seed 0:", end=" ")
+        percent = probes(read_dataset(root, robot).runs, robot, 0, sector_features)
     print_beside_paper(percent, robot.class_names)
     if robot.class_names != PAPER_CLASSES:
         return 0
     results = targets(percent)
-    print("targets for (b):")
+    print("targets for (b)" + (" on the mean matrix:" if "spread" in options else ":"))
     for text, met in results:
         print(f"  [{'met' if met else 'MISSED'}] {text}")
     return 0 if all(met for _, met in results) else 1
