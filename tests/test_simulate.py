@@ -21,7 +21,9 @@ from svae_lab.simulate import benchmark
 from svae_lab.simulate.benchmark import ensure_benchmark
 from svae_lab.simulate.config import load_simulator
 from svae_lab.simulate.drive import simulate_run
-from svae_lab.simulate.motion import encoder_quantum
+from svae_lab.simulate.events import Untraversable, path_gap, sample_points
+from svae_lab.simulate.field import Primitives
+from svae_lab.simulate.motion import Robot, encoder_quantum
 from svae_lab.simulate.raycast import BeamGeometry, cast_scan
 
 TERRASENTIA = load_robot("terrasentia")
@@ -103,7 +105,39 @@ def test_untraversable_robot_stands_against_the_obstacle(tiny):
     labels, flags, speed, _ = _per_step(tiny)
     untraversable = labels == TERRASENTIA.class_index("untraversable_obstacle")
     assert (flags[untraversable].sum(axis=1) == 0).mean() > 0.5
+    assert (flags[untraversable].sum(axis=1) < 4).mean() > 0.9  # something within 25 cm
     assert (speed[untraversable] < 0.5 * CRUISE).mean() > 0.5
+
+
+def _robot_at(x, y=0.0, heading=0.0):
+    robot = Robot(TERRASENTIA, load_simulator("tiny").motion, np.random.default_rng(0))
+    robot.place(x, y, heading)
+    return robot
+
+
+def test_a_slanting_obstacle_is_met_where_it_crosses_the_robots_path():
+    # A lodged stem from the left row (y = +0.38 at x = 2) slanting forward to the right at 45°:
+    # it crosses the body's band (|y| < 0.155) from x = 2.225 on, not at its base.
+    stem = Primitives(np.zeros((0, 3)), np.array([[2.0, 0.38, 2.6, -0.22]]))
+    front = 0.5 * TERRASENTIA.body.length_m
+    gap, behind = path_gap(sample_points(stem), _robot_at(1.0))
+    assert gap == pytest.approx(2.0 + (0.38 - 0.155) - 1.0 - front, abs=0.02)
+    assert not behind
+    # Beside the path (the robot 0.3 m to the right of a stem that ends at y = 0): no contact.
+    short = Primitives(np.zeros((0, 3)), np.array([[2.0, 0.38, 2.38, 0.0]]))
+    assert path_gap(sample_points(short), _robot_at(1.0, y=-0.3))[0] == math.inf
+    assert path_gap(sample_points(short), _robot_at(4.0, y=-0.3))[1]  # all of it behind
+
+
+def test_a_robot_that_steers_past_the_obstacle_untouched_has_no_episode():
+    short = Primitives(np.zeros((0, 3)), np.array([[2.0, 0.38, 2.38, 0.0]]))
+    episode = Untraversable("untraversable_obstacle", 10, obstacle=short, face_x=2.0)
+    robot = _robot_at(1.0, y=-0.3)
+    episode.command(0, robot, 0.76, 0.35)
+    assert episode.onset is None and not episode.done
+    robot.place(4.0, -0.3, 0.0)
+    episode.command(1, robot, 0.76, 0.35)
+    assert episode.done and episode.onset is None and not episode.reset_after
 
 
 def test_traversable_label_is_the_stop_or_crawl_before_and_on_the_obstacle(tiny):

@@ -31,7 +31,7 @@ from svae_lab.robot import RobotConfig, load_robot
 from svae_lab.simulate.config import SimulatorConfig, load_simulator
 from svae_lab.simulate.drive import simulate_run
 
-SIMULATOR_VERSION = 3  # bump when the physics changes, so cached datasets are regenerated
+SIMULATOR_VERSION = 4  # bump when the physics changes, so cached datasets are regenerated
 CACHE_ENV = "SVAE_LAB_CACHE"
 PARALLEL_MIN_STEPS = 3000  # below this, worker start-up costs more than it saves
 

@@ -5,8 +5,9 @@ what is labelled, and when, follows from what the robot then physically does:
 - row collision: the heading drifts until a front corner crashes into a row; the stems stop the
   body, the loaded motors slow or stall, pressed plants lean over the front; onset at contact;
 - untraversable obstacle: a weed mass or lodged plant wider than the robot lies across the lane;
-  the robot drives on until its front meets it and stands against it, stopped or pushing; onset
-  at contact; it ends when the operator resets the robot after a hold time, as a row collision;
+  the robot drives on until its front meets it where it lies in the body's path and stands
+  against it, stopped or pushing; onset at contact; it ends when the operator resets the robot
+  after a hold time, as a row collision (a robot that steers past it untouched has no episode);
 - traversable obstacle: a stone, clod or lodged stem mostly below the scan plane; the robot stops
   or slows right down when a front wheel meets it, then climbs over slowly; the label spans the
   stop and the climb and ends when the rear wheel is over, the robot driving on (no reset).
@@ -114,29 +115,62 @@ class RowCollision(Episode):
 class Untraversable(Episode):
     """The robot drives on until its front meets the obstacle (it cannot tell weeds from canopy
     leaves), then stands against it, pushing with loaded motors until the navigation stops
-    them, as against a row. The obstacle blocks the body wherever the front reaches past its
-    face. Within a metre the navigation takes the obstacle's edge for a row's and veers toward
-    the side it reads as more open (`dodge`, m off the centre line), so the robot often meets
-    it off centre and at an angle."""
+    them, as against a row. The obstacle blocks the body where it lies in the band the body
+    sweeps: a lodged plant slanting across the lane is met where it crosses the robot's path,
+    not at its base by the row. Within a metre the navigation takes the obstacle's edge for a
+    row's and veers toward the side it reads as more open (`dodge`, m off the centre line), so
+    the robot often meets it off centre and at an angle; if that takes it past the obstacle
+    untouched, nothing happened (no label, no reset)."""
 
-    face_x: float = 0.0  # world x of the obstacle's near face
+    face_x: float = 0.0  # world x of the obstacle's nearest point: the navigation reacts to it
     stop_gap: float = 0.03  # contact: leaves at the face bend, the stems behind them hold
     push_depth: float = 0.1
     load: float = 1.0
     dodge: float = 0.0
 
+    def __post_init__(self) -> None:
+        self.points = sample_points(self.obstacle)
+
     def command(self, step: int, robot: Robot, spacing: float, cruise: float) -> Command:
-        gap = self.face_x - (robot.x + 0.5 * robot.robot.body.length_m)
+        gap, behind = path_gap(self.points, robot)
         if gap < self.stop_gap and self.onset is None:
             self.onset = step
+        if self.onset is None and behind:  # steered past it without touching it
+            self.done, self.reset_after = True, False
         self._hold(step)
         blocked = contact_block(-gap, self.push_depth)
+        ahead = self.face_x - (robot.x + 0.5 * robot.robot.body.length_m)
         return Command(
             speed=self._drive(step, cruise),
-            centre_offset=self.dodge if gap < DODGE_RANGE_M else 0.0,
+            centre_offset=self.dodge if ahead < DODGE_RANGE_M else 0.0,
             blocked=blocked,
             load=self.load,
         )
+
+
+def sample_points(obstacle: Primitives, spacing_m: float = 0.02) -> np.ndarray:
+    """(N, 3) points (x, y, radius) covering an obstacle's circles and segments (its frame)."""
+    parts = [obstacle.circles]
+    for x0, y0, x1, y1 in obstacle.segments:
+        t = np.linspace(0.0, 1.0, max(2, int(math.hypot(x1 - x0, y1 - y0) / spacing_m) + 1))
+        parts.append(np.stack([x0 + t * (x1 - x0), y0 + t * (y1 - y0), np.zeros_like(t)], axis=1))
+    return np.concatenate(parts)
+
+
+def path_gap(points: np.ndarray, robot: Robot) -> tuple[float, bool]:
+    """How far (m) the robot's front is from the nearest obstacle point in the band its body
+    sweeps (negative: pushed into it; inf: nothing in its path), and whether the whole
+    obstacle lies behind its rear."""
+    body = robot.robot.body
+    c, s = math.cos(robot.heading), math.sin(robot.heading)
+    dx, dy = points[:, 0] - robot.x, points[:, 1] - robot.y
+    along, lateral = c * dx + s * dy, -s * dx + c * dy
+    radius = points[:, 2]
+    in_path = (np.abs(lateral) < 0.5 * body.width_m + radius) & (along + radius > 0)
+    gap = (
+        float((along - radius)[in_path].min()) - 0.5 * body.length_m if in_path.any() else math.inf
+    )
+    return gap, bool(points.size) and float((along + radius).max()) < -0.5 * body.length_m
 
 
 @dataclass
