@@ -21,10 +21,11 @@ optimizer:
 # x_l in the uni-modal input as the paper has it (m/s, sector means of the normalised scan), not
 # standardised: README "Why svae_uni was far below the paper"; `standardised` is the old input.
 x_l_units: paper
-# true: the first encoder layer without the six repeated blocks (1 086 inputs instead of 7 560),
-# the same layer and the same Adam steps in real arithmetic but rounded differently, so seeded
-# results differ (README "svae_uni's speed"); false, the default, is the literal layer.
-fold_repeated_input: false
+# true (the default): the first encoder layer without the six repeated blocks (1 086 inputs
+# instead of 7 560), the same layer and the same Adam steps in real arithmetic but rounded
+# differently, so seeded results differ from the literal layer's (false); over the paper's 10
+# seeds every Table 1 column moved by less than its seed-to-seed spread (README "svae_uni's speed").
+fold_repeated_input: true
 # Temperature scaling of the outputs, fitted on the validation runs after the test and reported
 # beside the uncalibrated scores (svae_lab/evaluation/calibration.py): none | temperature.
 calibrate: none
