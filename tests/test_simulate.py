@@ -21,9 +21,10 @@ from svae_lab.simulate import benchmark
 from svae_lab.simulate.benchmark import ensure_benchmark
 from svae_lab.simulate.config import load_simulator
 from svae_lab.simulate.drive import simulate_run
-from svae_lab.simulate.events import Untraversable, path_gap, sample_points
+from svae_lab.simulate.events import Untraversable
 from svae_lab.simulate.field import Primitives
 from svae_lab.simulate.motion import Robot, encoder_quantum
+from svae_lab.simulate.obstacles import path_gap, sample_points
 from svae_lab.simulate.raycast import BeamGeometry, cast_scan
 
 TERRASENTIA = load_robot("terrasentia")

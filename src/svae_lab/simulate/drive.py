@@ -23,14 +23,12 @@ from svae_lab.simulate.events import (
     Traversable,
     Untraversable,
     label_steps,
-    lodged_plant,
     plan_hold,
     row_penetration,
-    small_obstacle,
-    weed_mass,
 )
 from svae_lab.simulate.field import Field, Primitives
 from svae_lab.simulate.motion import Command, Robot
+from svae_lab.simulate.obstacles import lodged_plant, small_obstacle, weed_mass
 from svae_lab.simulate.raycast import BeamGeometry, cast_scan
 
 PUSH_AHEAD_M = 0.25  # leaves this far ahead of the robot's front are already bent aside
