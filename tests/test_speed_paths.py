@@ -111,7 +111,7 @@ def test_method_work_ranks_the_paper_methods_before_any_run():
         work, work_quick, work_single = (method_work(c) for c in (paper, quick, single))
     assert sorted(work, key=work.get) == ["pca_mlr", "svae", "vae_mlp", "mlp", "svae_uni"]
     assert work["pca_mlr"] == 0
-    assert work["svae_uni"] > 15 * work["mlp"]
+    assert work["svae_uni"] > 10 * work["mlp"]  # with its folded first layer (the default)
     # vae_mlp plans two stages of 30 epochs over the SVAE's network.
     assert work["vae_mlp"] == pytest.approx(2 * work["svae"])
     assert work_quick["svae_uni"] == pytest.approx(work["svae_uni"] * 5 / 30)
