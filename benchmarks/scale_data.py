@@ -48,14 +48,14 @@ def peak_rss_mib() -> float:
 def datasets(scale: int) -> list[tuple[str, Path, float | None]]:
     """(label, root, simulation seconds or None when cached) of the default and scaled data."""
     from svae_lab.robot import load_robot
-    from svae_lab.simulate.benchmark import benchmark_key, default_cache_dir, ensure_benchmark
+    from svae_lab.simulate.benchmark import benchmark_dir, ensure_benchmark
     from svae_lab.simulate.config import load_simulator
 
     robot, default = load_robot("terrasentia"), load_simulator("default")
     scaled = dataclasses.replace(default, name=f"default_x{scale}", n_runs=default.n_runs * scale)
     found = []
     for label, sim in (("default", default), (f"{scale}x", scaled)):
-        root = default_cache_dir() / f"{robot.name}-{sim.name}-{benchmark_key(robot, sim)}"
+        root = benchmark_dir(robot, sim)
         cached = (root / "dataset.json").is_file()
         start = time.perf_counter()
         root = ensure_benchmark(robot, sim, progress=True)

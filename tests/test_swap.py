@@ -36,36 +36,37 @@ def sibling(parent, name, dataset_runs, owner):
     return folder
 
 
-def interrupted(tmp_path, state, owner=None):
-    """`DEST` and its siblings as a writer replacing a 2-run dataset by a 3-run one leaves them
-    when killed at `state`."""
-    destination = tmp_path / "dataset"
-    owner = owner or dead_owner(**{NEW_KEY: ".dataset.partial-k1"})
+def interrupted(tmp_path, state, owner=None, name="dataset"):
+    """`DEST` (`tmp_path / name`) and its siblings as a writer replacing a 2-run dataset by a
+    3-run one leaves them when killed at `state`."""
+    destination = tmp_path / name
+    old, partial = f".{name}.old-k1", f".{name}.partial-k1"
+    owner = owner or dead_owner(**{NEW_KEY: partial})
     if state == "before the swap":  # `.old-` made, nothing moved yet
         make_dataset(destination, ROBOT, n_runs=2, n_steps=12)
-        sibling(tmp_path, ".dataset.old-k1", 0, owner)
-        sibling(tmp_path, ".dataset.partial-k1", 3, owner)
+        sibling(tmp_path, old, 0, owner)
+        sibling(tmp_path, partial, 3, owner)
     elif state == "between the renames":  # the old one moved aside, the new one not yet in
-        sibling(tmp_path, ".dataset.old-k1", 2, owner)
-        sibling(tmp_path, ".dataset.partial-k1", 3, owner)
+        sibling(tmp_path, old, 2, owner)
+        sibling(tmp_path, partial, 3, owner)
     elif state == "between the renames, no new dataset":
-        sibling(tmp_path, ".dataset.old-k1", 2, owner)
+        sibling(tmp_path, old, 2, owner)
     elif state == "after the swap":  # the new one in place, the old one not deleted yet
         make_dataset(destination, ROBOT, n_runs=3, n_steps=12)
-        sibling(tmp_path, ".dataset.old-k1", 2, owner)
-        sibling(tmp_path, ".dataset.partial-k1", 0, owner)
+        sibling(tmp_path, old, 2, owner)
+        sibling(tmp_path, partial, 0, owner)
     return destination
 
 
-@pytest.mark.parametrize(
-    ("state", "runs"),
-    [
-        ("before the swap", 2),
-        ("between the renames", 3),  # the new dataset was complete: the swap is finished
-        ("between the renames, no new dataset", 2),  # the old one is restored
-        ("after the swap", 3),
-    ],
-)
+KILL_POINTS = [  # (state, how many runs the dataset then has)
+    ("before the swap", 2),
+    ("between the renames", 3),  # the new dataset was complete: the swap is finished
+    ("between the renames, no new dataset", 2),  # the old one is restored
+    ("after the swap", 3),
+]
+
+
+@pytest.mark.parametrize(("state", "runs"), KILL_POINTS)
 def test_a_swap_killed_at_any_point_leaves_one_whole_dataset_and_no_siblings(tmp_path, state, runs):
     destination = interrupted(tmp_path, state)
     # Opening it restores a missing dataset; a dataset in place is read as it is.

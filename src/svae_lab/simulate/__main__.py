@@ -23,10 +23,9 @@ import time
 from pathlib import Path
 
 from svae_lab.data.bag_writer import write_bag
-from svae_lab.data.importers.writer import DatasetWriter
 from svae_lab.data.runlog import RunLogError, read_dataset
 from svae_lab.robot import load_robot
-from svae_lab.simulate.benchmark import benchmark_info, ensure_benchmark, iter_runs
+from svae_lab.simulate.benchmark import ensure_benchmark, write_benchmark
 from svae_lab.simulate.config import load_simulator
 from svae_lab.simulate.preview import write_preview
 
@@ -69,9 +68,7 @@ def main(argv: list[str] | None = None) -> Path:
     else:
         root = args.out
         try:
-            with DatasetWriter(root, benchmark_info(robot, sim), args.overwrite) as writer:
-                for run in iter_runs(robot, sim, progress=True):
-                    writer.add(run)
+            write_benchmark(robot, sim, root, args.overwrite, progress=True)
         except RunLogError as error:  # a DIR it may not write into: as the importers say it
             sys.exit(f"svae_lab.simulate: {error}")
     dataset = read_dataset(root, robot)

@@ -6,8 +6,10 @@
 Datasets are cached under `<cache>/<robot>-<simulator>-<key>/`, where the key hashes the robot
 config, the simulator config and the simulator's version, so a changed config makes a new
 dataset. The cache root is `$SVAE_LAB_CACHE` if set, else `.cache/datasets` in the checkout.
-A dataset is written to a temporary folder and renamed into place, so parallel jobs never see a
-half-written one.
+A dataset is written as the importers write one (`DatasetWriter`, `data/swap.py`): into a hidden
+sibling that names its owning process, renamed into place when complete, so parallel jobs never
+see a half-written one; callers that generate the same dataset at once each write their own and
+the first rename wins. What a killed generation left is recovered or removed by the next call.
 """
 
 from __future__ import annotations
@@ -15,8 +17,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shutil
-import tempfile
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
@@ -25,7 +25,9 @@ from typing import Any
 
 from tqdm import tqdm
 
-from svae_lab.data.runlog import DatasetInfo, RunLog, write_dataset
+from svae_lab.data.importers.writer import DatasetWriter
+from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError
+from svae_lab.data.swap import recover_interrupted
 from svae_lab.paths import PROJECT_DIR
 from svae_lab.robot import RobotConfig, load_robot
 from svae_lab.simulate.config import SimulatorConfig, load_simulator
@@ -53,6 +55,12 @@ def benchmark_key(robot: RobotConfig, sim: SimulatorConfig) -> str:
         default=str,
     )
     return hashlib.sha256(payload.encode()).hexdigest()[:12]
+
+
+def benchmark_dir(robot: RobotConfig, sim: SimulatorConfig, cache_dir: Path | None = None) -> Path:
+    """Where `ensure_benchmark` keeps this benchmark (default cache: `default_cache_dir()`)."""
+    cache = cache_dir if cache_dir is not None else default_cache_dir()
+    return cache / f"{robot.name}-{sim.name}-{benchmark_key(robot, sim)}"
 
 
 def _simulate(args: tuple[RobotConfig, SimulatorConfig, int]) -> RunLog:
@@ -100,11 +108,28 @@ def benchmark_info(robot: RobotConfig, sim: SimulatorConfig) -> DatasetInfo:
 
 
 def write_benchmark(
-    robot: RobotConfig, sim: SimulatorConfig, root: Path, progress: bool = False
+    robot: RobotConfig,
+    sim: SimulatorConfig,
+    root: Path,
+    overwrite: bool = False,
+    progress: bool = False,
 ) -> Path:
-    """Simulate and write a dataset to `root` (not atomic; see `ensure_benchmark`)."""
-    runs = iter_runs(robot, sim, progress=progress)
-    return write_dataset(root, benchmark_info(robot, sim), runs)
+    """Simulate a dataset and write it to `root` through `DatasetWriter`: every run checked as
+    the reader checks it, whole or not at all; `root` must be new or empty, and `overwrite`
+    replaces a run-log dataset there and nothing else."""
+    with DatasetWriter(root, benchmark_info(robot, sim), overwrite) as writer:
+        for run in iter_runs(robot, sim, progress=progress):
+            writer.add(run)
+    return Path(root)
+
+
+def _completed(root: Path) -> tuple[int, int] | None:
+    """Which `dataset.json` completes `root` (inode and modification time), None if none does."""
+    try:
+        stat = (root / "dataset.json").stat()
+    except FileNotFoundError:
+        return None
+    return stat.st_ino, stat.st_mtime_ns
 
 
 def ensure_benchmark(
@@ -125,23 +150,17 @@ def ensure_benchmark(
     """
     robot = load_robot(robot)
     sim = load_simulator(simulator_cfg)
-    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    final = cache / f"{robot.name}-{sim.name}-{benchmark_key(robot, sim)}"
-    if (final / "dataset.json").is_file() and not force:
+    final = benchmark_dir(robot, sim, Path(cache_dir) if cache_dir is not None else None)
+    recover_interrupted(final)  # a generation killed earlier: finish its swap, remove its leftovers
+    before = _completed(final)
+    if before is not None and not force:
         return final
-    cache.mkdir(parents=True, exist_ok=True)
-    temporary = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=cache))
+    final.parent.mkdir(parents=True, exist_ok=True)
     try:
-        write_benchmark(robot, sim, temporary, progress=progress)
-        if force and final.exists():
-            stale = Path(tempfile.mkdtemp(prefix=f".{final.name}.stale.", dir=cache))
-            os.replace(final, stale / "old")
-            shutil.rmtree(stale, ignore_errors=True)
-        try:
-            os.rename(temporary, final)
-        except OSError:
-            if not (final / "dataset.json").is_file():  # lost a race only if the winner finished
-                raise
-    finally:
-        shutil.rmtree(temporary, ignore_errors=True)
+        write_benchmark(robot, sim, final, overwrite=force, progress=progress)
+    except (RunLogError, OSError):
+        # Refused or lost the last rename because another caller put a complete dataset of the
+        # same key there meanwhile: that one is as good as ours.
+        if _completed(final) in (None, before):
+            raise
     return final
