@@ -78,6 +78,21 @@ def test_a_swap_killed_at_any_point_leaves_one_whole_dataset_and_no_siblings(tmp
     assert len(read_dataset(destination, ROBOT).runs) == runs
 
 
+@pytest.mark.parametrize(("state", "runs"), [("before the swap", 2), ("after the swap", 3)])
+def test_a_reader_clears_a_dead_writers_siblings_beside_a_complete_dataset(tmp_path, state, runs):
+    destination = interrupted(tmp_path, state)
+    live = {**process_tags(), NEW_KEY: ".dataset.partial-live"}
+    sibling(tmp_path, ".dataset.old-live", 2, live)  # a writer that may still be swapping
+    sibling(tmp_path, ".dataset.partial-live", 3, live)
+    assert len(read_dataset(destination, ROBOT).runs) == runs
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        ".dataset.old-live",
+        ".dataset.partial-live",
+        "dataset",
+    ]
+    assert len(read_dataset(tmp_path / ".dataset.old-live" / CONTENT).runs) == 2
+
+
 def test_the_next_writer_recovers_before_it_checks_the_destination(tmp_path):
     destination = interrupted(tmp_path, "between the renames, no new dataset")
     with pytest.raises(RunLogError, match="not empty.*pass --overwrite"):

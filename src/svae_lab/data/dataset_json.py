@@ -42,8 +42,9 @@ _INFO_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
 def read_info(root: str | Path) -> DatasetInfo:
     """Read and check `dataset.json`: every field present, of its type, and sensible."""
     path = Path(root) / "dataset.json"
-    if not path.exists():  # a writer killed while swapping datasets may have left none here
-        recover_interrupted(Path(root))
+    # A writer killed while swapping datasets may have left none here, or a stale `.old-` one
+    # beside a complete dataset; siblings whose owner may still run are left alone.
+    recover_interrupted(Path(root))
     raw = read_json_file(path, RunLogError, "a run-log dataset needs a dataset.json")
     if not isinstance(raw, dict):
         raise RunLogError(f"{path}: expected a JSON object at the top level")

@@ -17,8 +17,9 @@ the new one into place, then deletes the old. A process killed with SIGKILL can 
   dataset is restored; then both siblings are removed.
 
 `recover_interrupted` does this for siblings whose owner is certainly gone; the writers call it
-before they write, `read_info` when a dataset it opens has no `dataset.json`. A sibling whose
-owner may still run, runs on another host or is not recorded yet is left alone.
+before they write, `read_info` before it opens a dataset (so a reader also clears what a dead
+writer left beside a complete one). A sibling whose owner may still run, runs on another host or
+is not recorded yet is left alone.
 """
 
 from __future__ import annotations
