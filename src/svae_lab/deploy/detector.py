@@ -27,16 +27,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 import onnxruntime as ort
 
-from svae_lab.deploy.bundle import (
-    METADATA_KEY,
-    SPEC_FILE,
-    BundleError,
-    DetectorSpec,
-    check_graph_file,
-    compare_with_graph,
-    read_spec,
-)
+from svae_lab.deploy.bundle import check_graph_file, compare_with_graph, read_spec
 from svae_lab.deploy.decision import DecisionState
+from svae_lab.deploy.spec import METADATA_KEY, SPEC_FILE, BundleError, DetectorSpec, tensor_shapes
 
 if TYPE_CHECKING:
     from svae_lab.robot import RobotConfig
@@ -118,12 +111,8 @@ def _check_io(path: Path, spec: DetectorSpec, session: ort.InferenceSession) -> 
         "inputs": {arg.name: arg.shape for arg in session.get_inputs()},
         "outputs": {arg.name: arg.shape for arg in session.get_outputs()},
     }
-    expected = {
-        "inputs": {"ranges": [None, spec.robot.n_beams], "wheel_speeds": [None, 2]},
-        "outputs": {"probs": [None, spec.n_classes]},
-    }
-    if spec.generative:
-        expected["outputs"] |= {name: [None, spec.latent_dim] for name in ("mu", "log_var")}
+    latent_dim = spec.latent_dim if spec.generative else None
+    expected = tensor_shapes(spec.robot.n_beams, spec.n_classes, latent_dim)
     for side in ("inputs", "outputs"):
         shapes = {name: [d if isinstance(d, int) else None for d in shape]
                   for name, shape in actual[side].items()}  # fmt: skip

@@ -1,5 +1,9 @@
 """What `detector.json` holds (format 2): the dataclasses of a bundle's description.
 
+    spec = DetectorSpec.for_robot(robot, method="svae", generative=True, latent_dim=2, ...)
+
+`DetectorSpec.for_robot` describes a graph built for a robot (the bundle writer's spec),
+`tensor_shapes` the graph's inputs and outputs that the writer declares and the detector checks;
 `svae_lab.deploy.bundle` reads and checks bundles; `spec_reader` validates the JSON into these.
 Format 2 added `calibration`, the temperature the graph divides the logits by before its
 softmax. Format 1 bundles are still read: their graphs apply no temperature, so they read as
@@ -11,7 +15,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from svae_lab.data.features import robot_sector_beams
+from svae_lab.data.features import FeatureStats, robot_sector_beams, x_l_names
 from svae_lab.deploy.decision import DecisionSettings
 
 if TYPE_CHECKING:  # a RobotConfig comes from the caller: reading a bundle needs no OmegaConf
@@ -27,6 +31,18 @@ NAN_POLICIES = ("reject", "no_return")
 """`reject`: a scan with a NaN range is refused (ScanError); `no_return`: NaN reads as +inf."""
 CALIBRATIONS = ("none", "temperature")
 """As `model.calibrate` of the run: `temperature` graphs compute softmax(logits / T)."""
+
+
+def tensor_shapes(
+    n_beams: int, n_classes: int, latent_dim: int | None
+) -> dict[str, dict[str, list[int | None]]]:
+    """The graph's inputs and outputs by name, with their shapes (None: the dynamic batch): raw
+    ranges (B, H) and wheel speeds (B, 2) in, probabilities (B, C) out, and for a generative
+    method (`latent_dim` not None) mu and log σ² (B, d)."""
+    outputs: dict[str, list[int | None]] = {"probs": [None, n_classes]}
+    if latent_dim is not None:
+        outputs |= {"mu": [None, latent_dim], "log_var": [None, latent_dim]}
+    return {"inputs": {"ranges": [None, n_beams], "wheel_speeds": [None, 2]}, "outputs": outputs}
 
 
 class BundleError(ValueError):
@@ -112,6 +128,40 @@ class DetectorSpec:
     inputs: InputPolicy = field(default_factory=InputPolicy)
     calibration: Calibration = field(default_factory=Calibration)
     format_version: int = FORMAT_VERSION
+
+    @classmethod
+    def for_robot(
+        cls,
+        robot: RobotConfig,
+        *,
+        method: str,
+        generative: bool,
+        latent_dim: int | None,
+        sector_features: str,
+        feature_stats: FeatureStats,
+        temperature: float,
+        opset: int,
+        source: Source,
+    ) -> DetectorSpec:
+        """The description of a graph built for `robot`: its geometry, classes and x_l layout
+        come from the robot; `model.sha256` stays empty until the graph's file is written, and
+        `decision` and `inputs`, which the graph does not depend on, are the defaults."""
+        shapes = tensor_shapes(robot.n_beams, robot.n_classes, latent_dim if generative else None)
+        return cls(
+            method=method,
+            generative=generative,
+            latent_dim=latent_dim,
+            robot=RobotGeometry.of(robot, sector_features),
+            class_names=list(robot.class_names),
+            x_l=x_l_names(robot, sector_features),
+            sector_features=sector_features,
+            feature_stats={"mean": list(feature_stats.mean), "std": list(feature_stats.std)},
+            source=source,
+            model=GraphInfo(file=ONNX_FILE, sha256="", opset=opset, **shapes),
+            calibration=(
+                Calibration("temperature", temperature) if temperature != 1.0 else Calibration()
+            ),
+        )
 
     @property
     def n_classes(self) -> int:

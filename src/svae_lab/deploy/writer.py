@@ -21,22 +21,13 @@ from pathlib import Path
 import onnx
 import torch
 
-from svae_lab.data.features import FeatureStats, x_l_names
+from svae_lab.data.features import FeatureStats
 from svae_lab.deploy.bundle import file_sha256, write_spec
 from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.deploy.detector import open_session
 from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.preprocessing import Preprocessing
-from svae_lab.deploy.spec import (
-    METADATA_KEY,
-    ONNX_FILE,
-    Calibration,
-    DetectorSpec,
-    GraphInfo,
-    InputPolicy,
-    RobotGeometry,
-    Source,
-)
+from svae_lab.deploy.spec import METADATA_KEY, ONNX_FILE, DetectorSpec, InputPolicy, Source
 from svae_lab.robot import RobotConfig
 
 OPSET = 17
@@ -82,28 +73,20 @@ def write_bundle(
         raise ValueError(f"the graph's preprocessing is not that of robot '{robot.name}'")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    outputs = graph.output_names
-    spec = DetectorSpec(
+    spec = DetectorSpec.for_robot(
+        robot,
         method=method,
         generative=graph.generative,
         latent_dim=graph.latent_dim,
-        robot=RobotGeometry.of(robot, pre.sector_features),
-        class_names=list(robot.class_names),
-        x_l=x_l_names(robot, pre.sector_features),
         sector_features=pre.sector_features,
-        feature_stats={"mean": pre.mean.tolist(), "std": pre.std.tolist()},
+        feature_stats=stats,
+        temperature=graph.temperature,
+        opset=OPSET,
         source=source,
-        model=GraphInfo(file=ONNX_FILE, sha256="", opset=OPSET, inputs={}, outputs={}),
-        decision=decision or DecisionSettings(),
-        inputs=inputs or InputPolicy(),
-        calibration=(
-            Calibration("temperature", graph.temperature)
-            if graph.temperature != 1.0
-            else Calibration()
-        ),
     )
+    spec.decision, spec.inputs = decision or DecisionSettings(), inputs or InputPolicy()
     partial = out / f".{ONNX_FILE}.partial"
-    export_onnx(graph, partial, robot.n_beams, outputs)
+    export_onnx(graph, partial, robot.n_beams, graph.output_names)
     model = onnx.load(str(partial))
     entry = model.metadata_props.add()
     entry.key, entry.value = METADATA_KEY, json.dumps(spec.graph_fields(), sort_keys=True)
@@ -113,9 +96,6 @@ def write_bundle(
     os.replace(partial, out / ONNX_FILE)
 
     spec.model.sha256 = file_sha256(out / ONNX_FILE)
-    spec.model.inputs = {"ranges": [None, robot.n_beams], "wheel_speeds": [None, 2]}
-    sizes = {"probs": robot.n_classes, "mu": graph.latent_dim, "log_var": graph.latent_dim}
-    spec.model.outputs = {name: [None, sizes[name]] for name in outputs}
     write_spec(spec, out)
     open_session(out)  # refuses what it would refuse on the robot
     return spec
