@@ -1,9 +1,11 @@
 """What the robot needs (issue 12): the deploy runtime and `svae_lab.predict` on a dataset run
-with numpy, ONNX Runtime (and pyarrow for Parquet), never importing the training stack."""
+with numpy, ONNX Runtime (and pyarrow for Parquet), and the ROS node with numpy, ONNX Runtime and
+PyYAML (its robot config), never importing the training stack."""
 
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -12,6 +14,8 @@ from svae_lab.robot import load_robot
 
 TRAINING_STACK = ("torch", "lightning", "mlflow", "hydra", "omegaconf", "onnx")
 """Top-level packages the runtime must not load (`onnx`: the exporter's, not ONNX Runtime)."""
+NODE_FORBIDDEN = (*TRAINING_STACK, "pyarrow", "tqdm")
+"""The ROS node reads no Parquet and shows no progress bar either."""
 
 # Run in a fresh interpreter: the test process has imported torch itself. Prints the training
 # packages it loaded, and what it computed, so a runtime that skips the work cannot pass.
@@ -38,8 +42,48 @@ print(json.dumps({{"imported": [name for name in {stack} if name in sys.modules]
 """
 
 
-def run_fresh(script: str, *args: str) -> dict:
-    command = [sys.executable, "-c", script.format(stack=TRAINING_STACK), *args]
+# What `python -m svae_lab.ros` does up to `rospy.spin()`, without a master: the node module,
+# its robot config from the parameters (plain YAML, the `ros.*` overrides), scans through the
+# node's stream; and a bad robot file refused naming the file and key, also without OmegaConf.
+NODE = """
+import json, sys
+import numpy as np
+import svae_lab.ros.node as node
+imported = [name for name in {stack} if name in sys.modules]
+from svae_lab.config_error import ConfigError
+from svae_lab.deploy import Detector
+from svae_lab.ros.stream import ScanStream
+
+class Parameters:  # the parameter server, as the node asks it (rospy.get_param, has_param)
+    def __init__(self, values):
+        self.values = values
+    def get_param(self, name, default=None):
+        return self.values.get(name, default)
+    def has_param(self, name):
+        return name in self.values
+
+detector = Detector(sys.argv[1])
+robot = node.robot_from_parameters(Parameters({{"~scan_topic": "/front/scan"}}), detector)
+stream = ScanStream(detector, robot)
+stream.on_wheel(0, 1.0, 1.0)
+lidar = robot.lidar
+angle_min, step = np.deg2rad(lidar.angle_min_deg), np.deg2rad(lidar.angle_increment_deg)
+outs = [stream.on_scan(i * 200_000_000, np.full(lidar.n_beams, 0.3 + 0.1 * i), angle_min, step,
+                       0.05, lidar.range_max_m) for i in range(5)]
+try:
+    node.robot_from_parameters(Parameters({{"~robot": sys.argv[2]}}), detector)
+    refused = None
+except ConfigError as error:
+    refused = str(error)
+print(json.dumps({{"after_import": imported,
+                   "after_steps": [name for name in {stack} if name in sys.modules],
+                   "scan_topic": robot.ros.scan_topic, "refused": refused,
+                   "probs_sum": [float(out.output.probs.sum()) for out in outs]}}))
+"""
+
+
+def run_fresh(script: str, *args: str, stack: tuple[str, ...] = TRAINING_STACK) -> dict:
+    command = [sys.executable, "-c", script.format(stack=stack), *args]
     done = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -52,16 +96,52 @@ def toy_bundle(tmp_path_factory):
     return path
 
 
-def test_detector_runs_without_the_training_stack(toy_bundle):
-    result = run_fresh(STREAM, str(toy_bundle))
-    assert result["after_import"] == []
-    assert result["after_steps"] == []
-    assert result["probs_sum"] == pytest.approx([1.0] * 5, abs=1e-5)
+def predict_args(toy_bundle, tiny_dataset, tmp_path_factory) -> list[str]:
+    return [
+        str(toy_bundle),
+        str(tiny_dataset),
+        str(tmp_path_factory.mktemp("predict") / "p.parquet"),
+    ]
 
 
-def test_predict_on_a_dataset_runs_without_the_training_stack(toy_bundle, tiny_dataset, tmp_path):
-    out = tmp_path / "preds.parquet"
-    result = run_fresh(PREDICT, str(toy_bundle), str(tiny_dataset), str(out))
-    assert result["imported"] == []
-    assert result["n_steps"] > 0
-    assert out.is_file()
+def node_args(toy_bundle, tmp_path_factory) -> list[str]:
+    bad = tmp_path_factory.mktemp("robot") / "bad_robot.yaml"
+    bad.write_text("name: terrasentia\nlidar:\n  n_beams: many\n")
+    return [str(toy_bundle), str(bad)]
+
+
+@pytest.fixture(scope="module")
+def stream_run(toy_bundle):
+    return run_fresh(STREAM, str(toy_bundle))
+
+
+@pytest.fixture(scope="module")
+def predict_run(toy_bundle, tiny_dataset, tmp_path_factory):
+    args = predict_args(toy_bundle, tiny_dataset, tmp_path_factory)
+    return run_fresh(PREDICT, *args) | {"out": args[-1]}
+
+
+@pytest.fixture(scope="module")
+def node_run(toy_bundle, tmp_path_factory):
+    args = node_args(toy_bundle, tmp_path_factory)
+    return run_fresh(NODE, *args, stack=NODE_FORBIDDEN) | {"bad": args[-1]}
+
+
+def test_detector_runs_without_the_training_stack(stream_run):
+    assert stream_run["after_import"] == []
+    assert stream_run["after_steps"] == []
+    assert stream_run["probs_sum"] == pytest.approx([1.0] * 5, abs=1e-5)
+
+
+def test_predict_on_a_dataset_runs_without_the_training_stack(predict_run):
+    assert predict_run["imported"] == []
+    assert predict_run["n_steps"] > 0
+    assert Path(predict_run["out"]).is_file()
+
+
+def test_ros_node_builds_and_scores_without_the_training_stack(node_run):
+    assert node_run["after_import"] == []
+    assert node_run["after_steps"] == []
+    assert node_run["scan_topic"] == "/front/scan"  # the parameter overrides the robot config
+    assert node_run["probs_sum"] == pytest.approx([1.0] * 5, abs=1e-5)
+    assert node_run["refused"].startswith(f"{node_run['bad']}: robot.lidar.n_beams: Value 'many'")

@@ -4,7 +4,9 @@
     robot = load_robot("terrasentia")          # or a path, a dict, or a Hydra node
 
 Model input sizes, class counts, sector features and the simulator's geometry are all derived
-from a `RobotConfig`; nothing downstream names a particular robot.
+from a `RobotConfig`; nothing downstream names a particular robot. The files are read with plain
+YAML (`svae_lab.config.load_config`), so the ROS node reads its robot's topics without Hydra;
+the schema is registered with Hydra's config store by `svae_lab.data.datamodule`.
 """
 
 from __future__ import annotations
@@ -12,14 +14,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig
 
 from svae_lab.config import ConfigError, load_config
 from svae_lab.data.balance import ClassBalance, check_balance
+
+if TYPE_CHECKING:
+    from omegaconf import DictConfig
 
 SIMULATOR_EVENTS = ("normal", "row_collision", "untraversable_obstacle", "traversable_obstacle")
 """The situations the field simulator can produce; a robot maps each to one of its classes."""
@@ -263,8 +266,3 @@ def _check_ros(ros: RosConfig) -> None:
 def load_robot(source: str | Path | dict[str, Any] | DictConfig | RobotConfig) -> RobotConfig:
     """A validated `RobotConfig` from a name (`conf/robot/<name>.yaml`), a path, a dict, a node."""
     return load_config(RobotConfig, source, "robot")
-
-
-# The schema of conf/robot/*.yaml (`defaults: [base_robot, _self_]`): a wrong key or type fails
-# when Hydra composes the config, naming the key.
-ConfigStore.instance().store(group="robot", name="base_robot", node=RobotConfig)

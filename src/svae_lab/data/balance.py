@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from svae_lab.config import ConfigError
+from svae_lab.config_error import ConfigError
 
 
 @dataclass

@@ -110,6 +110,9 @@ DataConfig = make_dataclass(
     ],
 )
 ConfigStore.instance().store(group="data", name="base_data", node=DataConfig)
+# The schema of conf/robot/*.yaml (`defaults: [base_robot, _self_]`), registered here rather
+# than in svae_lab.robot, which the robot runtime imports without Hydra.
+ConfigStore.instance().store(group="robot", name="base_robot", node=RobotConfig)
 
 
 def storage_for(info: DatasetInfo, storage: str, mmap_threshold_gb: float) -> str:

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from svae_lab.data.runlog import RunLogError
+from svae_lab.data.schema import RunLogError
 from svae_lab.robot import RobotConfig
 
 SCAN_TYPE = "sensor_msgs/msg/LaserScan"

@@ -140,8 +140,8 @@ class Detector:
         self.bundle = Path(bundle)
         self.spec, self.session = open_session(self.bundle, threads)
         if robot is not None:
-            # Only here: a robot config is read with OmegaConf, which the robot need not have
-            # to run a bundle (tests/test_deploy_imports.py).
+            # Only here: reading a robot config needs PyYAML, which running a bundle does not
+            # (tests/test_deploy_imports.py).
             from svae_lab.robot import load_robot
 
             self.spec.check_robot(
