@@ -3,13 +3,19 @@ with numpy, ONNX Runtime (and pyarrow for Parquet), and the ROS node with numpy,
 PyYAML (its robot config), never importing the training stack."""
 
 import json
+import os
 import subprocess
 import sys
+import tomllib
+from importlib import metadata
 from pathlib import Path
 
 import pytest
+from packaging.requirements import Requirement
+from packaging.utils import canonicalize_name
 
 from bundle_factory import make_toy_bundle
+from svae_lab.paths import PROJECT_DIR
 from svae_lab.robot import load_robot
 
 TRAINING_STACK = ("torch", "lightning", "mlflow", "hydra", "omegaconf", "onnx")
@@ -82,11 +88,31 @@ print(json.dumps({{"after_import": imported,
 """
 
 
-def run_fresh(script: str, *args: str, stack: tuple[str, ...] = TRAINING_STACK) -> dict:
-    command = [sys.executable, "-c", script.format(stack=stack), *args]
-    done = subprocess.run(command, capture_output=True, text=True, timeout=300)
+LOADED = "\nprint(json.dumps(sorted({name.partition('.')[0] for name in sys.modules})))\n"
+"""Appended to each script: every top-level module it ended up with."""
+ONLY_INSTALLED = """
+import json, os, sys
+class NotInstalled:  # what a runtime-only install lacks cannot be imported
+    absent = set(json.loads(os.environ["SVAE_LAB_NOT_INSTALLED"]))
+    def find_spec(self, name, path=None, target=None):
+        if name.partition(".")[0] in self.absent:
+            raise ModuleNotFoundError(f"No module named {{name!r}} (not in the base install)")
+sys.meta_path.insert(0, NotInstalled())
+"""
+"""Prepended to a script to run it as on a robot with only the base install: the packages the
+dev environment has beyond it fail to import, as they would there."""
+
+
+def run_fresh(
+    script: str, *args: str, stack: tuple[str, ...] = TRAINING_STACK, absent: set[str] = frozenset()
+) -> dict:
+    prelude = ONLY_INSTALLED if absent else ""
+    command = [sys.executable, "-c", (prelude + script).format(stack=stack) + LOADED, *args]
+    env = dict(os.environ, SVAE_LAB_NOT_INSTALLED=json.dumps(sorted(absent)))
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300, env=env)
     assert done.returncode == 0, done.stderr
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    *_, result, loaded = done.stdout.strip().splitlines()
+    return json.loads(result) | {"modules": json.loads(loaded)}
 
 
 @pytest.fixture(scope="module")
@@ -145,3 +171,51 @@ def test_ros_node_builds_and_scores_without_the_training_stack(node_run):
     assert node_run["scan_topic"] == "/front/scan"  # the parameter overrides the robot config
     assert node_run["probs_sum"] == pytest.approx([1.0] * 5, abs=1e-5)
     assert node_run["refused"].startswith(f"{node_run['bad']}: robot.lidar.n_beams: Value 'many'")
+
+
+def runtime_distributions() -> set[str]:
+    """What `pip install svae_lab` (no extra) installs: pyproject's `dependencies` and, as the
+    installed distributions declare them, their own requirements, recursively."""
+    project = tomllib.loads((PROJECT_DIR / "pyproject.toml").read_text())["project"]
+    todo = [(Requirement(line), "") for line in project["dependencies"]]
+    found: set[str] = set()
+    while todo:
+        requirement, extra = todo.pop()
+        if requirement.marker and not requirement.marker.evaluate({"extra": extra}):
+            continue
+        name = canonicalize_name(requirement.name)
+        if name in found:
+            continue
+        found.add(name)
+        for line in metadata.requires(name) or []:
+            todo += [(Requirement(line), e) for e in ("", *requirement.extras)]
+    return found
+
+
+def test_the_runtime_runs_on_the_base_install_alone(toy_bundle, tiny_dataset, tmp_path_factory):
+    """The Detector, predict and the node run with only what pyproject's `dependencies` install
+    importable (what else the dev environment has fails to import, as on a robot), and the base
+    install brings none of the training stack: the `train` extra cannot rot."""
+    runtime = runtime_distributions()
+    assert not runtime & {"torch", "lightning", "mlflow", "hydra-core", "omegaconf", "onnx"}
+    providers = metadata.packages_distributions()
+    installed = {name for name, dists in providers.items()
+                 if {canonicalize_name(d) for d in dists} & runtime}  # fmt: skip
+    absent = set(providers) - installed - {"svae_lab"}
+    runs = [
+        run_fresh(STREAM, str(toy_bundle), absent=absent),
+        run_fresh(
+            PREDICT, *predict_args(toy_bundle, tiny_dataset, tmp_path_factory), absent=absent
+        ),
+        run_fresh(NODE, *node_args(toy_bundle, tmp_path_factory), absent=absent),
+    ]
+    assert runs[0]["probs_sum"] == pytest.approx([1.0] * 5, abs=1e-5)
+    assert runs[1]["n_steps"] > 0
+    assert runs[2]["probs_sum"] == pytest.approx([1.0] * 5, abs=1e-5)
+    loaded = set().union(*(run["modules"] for run in runs))
+    third_party = sorted(
+        name for name in loaded - set(sys.stdlib_module_names) - {"__main__", "svae_lab"}
+        if not name.startswith("_") and name != "cython_runtime"  # CPython's and Cython's own
+    )  # fmt: skip
+    assert {"numpy", "onnxruntime", "pyarrow", "tqdm", "yaml"} <= set(third_party)
+    assert set(third_party) <= installed, "loaded, but from no distribution the base installs"

@@ -62,8 +62,8 @@ def import_rospy():
     except ImportError as error:
         sys.exit(
             f"svae_lab.ros: cannot import rospy ({error}). Install ROS 1 (the Debian packages of "
-            "scripts/system-packages.txt) and run `make ros-bridge`, which links the system's "
-            "rospy into this environment"
+            "scripts/system-packages.txt) and run `make ros-bridge` (a runtime-only install: "
+            "`python -m svae_lab.ros.bridge`), which links the system's rospy into this environment"
         )
     return rospy
 
