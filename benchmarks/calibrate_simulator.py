@@ -48,6 +48,7 @@ from tqdm import tqdm
 from svae_lab.data.features import SECTOR_FEATURES, authors_clearance_flags, run_features
 from svae_lab.data.runlog import read_dataset
 from svae_lab.data.splits import split_runs
+from svae_lab.report.stats import percent_predicted_by_actual
 from svae_lab.robot import load_robot
 from svae_lab.simulate.benchmark import ensure_benchmark, generate_runs
 from svae_lab.simulate.config import load_simulator
@@ -107,14 +108,17 @@ def physics(runs, robot) -> None:
         )
 
 
-def fit_and_score(name, model, train, test, class_names) -> np.ndarray:
-    """Fit, print the headline scores; returns the confusion matrix, % of actual (rows actual)."""
-    model.fit(*train)
-    predicted = model.predict(test[0])
-    counts = confusion_matrix(test[1], predicted, labels=range(len(class_names)))
-    percent = 100 * counts / np.maximum(counts.sum(axis=1, keepdims=True), 1)
+def percent_of_actual(actual: np.ndarray, predicted: np.ndarray, n_classes: int) -> np.ndarray:
+    """The confusion matrix in % of actual, rows actual (the report's matrix, transposed)."""
+    counts = confusion_matrix(actual, predicted, labels=range(n_classes))
+    return percent_predicted_by_actual(counts).T
+
+
+def score(name: str, actual: np.ndarray, predicted: np.ndarray, class_names) -> np.ndarray:
+    """Print the headline scores; returns the confusion matrix, % of actual (rows actual)."""
+    percent = percent_of_actual(actual, predicted, len(class_names))
     recall = np.diag(percent)
-    kappa = cohen_kappa_score(test[1], predicted)
+    kappa = cohen_kappa_score(actual, predicted)
     per_class = "  ".join(f"{SHORT.get(c, c)} {r:.1f}" for c, r in zip(class_names, recall))
     print(f"{name}: avg per-class acc {recall.mean():.1f} %, kappa {kappa:.3f}")
     print(f"    per class: {per_class}")
@@ -167,36 +171,47 @@ def logistic(robot) -> LogisticRegression:
     return LogisticRegression(class_weight=weights, max_iter=2000)
 
 
-def probes(runs, robot, split_seed, sector_features, quiet=False) -> np.ndarray:
-    """Fit probes (a) and (b) on one split's training runs; returns (b)'s confusion matrix on
-    its test runs (% of actual, rows actual). `quiet`: print nothing, fit (b) only."""
+def split_steps(runs, robot, split_seed, sector_features):
+    """One run split's labelled steps: (x_h, x_l, y) of its training runs and of its test runs."""
     split = split_runs(runs, robot.n_classes, seed=split_seed)
-    train_h, train_l, train_y = stack(runs, robot, split.train, sector_features)
-    test_h, test_l, test_y = stack(runs, robot, split.test, sector_features)
-    if not quiet:
-        print(f"train {len(train_y)}, test {len(test_y)} steps; x_l {sector_features}")
-        print(f"test class counts: {np.bincount(test_y, minlength=robot.n_classes).tolist()}")
-        physics(runs, robot)
-        fit_and_score(
-            "(a) LR on x_l",
-            make_pipeline(StandardScaler(), logistic(robot)),
-            (train_l, train_y),
-            (test_l, test_y),
-            robot.class_names,
-        )
+    return tuple(stack(runs, robot, ids, sector_features) for ids in (split.train, split.test))
+
+
+def fit_pca_mlr(robot, train_h, train_l, train_y):
+    """Probe (b), the paper's PCA+MLR: PCA(30) of x_h beside the standardised x_l, then logistic
+    regression; returns its prediction for (x_h, x_l)."""
     pca = PCA(30, random_state=0).fit(train_h)
     scaler = StandardScaler().fit(train_l)
 
     def joint(x_h, x_l):
         return np.concatenate([pca.transform(x_h), scaler.transform(x_l)], axis=1)
 
-    model = make_pipeline(StandardScaler(), logistic(robot))
-    train, test = (joint(train_h, train_l), train_y), (joint(test_h, test_l), test_y)
-    if not quiet:
-        return fit_and_score("(b) PCA(30) of x_h + x_l, LR", model, train, test, robot.class_names)
-    model.fit(*train)
-    counts = confusion_matrix(test[1], model.predict(test[0]), labels=range(robot.n_classes))
-    return 100 * counts / np.maximum(counts.sum(axis=1, keepdims=True), 1)
+    model = make_pipeline(StandardScaler(), logistic(robot)).fit(joint(train_h, train_l), train_y)
+    return lambda x_h, x_l: model.predict(joint(x_h, x_l))
+
+
+def probes(runs, robot, split_seed, sector_features) -> np.ndarray:
+    """Print one split's sizes, the physics per class and probes (a) and (b), fitted on its
+    training runs; returns (b)'s confusion matrix on its test runs (% of actual, rows actual)."""
+    (train_h, train_l, train_y), (test_h, test_l, test_y) = split_steps(
+        runs, robot, split_seed, sector_features
+    )
+    print(f"train {len(train_y)}, test {len(test_y)} steps; x_l {sector_features}")
+    print(f"test class counts: {np.bincount(test_y, minlength=robot.n_classes).tolist()}")
+    physics(runs, robot)
+    x_l_only = make_pipeline(StandardScaler(), logistic(robot)).fit(train_l, train_y)
+    score("(a) LR on x_l", test_y, x_l_only.predict(test_l), robot.class_names)
+    predict = fit_pca_mlr(robot, train_h, train_l, train_y)
+    predicted = predict(test_h, test_l)
+    return score("(b) PCA(30) of x_h + x_l, LR", test_y, predicted, robot.class_names)
+
+
+def pca_mlr_matrix(runs, robot, split_seed, sector_features) -> np.ndarray:
+    """Probe (b) alone, printing nothing: its confusion matrix on one split's test runs (% of
+    actual, rows actual)."""
+    train, (test_h, test_l, test_y) = split_steps(runs, robot, split_seed, sector_features)
+    predict = fit_pca_mlr(robot, *train)
+    return percent_of_actual(test_y, predict(test_h, test_l), robot.n_classes)
 
 
 def spread(robot, simulator, text: str, sector_features: str) -> np.ndarray:
@@ -212,7 +227,7 @@ def spread(robot, simulator, text: str, sector_features: str) -> np.ndarray:
     matrices = []
     for seed in tqdm(range(n_seeds), desc="simulator seeds", unit="benchmark"):
         runs = generate_runs(robot, replace(base, seed=seed))
-        matrices += [probes(runs, robot, k, sector_features, quiet=True) for k in range(n_splits)]
+        matrices += [pca_mlr_matrix(runs, robot, k, sector_features) for k in range(n_splits)]
     recall = np.array([np.diag(m) for m in matrices])
     print(f"(b) per-class accuracy over simulator seeds 0-{n_seeds - 1} x split seeds "
           f"0-{n_splits - 1} ({len(matrices)} probes): mean ± sd [min, max]")  # fmt: skip
