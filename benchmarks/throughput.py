@@ -34,7 +34,9 @@ from __future__ import annotations
 import argparse
 import multiprocessing
 import statistics
+import sys
 import time
+import traceback
 
 WARMUP = 5
 
@@ -189,15 +191,32 @@ def serve(loop: str, connection, overrides: list[str]) -> None:
     """Worker process: answer (command, args) requests until told to stop."""
     import logging
     import os
-    import sys
 
     logging.getLogger("lightning.pytorch").setLevel(logging.ERROR)
     sys.stdout = sys.stderr = open(os.devnull, "w")  # progress bars: drawn, not shown
-    worker = Worker(loop, overrides)
-    connection.send(worker.datamodule.n_train)
-    while (request := connection.recv()) is not None:
-        command, args = request
-        connection.send(getattr(worker, command)(*args))
+    try:
+        worker = Worker(loop, overrides)
+        connection.send(worker.datamodule.n_train)
+        while (request := connection.recv()) is not None:
+            command, args = request
+            connection.send(getattr(worker, command)(*args))
+    except Exception:  # the parent prints it: this process's stderr is muted
+        connection.send(WorkerError(loop, traceback.format_exc()))
+
+
+class WorkerError:
+    """What a worker sends back instead of an answer when it fails."""
+
+    def __init__(self, loop: str, trace: str):
+        self.loop, self.trace = loop, trace
+
+
+def receive(connection):
+    """A worker's answer; its traceback, and exit status 1, where it failed."""
+    answer = connection.recv()
+    if isinstance(answer, WorkerError):
+        sys.exit(f"the {answer.loop} worker failed:\n{answer.trace}")
+    return answer
 
 
 def _rate(samples_per_s: float, unit: str = "") -> str:
@@ -221,14 +240,14 @@ def main() -> None:
         )
         processes[-1].start()
         workers[loop] = ours
-    n_train = [connection.recv() for connection in workers.values()][0]
+    n_train = [receive(connection) for connection in workers.values()][0]
     print(f"data: {n_train} balanced training samples, batch 64; figures are 64 / median step")
     if args.overrides:
         print(f"overrides: {' '.join(args.overrides)}")
 
     def ask(loop, command, *request_args):
         workers[loop].send((command, request_args))
-        return workers[loop].recv()
+        return receive(workers[loop])
 
     rows = []
     for threads in (int(t) for t in args.threads.split(",")):
