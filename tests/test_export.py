@@ -126,6 +126,13 @@ def test_sweep_median_run_is_logged_and_registered(tiny_sweep, tmp_path, capsys)
     assert [v.run_id for v in versions] == [run_id]
     version = versions[0]
     assert version.tags["method"] == "svae" and version.tags["run_id"] == run_id
+    # MLflow 3's UI lists a run's models (its Models column, the run's Logged models) from the
+    # logged-models API: the registered version must be a logged model of the run.
+    logged = client.search_logged_models(
+        [experiment.experiment_id], filter_string=f"source_run_id = '{run_id}'"
+    )
+    assert [(m.name, m.status.name) for m in logged] == [("detector", "READY")]
+    assert version.source == f"models:/{logged[0].model_id}"  # the version is that model
     artifacts = {entry.path for entry in client.list_artifacts(run_id, "detector")}
     assert "detector/MLmodel" in artifacts
     mlmodel = (tmp_path / "mlmodel").resolve()
