@@ -12,8 +12,11 @@ module, so that an exported graph takes what the robot gives.
   flags of each sector, v_left, v_right] (`authors_flags`), standardised with the training-set
   statistics.
 
-Each sector mean is one matrix product with a (H, S) averaging matrix: one operator in the ONNX
-graph instead of a slice, a reduction and a concat per sector. Its sums run in another order than
+With sector means, the standardised x_l is one matrix product with a bias over the wheel speeds
+and the clamped ranges, [v_left, v_right, r_1 … r_H] (B, 2 + H) @ (2 + H, L) + (L,): the sector
+averaging, the division by clip_m and the standardisation are folded into that matrix at
+export time, so the ONNX graph holds a Concat and a Gemm where it held a sector MatMul, a Concat,
+a Sub and a Div (fewer operators per scan: README "Latency"). Its sums run in another order than
 numpy's, so x_l agrees with `data.features` to float32 rounding (tests/test_preprocessing.py).
 """
 
@@ -78,9 +81,18 @@ class Preprocessing(nn.Module):
         self.clip_m = float(clip_m)
         self.sector_features = sector_features
         self.sector_beams = [(int(start), int(stop)) for start, stop in sector_beams]
-        self.register_buffer("sectors", sector_matrix(n_beams, sector_beams))  # (H, S)
         self.register_buffer("mean", torch.tensor(mean, dtype=torch.float32))  # (L,)
         self.register_buffer("std", torch.tensor(std, dtype=torch.float32))  # (L,)
+        # x_l = [v, r] @ low_dim_matrix + low_dim_bias (sector means), computed in float64:
+        # (x_l_raw - mean) / std with x_l_raw = [v, (r / clip_m) @ sectors].
+        mean64 = torch.tensor(mean, dtype=torch.float64)
+        std64 = torch.tensor(std, dtype=torch.float64)
+        matrix = torch.zeros(2 + n_beams, n_low_dim, dtype=torch.float64)
+        matrix[0, 0], matrix[1, 1] = 1.0 / std64[0], 1.0 / std64[1]
+        sectors = sector_matrix(n_beams, sector_beams).double()  # (H, S)
+        matrix[2:, 2:] = sectors / (self.clip_m * std64[2:])
+        self.register_buffer("low_dim_matrix", matrix.float())  # (2 + H, L)
+        self.register_buffer("low_dim_bias", (-mean64 / std64).float())  # (L,)
 
     @classmethod
     def for_robot(
@@ -91,7 +103,8 @@ class Preprocessing(nn.Module):
 
     def forward(self, ranges: Tensor, wheel_speeds: Tensor) -> tuple[Tensor, Tensor]:
         clip = torch.tensor(self.clip_m, dtype=torch.float32)
-        x_h = torch.clamp(ranges, min=0.0, max=self.clip_m) / clip  # (B, H)
+        clamped = torch.clamp(ranges, min=0.0, max=self.clip_m)  # (B, H) metres
+        x_h = clamped / clip  # (B, H)
         if self.sector_features == "authors_flags":
             # floor(mean(min(r, 25 cm) / 25 cm)) over a sector is 1 exactly when every beam
             # reads >= 25 cm: the minimum says so without a sum that float32 could round below 1.
@@ -100,6 +113,6 @@ class Preprocessing(nn.Module):
                 for start, stop in self.sector_beams
             ]  # S × (B, 1)
             x_l = torch.cat([*flags, wheel_speeds], dim=1)  # (B, L)
-        else:
-            x_l = torch.cat([wheel_speeds, x_h @ self.sectors], dim=1)  # (B, L)
-        return x_h, (x_l - self.mean) / self.std
+            return x_h, (x_l - self.mean) / self.std
+        inputs = torch.cat([wheel_speeds, clamped], dim=1)  # (B, 2 + H)
+        return x_h, torch.addmm(self.low_dim_bias, inputs, self.low_dim_matrix)  # (B, L)
