@@ -7,7 +7,9 @@ module, so that an exported graph takes what the robot gives.
 - x_h: ranges clamped to [0, clip_m] and divided by clip_m. +inf (no return) becomes 1, as in
   `data.features.scan_features`; -inf (REP 117: closer than the scanner can measure) becomes 0,
   which run logs never contain (their reader refuses negative ranges). NaN stays NaN: the caller
-  decides what an invalid reading means (`svae_lab.deploy.bundle` refuses it by default).
+  decides what an invalid reading means (`svae_lab.deploy.bundle` refuses it by default). In the
+  exported graph the division moves into the network's first layer where only that layer reads
+  x_h (`deploy.folding`).
 - x_l: [v_left, v_right, sector means of x_h] (`data.sector_features=mean`) or [25 cm clearance
   flags of each sector, v_left, v_right] (`authors_flags`), standardised with the training-set
   statistics.
