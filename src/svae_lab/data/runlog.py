@@ -95,6 +95,20 @@ def write_dataset(root: str | Path, info: DatasetInfo, runs: Iterable[RunLog]) -
     return root
 
 
+def arrow_array(values: np.ndarray, dtype: type | np.dtype) -> pa.Array:
+    """A 1-D NumPy array as an Arrow array of `dtype`, without nulls (`numeric_array` reversed).
+
+    `pa.array` imports pandas on first use to ask whether `values` is a pandas type (≈ 0.7 s
+    of a process, most of what writing a dataset costs); the buffers say all it needs.
+    """
+    values = np.ascontiguousarray(values, dtype=dtype).reshape(-1)
+    if values.dtype == np.bool_:
+        data = np.packbits(values, bitorder="little")
+        return pa.Array.from_buffers(pa.bool_(), len(values), [None, pa.py_buffer(data)])
+    kind = pa.from_numpy_dtype(values.dtype)
+    return pa.Array.from_buffers(kind, len(values), [None, pa.py_buffer(values)])
+
+
 def write_run(path: Path, run: RunLog, n_beams: int) -> None:
     """Write one run as `runs/<run_id>.parquet` (t, ranges as a fixed-size list, …, reset)."""
     ranges = np.ascontiguousarray(run.ranges, dtype=np.float32)
@@ -102,12 +116,12 @@ def write_run(path: Path, run: RunLog, n_beams: int) -> None:
         raise RunLogError(f"{path}: ranges has shape {ranges.shape}, expected (T, {n_beams})")
     table = pa.table(
         {
-            "t": pa.array(np.asarray(run.t, dtype=np.float64)),
-            "ranges": pa.FixedSizeListArray.from_arrays(pa.array(ranges.reshape(-1)), n_beams),
-            "v_left": pa.array(np.asarray(run.v_left, dtype=np.float32)),
-            "v_right": pa.array(np.asarray(run.v_right, dtype=np.float32)),
-            "label": pa.array(np.asarray(run.label, dtype=np.int8)),
-            "reset": pa.array(np.asarray(run.reset, dtype=bool)),
+            "t": arrow_array(run.t, np.float64),
+            "ranges": pa.FixedSizeListArray.from_arrays(arrow_array(ranges, np.float32), n_beams),
+            "v_left": arrow_array(run.v_left, np.float32),
+            "v_right": arrow_array(run.v_right, np.float32),
+            "label": arrow_array(run.label, np.int8),
+            "reset": arrow_array(run.reset, np.bool_),
         }
     )
     pq.write_table(table, path, compression="zstd")
