@@ -1,5 +1,7 @@
 """CSV files read by their lines: found by their newlines, a header told by its column names,
 and only the lines asked for parsed, by pyarrow's CSV reader; errors name file, line and column.
+A file is memory-mapped, not read: the lines that are not parsed are only scanned for their
+newline, never copied.
 
     lines = read_lines(path)                                 # no line parsed yet
     table = parse_lines(lines, range(0, len(lines), 8), {0: "timestamp", 1: "range r_0"})
@@ -7,6 +9,8 @@ and only the lines asked for parsed, by pyarrow's CSV reader; errors name file, 
 
 from __future__ import annotations
 
+import mmap
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +29,7 @@ class CsvLines:
     """The data lines of one CSV file, located by their newlines and not parsed."""
 
     path: Path
-    data: bytes
+    data: bytes | mmap.mmap
     starts: list[int]  # offset of each data line, then one past the end of the last
     first_line: int  # line number (1-based) of the first data line: 2 after a header
 
@@ -35,21 +39,19 @@ class CsvLines:
     def line_number(self, index: int) -> int:
         return self.first_line + index
 
+    def line(self, index: int) -> bytes:
+        """Data line `index`, without its newline."""
+        return self.data[self.starts[index] : self.starts[index + 1] - 1]
+
     def text(self, index: int) -> str:
-        return self.data[self.starts[index] : self.starts[index + 1] - 1].decode(errors="replace")
-
-    def n_cells(self, index: int) -> int:
-        return self.data.count(b",", self.starts[index], self.starts[index + 1] - 1) + 1
-
-    def join(self, indices: range) -> bytes:
-        """The lines at `indices`, one per line."""
-        view, starts = memoryview(self.data), self.starts
-        return b"\n".join([view[starts[i] : starts[i + 1] - 1] for i in indices]) + b"\n"
+        return self.line(index).decode(errors="replace")
 
 
 def read_lines(path: Path) -> CsvLines:
     """Find the lines of `path` (trailing blank lines are none); skip a header of column names."""
-    data = path.read_bytes()
+    with path.open("rb") as file:
+        empty = os.fstat(file.fileno()).st_size == 0  # which mmap refuses
+        data = b"" if empty else mmap.mmap(file.fileno(), 0, access=mmap.ACCESS_READ)
     end = len(data)
     while end and data[end - 1] in b" \t\r\n":
         end -= 1
@@ -81,15 +83,16 @@ def parse_lines(lines: CsvLines, indices: range, columns: dict[int, str]) -> np.
     column of numbers (each comma becomes a line break), which is several times faster for
     pyarrow than a table of a thousand columns.
     """
-    n_columns = lines.n_cells(indices[0])
+    chunks = [lines.line(index) for index in indices]
+    n_columns = chunks[0].count(b",") + 1
     missing = [k for k in columns if k >= n_columns]
     if missing:
         raise RunLogError(
             f"{lines.path}: line {lines.line_number(indices[0])}: {n_columns} columns, "
             f"expected column {missing[0]} ({columns[missing[0]]})"
         )
-    for index in indices:
-        if (n_cells := lines.n_cells(index)) != n_columns:
+    for index, chunk in zip(indices, chunks):
+        if (n_cells := chunk.count(b",") + 1) != n_columns:
             empty = " (an empty line)" if not lines.text(index).strip() else ""
             raise RunLogError(
                 f"{lines.path}: line {lines.line_number(index)}: {n_cells} columns, "
@@ -97,7 +100,7 @@ def parse_lines(lines: CsvLines, indices: range, columns: dict[int, str]) -> np.
             )
     try:
         cells = pa_csv.read_csv(
-            pa.py_buffer(lines.join(indices).replace(b",", b"\n")),
+            pa.py_buffer((b"\n".join(chunks) + b"\n").replace(b",", b"\n")),
             read_options=pa_csv.ReadOptions(column_names=["cell"], block_size=1 << 26),
             parse_options=pa_csv.ParseOptions(quote_char=False, ignore_empty_lines=False),
             convert_options=pa_csv.ConvertOptions(
