@@ -125,7 +125,9 @@ def import_run(
     for authors, paper in AUTHORS_TO_PAPER_LABEL.items():
         remap[authors] = paper
     millimetres = lidar_table[:, 1 : 1 + n_beams]  # (T, H)
-    ranges = np.where(millimetres == 0, np.inf, millimetres / 1000.0).astype(np.float32)
+    ranges = np.empty(millimetres.shape, np.float32)  # divided in float64, then rounded once
+    np.divide(millimetres, 1000.0, out=ranges, casting="same_kind")
+    ranges[millimetres == 0] = np.inf
     t = lidar_table[:, 0].copy()
     gaps = np.diff(t, prepend=t[0])
     run = RunLog(

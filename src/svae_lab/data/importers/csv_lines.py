@@ -22,6 +22,7 @@ import pyarrow.csv as pa_csv
 from svae_lab.data.runlog import RunLogError, numeric_array
 
 _COLUMN_NAME = re.compile(r'\s*"?[A-Za-z_][\w .:/()\[\]-]*"?\s*')
+_COMMA_TO_NEWLINE = bytes.maketrans(b",", b"\n")  # `translate` is faster than `replace` here
 
 
 @dataclass
@@ -100,7 +101,7 @@ def parse_lines(lines: CsvLines, indices: range, columns: dict[int, str]) -> np.
             )
     try:
         cells = pa_csv.read_csv(
-            pa.py_buffer((b"\n".join(chunks) + b"\n").replace(b",", b"\n")),
+            pa.py_buffer((b"\n".join(chunks) + b"\n").translate(_COMMA_TO_NEWLINE)),
             read_options=pa_csv.ReadOptions(column_names=["cell"], block_size=1 << 26),
             parse_options=pa_csv.ParseOptions(quote_char=False, ignore_empty_lines=False),
             convert_options=pa_csv.ConvertOptions(
