@@ -114,6 +114,8 @@ def test_plain_yaml_reading_builds_what_omegaconf_builds(path):
         ({"class_names": "normal"}, "robot.class_names: Invalid value assigned: str"),
         ({"sectors_deg": [[-30, "ahead"]]}, "robot.sectors_deg[0]: must be a pair"),
         ({"balance": {"normal": {"kept": 1}}}, "robot.balance.normal.kept: Key 'kept' not in"),
+        ({"name": "${oc.env:ROBOT}"}, "robot.name: '${…}' interpolation is Hydra's"),
+        ({"sectors_deg": [[-30, 0], [0, "${x}"]]}, "robot.sectors_deg[1][1]: '${…}' interp"),
     ],
 )
 def test_plain_reading_refuses_a_wrong_key_or_type_naming_it(tmp_path, override, message):

@@ -12,7 +12,8 @@ config file with plain YAML and checks its keys and types against the schema its
 would (a wrong key, a value that is not of the field's type; dicts merge onto their defaults,
 lists replace them), so that what runs on the robot (the ROS node reading its robot's topics)
 needs neither Hydra nor OmegaConf; a Hydra node given to it is unwrapped with OmegaConf. Values
-are checked further where they are used (the schemas' `__post_init__`).
+are checked further where they are used (the schemas' `__post_init__`). Such a file holds plain
+values: a `${…}` interpolation, which only Hydra resolves, is refused with its key.
 """
 
 from __future__ import annotations
@@ -66,6 +67,12 @@ def load_config(schema: type[T], source: Any, group: str, folder: str | None = N
             raise ConfigError(f"{path}: not readable as YAML ({error})") from None
         if isinstance(source, dict):
             source.pop("defaults", None)  # the Hydra schema line; the schema is applied here
+        interpolated = _interpolation(source, "")
+        if interpolated is not None:
+            raise ConfigError(
+                f"{path}: {group}.{interpolated or '?'}: '${{…}}' interpolation is Hydra's and is "
+                "not resolved in a file read without it; write the value itself"
+            )
     elif "omegaconf" in sys.modules:  # a Hydra node exists only where OmegaConf is loaded
         from omegaconf import DictConfig, OmegaConf
 
@@ -158,6 +165,21 @@ def _scalar(kind: type, value: Any, key: str) -> Any:
         key,
         f"Value '{value}' of type '{type(value).__name__}' could not be converted to {names[kind]}",
     )
+
+
+def _interpolation(value: Any, key: str) -> str | None:
+    """The dotted key of the first string holding a `${…}` interpolation in `value`, or None."""
+    if isinstance(value, str):
+        return key if "${" in value else None
+    if not isinstance(value, Mapping | list):
+        return None
+    entries = value.items() if isinstance(value, Mapping) else enumerate(value)
+    for name, entry in entries:
+        where = f"{key}[{name}]" if isinstance(value, list) else _join(key, str(name))
+        found = _interpolation(entry, where)
+        if found is not None:
+            return found
+    return None
 
 
 def _join(key: str, name: str) -> str:
