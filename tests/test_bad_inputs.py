@@ -98,6 +98,23 @@ def empty_lidar_line(tmp_path):
     return _import(tmp_path / "src", tmp_path / "out")
 
 
+def empty_cell_in_a_system_line(tmp_path):
+    _, system = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
+    edit_line(
+        system,
+        1,
+        lambda line: ",".join("" if k == 10 else c for k, c in enumerate(line.split(","))),
+    )
+    return _import(tmp_path / "src", tmp_path / "out")
+
+
+def lidar_lines_whose_cells_balance_out(tmp_path):
+    lidar, _ = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
+    edit_line(lidar, 8, lambda line: line + ",1000")  # one cell more, and one fewer later
+    edit_line(lidar, 16, lambda line: line.rsplit(",", 1)[0])
+    return _import(tmp_path / "src", tmp_path / "out")
+
+
 def extra_lidar_lines(tmp_path):
     lidar, _ = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
     longer, _ = write_authors_run(tmp_path / "longer", "run", [0, 1, 0, 0])
@@ -239,6 +256,8 @@ CASES = [
     (float_label_in_csv, r"system/run.csv: line 2, last column \(label\): '0.7', expected one"),
     (short_lidar_line, r"lidar/run.csv: line 17: 1079 columns, the lines before have 1082"),
     (empty_lidar_line, r"lidar/run.csv: line 9: 1 columns, .* \(an empty line\)"),
+    (empty_cell_in_a_system_line, r"system/run.csv: line 2, column 10 \(unused\): '' is not a"),
+    (lidar_lines_whose_cells_balance_out, r"lidar/run.csv: line 9: 1083 columns, the lines befo"),
     (extra_lidar_lines, r"lidar/run.csv: 32 LiDAR lines, .* the 8 lines from line 25 on would"),
     (files_named_differently, r"do not pair up by name \(without a partner: \['run_b.csv', 'run"),
     (run_id_with_path_characters, r"run '..hidden': run id '..hidden' is not a plain file name"),

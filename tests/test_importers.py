@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from authors_factory import write_authors_run
+from authors_factory import edit_line, write_authors_run
 from svae_lab.data.importers.authors import import_authors_csv
 from svae_lab.data.runlog import RunLogError, read_dataset
 from svae_lab.data.swap import OWNER_FILE
@@ -56,6 +56,20 @@ def test_import_errors_name_file_and_line(tmp_path):
     (source / "system" / "other.csv").write_text("0\n")
     with pytest.raises(RunLogError, match=r"1 LiDAR files in lidar/ but 2 system files"):
         import_authors_csv(source, tmp_path / "out")
+
+
+def test_ranges_that_are_not_whole_millimetres_import_as_the_numbers_they_are(tmp_path):
+    # Whole millimetres are parsed as integers; any other number makes the run's ranges float64.
+    source = tmp_path / "authors"
+    lidar, _ = write_authors_run(source, "run", [0, 1, 2])
+    edit_line(lidar, 8, lambda line: line.replace(",1009,", ",1009.5,", 1))
+    edit_line(lidar, 16, lambda line: line.replace(",1017,", ",3000000017,", 1))  # > int32
+    edit_line(lidar, 0, lambda line: line.replace(",1001,", ",1.001e3,", 1))
+    (run,) = read_dataset(import_authors_csv(source, tmp_path / "out")).runs
+    assert run.ranges[1, 1] == np.float32(1009.5 / 1000)
+    assert run.ranges[2, 1] == np.float32(3000000017 / 1000)
+    assert run.ranges[0, 1] == np.float32(1.001)
+    assert run.ranges[1, 2] == np.float32(1010 / 1000)
 
 
 def test_a_header_of_column_names_is_skipped_and_nothing_else(tmp_path):

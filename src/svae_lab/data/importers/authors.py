@@ -112,7 +112,9 @@ def import_run(
         {SYSTEM_LEFT_COLUMN: "v_left", SYSTEM_RIGHT_COLUMN: "v_right", system_last: "label"},
     )
     lidar_fields = {0: "timestamp"} | {1 + k: f"range r_{k}" for k in range(n_beams)}
-    lidar_table = parse_lines(lidar, range(0, stride * n_steps, stride), lidar_fields)
+    lidar_t, lidar_ranges = parse_lines(
+        lidar, range(0, stride * n_steps, stride), lidar_fields, integers_from=1
+    )
 
     raw_label = system_table[:, system_last]
     if (row := first_row(~np.isin(raw_label, list(AUTHORS_TO_PAPER_LABEL)))) is not None:
@@ -124,11 +126,11 @@ def import_run(
     remap = np.zeros(max(AUTHORS_TO_PAPER_LABEL) + 1, dtype=np.int8)
     for authors, paper in AUTHORS_TO_PAPER_LABEL.items():
         remap[authors] = paper
-    millimetres = lidar_table[:, 1 : 1 + n_beams]  # (T, H)
+    millimetres = lidar_ranges[:, :n_beams]  # (T, H): int32, or float64 if any is not whole
     ranges = np.empty(millimetres.shape, np.float32)  # divided in float64, then rounded once
     np.divide(millimetres, 1000.0, out=ranges, casting="same_kind")
     ranges[millimetres == 0] = np.inf
-    t = lidar_table[:, 0].copy()
+    t = lidar_t[:, 0].copy()
     gaps = np.diff(t, prepend=t[0])
     run = RunLog(
         run_id=lidar_path.stem,

@@ -19,7 +19,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pa_csv
 
-from svae_lab.data.runlog import RunLogError, numeric_array
+from svae_lab.data.runlog import RunLogError
 
 _COLUMN_NAME = re.compile(r'\s*"?[A-Za-z_][\w .:/()\[\]-]*"?\s*')
 _COMMA_TO_NEWLINE = bytes.maketrans(b",", b"\n")  # `translate` is faster than `replace` here
@@ -74,47 +74,114 @@ def read_lines(path: Path) -> CsvLines:
     return lines
 
 
-def parse_lines(lines: CsvLines, indices: range, columns: dict[int, str]) -> np.ndarray:
+def parse_lines(
+    lines: CsvLines, indices: range, columns: dict[int, str], integers_from: int | None = None
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Parse the lines at `indices` into a (lines, cells) float64 table.
 
     `columns` names the cells that are used (index → field name), for the messages; a cell
-    that is not a number is an error wherever it is.
+    that is not a number is an error wherever it is. Every line must have as many cells as the
+    first.
 
-    Every line must have as many cells as the first. The cells of all lines are parsed as one
-    column of numbers (each comma becomes a line break), which is several times faster for
-    pyarrow than a table of a thousand columns.
+    With `integers_from=k`: the float64 table of the first k cells of each line, and the table
+    of the others, int32 if every one of them is an integer (the authors' millimetres; parsed
+    faster, and the same values float64 would hold), else float64.
+
+    The cells of all lines are parsed as one column of numbers (each comma becomes a line
+    break), which is several times faster for pyarrow than a table of a thousand columns. The
+    lines are joined by an empty line, which pyarrow reads as a null after every line: nulls
+    there and nowhere else prove that every line has as many cells as the first and that none
+    is empty, without counting commas line by line. Only lines that fail this are searched one
+    by one for the error to report.
     """
-    chunks = [lines.line(index) for index in indices]
-    n_columns = chunks[0].count(b",") + 1
+    starts = lines.starts
+    spans = [(starts[index], starts[index + 1] - 1) for index in indices]
+    n_columns = lines.line(indices[0]).count(b",") + 1
     missing = [k for k in columns if k >= n_columns]
     if missing:
         raise RunLogError(
             f"{lines.path}: line {lines.line_number(indices[0])}: {n_columns} columns, "
             f"expected column {missing[0]} ({columns[missing[0]]})"
         )
-    for index, chunk in zip(indices, chunks):
-        if (n_cells := chunk.count(b",") + 1) != n_columns:
+    data = memoryview(lines.data)  # slices of it are joined without a copy each
+    if integers_from is None:
+        table, error = _parse_block([data[a:b] for a, b in spans], n_columns, [pa.float64()])
+        if table is None:
+            _raise_bad_line(lines, indices, columns, n_columns, error)
+        return table
+    cuts = [a - 1 for a, _ in spans]
+    find = lines.data.find
+    for _ in range(integers_from):  # the comma that ends the head of each line
+        cuts = [find(b",", cut + 1, b) for cut, (_, b) in zip(cuts, spans)]
+    if -1 in cuts:  # a line of fewer cells than the head
+        _raise_bad_line(lines, indices, columns, n_columns, "")
+    head, error = _parse_block(
+        [data[a:cut] for (a, _), cut in zip(spans, cuts)], integers_from, [pa.float64()]
+    )
+    tail, tail_error = _parse_block(
+        [data[cut + 1 : b] for (_, b), cut in zip(spans, cuts)],
+        n_columns - integers_from,
+        [pa.int32(), pa.float64()],
+    )
+    if head is None or tail is None:
+        _raise_bad_line(lines, indices, columns, n_columns, error or tail_error)
+    return head, tail
+
+
+def _parse_block(
+    chunks: list, width: int, kinds: list[pa.DataType]
+) -> tuple[np.ndarray | None, str]:
+    """The (lines, width) table of `chunks` (lines of `width` numbers each), parsed as the
+    first of `kinds` that reads every cell; (None, why) if the lines are not such a table."""
+    text = (b"\n\n".join(chunks) + b"\n\n").translate(_COMMA_TO_NEWLINE)
+    error = ""
+    for kind in kinds:
+        try:
+            cells = pa_csv.read_csv(
+                pa.py_buffer(text),
+                read_options=pa_csv.ReadOptions(
+                    column_names=["cell"], block_size=1 << 26, use_threads=False
+                ),
+                parse_options=pa_csv.ParseOptions(quote_char=False, ignore_empty_lines=False),
+                convert_options=pa_csv.ConvertOptions(
+                    column_types={"cell": kind}, null_values=[""], strings_can_be_null=False
+                ),
+            ).column(0)
+        except pa.ArrowInvalid as invalid:
+            error = str(invalid)
+            continue
+        return _rows(cells.combine_chunks(), len(chunks), width), ""
+    return None, error
+
+
+def _rows(cells: pa.Array, n_lines: int, width: int) -> np.ndarray | None:
+    """`cells` as (n_lines, width) if it is `width` values and a null, `n_lines` times."""
+    if len(cells) != n_lines * (width + 1) or cells.null_count != n_lines:
+        return None
+    ends = np.arange(width, len(cells), width + 1) + cells.offset  # where the nulls must be
+    validity = np.frombuffer(cells.buffers()[0], np.uint8)
+    if ((validity[ends >> 3] >> (ends & 7)) & 1).any():
+        return None
+    dtype = np.dtype(cells.type.to_pandas_dtype())
+    values = np.frombuffer(
+        cells.buffers()[1], dtype, count=len(cells), offset=cells.offset * dtype.itemsize
+    )
+    return values.reshape(n_lines, width + 1)[:, :width]
+
+
+def _raise_bad_line(
+    lines: CsvLines, indices: range, columns: dict[int, str], n_columns: int, error: str
+) -> None:
+    """Raise the error of the first line among `indices` that does not parse."""
+    for index in indices:
+        if (n_cells := lines.line(index).count(b",") + 1) != n_columns:
             empty = " (an empty line)" if not lines.text(index).strip() else ""
             raise RunLogError(
                 f"{lines.path}: line {lines.line_number(index)}: {n_cells} columns, "
                 f"the lines before have {n_columns}{empty}"
             )
-    try:
-        cells = pa_csv.read_csv(
-            pa.py_buffer((b"\n".join(chunks) + b"\n").translate(_COMMA_TO_NEWLINE)),
-            read_options=pa_csv.ReadOptions(column_names=["cell"], block_size=1 << 26),
-            parse_options=pa_csv.ParseOptions(quote_char=False, ignore_empty_lines=False),
-            convert_options=pa_csv.ConvertOptions(
-                column_types={"cell": pa.float64()}, null_values=[""], strings_can_be_null=False
-            ),
-        ).column(0)
-    except pa.ArrowInvalid as error:
-        _raise_first_bad_cell(lines, indices, columns)
-        raise RunLogError(f"{lines.path}: {error}") from None
-    if cells.null_count:
-        cell = int(np.flatnonzero(cells.is_null().to_numpy(zero_copy_only=False))[0])
-        _raise_first_bad_cell(lines, [indices[cell // n_columns]], columns)
-    return numeric_array(cells).reshape(len(indices), n_columns)
+    _raise_first_bad_cell(lines, indices, columns)
+    raise RunLogError(f"{lines.path}: not a table of numbers ({error or 'unexpected layout'})")
 
 
 def _raise_first_bad_cell(lines: CsvLines, indices, columns: dict[int, str]) -> None:
