@@ -5,13 +5,14 @@ import json
 import os
 import subprocess
 import sys
+import time
 
 import pytest
 
 from runlog_factory import make_dataset
 from svae_lab.data.importers.writer import DatasetWriter
 from svae_lab.data.runlog import DatasetInfo, RunLogError, read_dataset
-from svae_lab.data.swap import CONTENT, NEW_KEY, OWNER_FILE
+from svae_lab.data.swap import ABANDONED_AFTER_S, CONTENT, NEW_KEY, OWNER_FILE
 from svae_lab.provenance import process_tags
 from svae_lab.robot import load_robot
 
@@ -113,3 +114,53 @@ def test_a_swap_whose_owner_may_still_run_is_left_alone(tmp_path):
         ".dataset.old-unknown",
         ".dataset.partial-k1",
     ]
+
+
+def age(folder, seconds=ABANDONED_AFTER_S + 60):
+    """Make `folder` and everything in it look unchanged for `seconds`."""
+    then = time.time() - seconds
+    for path in sorted(folder.rglob("*"), reverse=True) + [folder]:
+        os.utime(path, (then, then), follow_symlinks=False)
+    return folder
+
+
+def ownerless(parent, name, dataset_runs=0, layout=CONTENT):
+    """A sibling without an owner file, as versions before a5cf39a (or a writer killed before
+    it recorded itself) left one: `layout` `CONTENT` puts its dataset in a subfolder, `""` in it."""
+    folder = parent / name
+    folder.mkdir()
+    if dataset_runs:
+        make_dataset(folder / layout if layout else folder, ROBOT, n_runs=dataset_runs, n_steps=12)
+    return folder
+
+
+def test_ownerless_siblings_left_by_older_versions_are_recovered_once_abandoned(tmp_path):
+    destination = tmp_path / "dataset"
+    # An import of an older version killed between its renames: the old dataset aside, no DEST.
+    age(ownerless(tmp_path, ".dataset.old-k1", 2))
+    age(ownerless(tmp_path, ".dataset.partial-k1", 3, layout=""))  # runs/ and dataset.json in it
+    # A writer killed before it recorded itself, and one killed while it wrote its owner file.
+    age(ownerless(tmp_path, ".dataset.partial-empty"))
+    cut = ownerless(tmp_path, ".dataset.partial-cut")
+    (cut / OWNER_FILE).write_text('{"svae_lab.host": "')
+    age(cut)
+    # Not abandoned: changed within the hour, so its writer may still run.
+    recent = ownerless(tmp_path, ".dataset.partial-recent", 2, layout="")
+    assert len(read_dataset(destination, ROBOT).runs) == 2  # the old dataset is back
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".dataset.partial-recent", "dataset"]
+    age(recent / "runs" / "run_000.parquet")  # its folders are still recent
+    DatasetWriter(destination, INFO, overwrite=True)
+    assert recent.is_dir()
+    age(recent)
+    DatasetWriter(destination, INFO, overwrite=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dataset"]
+
+
+def test_an_abandoned_ownerless_old_sibling_beside_a_dataset_is_removed_and_the_dataset_kept(
+    tmp_path,
+):
+    destination, _ = make_dataset(tmp_path / "dataset", ROBOT, n_runs=3, n_steps=12)
+    age(ownerless(tmp_path, ".dataset.old-k1", 2))
+    other = age(ownerless(tmp_path, ".datasets.old-k1", 2))  # another dataset's (`datasets`)
+    assert len(read_dataset(destination, ROBOT).runs) == 3
+    assert sorted(p.name for p in tmp_path.iterdir()) == [other.name, "dataset"]
