@@ -95,17 +95,16 @@ def method_flops(cfg, task, method: str) -> tuple[list[tuple[int, int]], int]:
     if method == "pca_mlr":  # no gradient steps: its fit is not a batch of matmuls
         return [], flops(evaluate) // BATCH
     if method == "vae_mlp":  # two stages of `epochs / 2`, as its on_train_epoch_start sets them
-        stages, cls = [], type(model)
-        original = cls.in_classifier_stage  # the Trainer's epoch decides it; no Trainer here
-        try:
-            for stage_2 in (False, True):
-                cls.in_classifier_stage = property(lambda self, s=stage_2: s)
-                model.network.encoder.requires_grad_(not stage_2)
-                model.network.decoder.requires_grad_(not stage_2)
-                model.network.classifier.requires_grad_(stage_2)
-                stages.append((epochs // 2, flops(train_step) // BATCH))
-        finally:
-            cls.in_classifier_stage = original
+        # Without a Trainer the epoch is 0, so a VAE stage of 0 epochs puts it in stage 2.
+        stages, vae_epochs = [], model.vae_epochs
+        for stage_2 in (False, True):
+            model.vae_epochs = 0 if stage_2 else vae_epochs
+            assert model.in_classifier_stage == stage_2
+            model.network.encoder.requires_grad_(not stage_2)
+            model.network.decoder.requires_grad_(not stage_2)
+            model.network.classifier.requires_grad_(stage_2)
+            stages.append((epochs // 2, flops(train_step) // BATCH))
+        model.vae_epochs = vae_epochs
         return stages, flops(evaluate) // BATCH
     return [(epochs, flops(train_step) // BATCH)], flops(evaluate) // BATCH
 
