@@ -14,7 +14,7 @@ from bundle_factory import make_toy_bundle, toy_graph
 from svae_lab.deploy import Detector
 from svae_lab.deploy.bundle import BundleError, file_sha256, read_spec
 from svae_lab.deploy.decision import DecisionSettings
-from svae_lab.deploy.detector import ScanError
+from svae_lab.deploy.detector import ScanError, bound_run
 from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.spec import METADATA_KEY, Source
 from svae_lab.deploy.writer import write_bundle
@@ -83,6 +83,26 @@ def test_every_form_of_a_scan_gives_the_same_answer(toy):
         signed[4] = bad
         with pytest.raises(ScanError, match=f"beam 4: {message}"):
             detector.step(signed, 0.3, 0.31)
+
+
+def test_step_runs_the_graph_without_the_python_wrapper(toy):
+    """`step` calls onnxruntime's pybind11 run method with a RunOptions made once (a few µs less
+    than the Python wrapper); where a session has no such method, the public call. Both fill the
+    bound buffers as `predict_proba` computes the scan."""
+    detector = Detector(toy["root"] / "toy")
+    assert detector._run.func.__self__ is detector.session._sess  # the pinned onnxruntime has it
+
+    class PublicOnly:  # what an onnxruntime whose wrapper keeps no `_sess` would look like
+        def __init__(self, session):
+            self.run_with_iobinding = session.run_with_iobinding
+
+    expected = detector.predict_proba(scan(3)[None], np.array([[0.2, 0.25]]))
+    for run in [detector._run, bound_run(PublicOnly(detector.session), detector._binding)]:
+        detector._probs[:] = np.nan
+        detector._scan[:], detector._speed_pair[:] = scan(3), [0.2, 0.25]
+        run()
+        np.testing.assert_array_equal(detector._probs, expected["probs"][0])
+        np.testing.assert_array_equal(detector._latent[0], expected["mu"][0])
 
 
 def test_wrong_scan_length(toy):

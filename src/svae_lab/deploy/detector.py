@@ -19,7 +19,9 @@ k-of-n debounce. Without `t`, steps are one system period (1 / robot.system_rate
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -105,6 +107,22 @@ def open_session(bundle: str | Path, threads: int = 1) -> tuple[DetectorSpec, or
     return spec, session
 
 
+def bound_run(session: ort.InferenceSession, binding: ort.IOBinding) -> Callable[[], None]:
+    """`session.run_with_iobinding(binding)` as a callable of no arguments, a few µs cheaper.
+
+    onnxruntime's Python `run_with_iobinding` checks in Python what a CPU session never needs
+    (WebGPU graph capture) and passes run_options=None to its pybind11 method, whose argument
+    conversion then looks up an attribute of NoneType: an AttributeError raised, its message
+    formatted and cleared on every call. The pybind11 method with one `RunOptions` made here runs
+    the same graph on the same buffers (a default RunOptions is what None stands for). Where an
+    onnxruntime keeps no such method, the public call.
+    """
+    inner, inner_binding = getattr(session, "_sess", None), getattr(binding, "_iobinding", None)
+    if inner is None or inner_binding is None or not hasattr(inner, "run_with_iobinding"):
+        return functools.partial(session.run_with_iobinding, binding)
+    return functools.partial(inner.run_with_iobinding, inner_binding, ort.RunOptions())
+
+
 def _check_io(path: Path, spec: DetectorSpec, session: ort.InferenceSession) -> None:
     declared = {"inputs": spec.model.inputs, "outputs": spec.model.outputs}
     actual = {
@@ -168,6 +186,7 @@ class Detector:
         for name, array in self._results.items():
             self._bound.append(ort.OrtValue.ortvalue_from_numpy(array))
             self._binding.bind_ortvalue_output(name, self._bound[-1])
+        self._run = bound_run(self.session, self._binding)
         # Row views of the buffers, made once: `step` indexes nothing per scan.
         self._scan, self._speed_pair = self._ranges[0], self._speeds[0]  # (H,), (2,)
         self._scan_bits = self._scan.view(np.uint32)  # (H,) the same memory
@@ -212,7 +231,7 @@ class Detector:
             raise ScanError(f"{self._where}: wheel speeds must be finite, got {v_left}, {v_right}")
         self._speed_pair[0] = v_left
         self._speed_pair[1] = v_right
-        self.session.run_with_iobinding(self._binding)
+        self._run()
         raw_class = int(self._probs.argmax())
         decision = self.state.step(raw_class, t, reset)
         probs = self._probs.copy()  # copies: the buffers are overwritten by the next scan
