@@ -1,4 +1,5 @@
-"""The scan's division by clip_m folded into the first layer at export (deploy/folding.py)."""
+"""Export-time folds (deploy/folding.py): the scan's division by clip_m into the first layer, the
+wheel speeds into the layer that reads x_l."""
 
 import numpy as np
 import onnx
@@ -7,11 +8,12 @@ import pytest
 import torch
 
 from svae_lab.data.features import FeatureStats
-from svae_lab.deploy.folding import fold_scan_scale
+from svae_lab.deploy.folding import fold_scan_scale, fold_wheel_speeds
 from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.deploy.writer import export_onnx
 from svae_lab.models.mlp.torch_model import MLPNetwork
+from svae_lab.models.pca_mlr.torch_model import PCAMLRNetwork
 from svae_lab.models.svae.torch_model import SVAENetwork
 from svae_lab.models.svae_uni.torch_model import SVAEUniNetwork
 from svae_lab.robot import load_robot
@@ -63,6 +65,66 @@ def test_the_division_moves_into_the_first_layer_where_only_it_reads_x_h(name, t
     folded, unfolded = run(model, ranges, speeds), run(original, ranges, speeds)
     np.testing.assert_allclose(folded, unfolded, atol=1e-6)
     assert (folded.argmax(axis=1) == unfolded.argmax(axis=1)).all()
+    with torch.inference_mode():
+        expected = graph(torch.from_numpy(ranges), torch.from_numpy(speeds))[0].numpy()
+    np.testing.assert_allclose(folded, expected, atol=1e-6)
+
+
+def pca_mlr() -> PCAMLRNetwork:
+    network = PCAMLRNetwork(ROBOT.n_beams, ROBOT.n_low_dim, ROBOT.n_classes, n_components=5)
+    for buffer in network.buffers():  # fitted, not trained: zeros until then
+        buffer.copy_(torch.randn_like(buffer) * 0.1)
+    return network
+
+
+SPEED_FOLDS = {  # network, x_l reading, whether the wheel speeds move
+    "svae": (NETWORKS["svae"][0], "mean", True),
+    "mlp": (NETWORKS["mlp"][0], "mean", True),
+    "pca_mlr": (pca_mlr, "mean", True),
+    "svae_uni": (NETWORKS["svae_uni"][0], "mean", False),  # x_l rescaled before its layer
+    "svae, authors' flags": (NETWORKS["svae"][0], "authors_flags", False),  # Sub and Div
+}
+
+
+def concats_of_the_speeds(model: onnx.ModelProto) -> int:
+    return sum(
+        node.op_type == "Concat" and "wheel_speeds" in node.input for node in model.graph.node
+    )
+
+
+@pytest.mark.parametrize("name", SPEED_FOLDS)
+def test_the_wheel_speeds_move_into_the_layer_that_reads_x_l(name, tmp_path):
+    build, sector_features, foldable = SPEED_FOLDS[name]
+    torch.manual_seed(0)
+    stats = FeatureStats(mean=[0.2] * ROBOT.n_low_dim, std=[0.5] * ROBOT.n_low_dim)
+    pre = Preprocessing.for_robot(ROBOT, stats, sector_features)
+    graph = DetectorGraph(pre, build().eval()).eval()
+    export_onnx(graph, tmp_path / "model.onnx", ROBOT.n_beams, graph.output_names)
+    model = onnx.load(str(tmp_path / "model.onnx"))
+    fold_scan_scale(model)
+    original = onnx.ModelProto()
+    original.CopyFrom(model)
+    assert fold_wheel_speeds(model) is foldable
+    onnx.checker.check_model(model)
+    if foldable:  # the Concat of the speeds and the ranges is gone; the layer's Concat has them
+        assert len(model.graph.node) == len(original.graph.node) - 1
+        assert concats_of_the_speeds(original) == 1 and concats_of_the_speeds(model) == 1
+        assert all("Clip" not in name for node in model.graph.node
+                   if "wheel_speeds" in node.input for name in node.input)  # fmt: skip
+    else:
+        assert model == original
+    rng = np.random.default_rng(0)
+    ranges = rng.uniform(0.0, 3.0, (64, ROBOT.n_beams)).astype(np.float32)
+    ranges[:, ::7] = np.inf
+    speeds = rng.uniform(-0.5, 0.5, (64, 2)).astype(np.float32)
+    feeds = {"ranges": ranges, "wheel_speeds": speeds}
+    sessions = [ort.InferenceSession(m.SerializeToString(), providers=["CPUExecutionProvider"])
+                for m in (model, original)]  # fmt: skip
+    (folded, *latent), (unfolded, *latent_before) = [s.run(None, feeds) for s in sessions]
+    np.testing.assert_allclose(folded, unfolded, atol=1e-6)
+    assert (folded.argmax(axis=1) == unfolded.argmax(axis=1)).all()
+    for after, before in zip(latent, latent_before, strict=True):  # mu, log σ²: x_l not read
+        np.testing.assert_array_equal(after, before)
     with torch.inference_mode():
         expected = graph(torch.from_numpy(ranges), torch.from_numpy(speeds))[0].numpy()
     np.testing.assert_allclose(folded, expected, atol=1e-6)
