@@ -1,13 +1,15 @@
 """How fast the authors' CSV layout is imported, beside the authors' reader and our old importer.
 
     python benchmarks/import_authors.py [--authors-reader PATH/TO/their_dataset.py] [--repeats 3]
+                                        [--no-old-importer]
 
 Writes the simulated default benchmark (≈ 25 000 steps, 80 runs) in the authors' layout (LiDAR
 lines at 40 Hz in mm, system lines at 5 Hz with the authors' label numbering; ≈ 0.9 GB of CSV) into
 a temporary folder, then times whole processes, taking turns, and prints the median of each:
 - `ours`: `python -m svae_lab.data.importers authors …` (every check, Parquet written);
 - `old importer`: the single-file `csv.reader` importer this package replaced, taken from git
-  history (`--old-rev`, default the last commit that had it), which writes the same dataset;
+  history (`--old-rev`, default the last commit that had it), which writes the same dataset
+  (`--no-old-importer` leaves it out: at ≈ 10× ours it takes most of the time);
 - `authors' reader`: `TerraDataset(root, clip_thres, test_flag=1)` from the file `--authors-reader`
   points at (their published `TerraDataset`; never downloaded, so left out when not given). It
   builds their in-memory samples rather than writing a dataset, so it does less work than ours.
@@ -132,6 +134,9 @@ def main() -> None:
     parser.add_argument("--old-rev", help="git revision holding src/svae_lab/data/importers.py")
     parser.add_argument("--simulator", default="default", help="the benchmark to write (conf name)")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument(
+        "--no-old-importer", action="store_true", help="time ours and the authors' reader only"
+    )
     args = parser.parse_args()
     robot = load_robot("terrasentia")
     dataset = read_dataset(ensure_benchmark(robot, args.simulator), robot)
@@ -152,6 +157,8 @@ def main() -> None:
             "old importer": [sys.executable, str(old_importer(args.old_rev, work)), "authors",
                              str(source), str(work / "old"), *layout],
         }  # fmt: skip
+        if args.no_old_importer:
+            del commands["old importer"]
         if args.authors_reader:
             commands["authors' reader"] = [sys.executable, "-c", AUTHORS_RUN,
                                            str(args.authors_reader), str(source),
@@ -172,8 +179,9 @@ def main() -> None:
                     n_samples, reading = out.split()
                     assert int(n_samples) == dataset.n_steps, (n_samples, dataset.n_steps)
                     in_process.append(float(reading))
-        same_datasets(work / "ours", work / "old")
-        print("ours and the old importer wrote identical datasets")
+        if "old importer" in commands:
+            same_datasets(work / "ours", work / "old")
+            print("ours and the old importer wrote identical datasets")
     wall = {name: statistics.median(values) for name, values in seconds.items()}
     used = {name: statistics.median(values) for name, values in cpu.items()}
     print(f"whole processes, median of {args.repeats}; ratio = its time / ours")
