@@ -1,8 +1,10 @@
 """Shared fixtures: small simulated datasets, built once per test session."""
 
 import os
+import shutil
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -26,6 +28,28 @@ def tiny_dataset_orchard(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return ensure_benchmark(load_robot("orchard_scout"), load_simulator("tiny"), cache_dir=cache)
 
 
+@pytest.fixture(scope="session")
+def new_store(tmp_path_factory: pytest.TempPathFactory) -> Callable[[Path], str]:
+    """`new_store(path)` puts an empty MLflow SQLite store at `path` and returns its URI.
+
+    The first open of a new SQLite store runs MLflow's whole chain of schema migrations, seconds
+    of CPU every time; this makes one such store per session, by MLflow's own first open, and
+    copies it. A test about that first open (tests/test_sweep_bookkeeping.py: two sweeps start
+    together on a new store) leaves the store to MLflow instead.
+    """
+    from mlflow.tracking import MlflowClient
+
+    template = tmp_path_factory.mktemp("empty_store") / "mlflow.db"
+    MlflowClient(f"sqlite:///{template}").search_experiments()
+
+    def make(path: Path) -> str:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(template, path)
+        return f"sqlite:///{path}"
+
+    return make
+
+
 def tiny_sweep_command(dataset: Path, root: Path) -> list[str]:
     """A multirun of one short epoch on `dataset`, its artefacts and sweep directory in `root`
     (the store comes from MLFLOW_TRACKING_URI); add the swept keys and the launcher."""
@@ -38,10 +62,10 @@ def tiny_sweep_command(dataset: Path, root: Path) -> list[str]:
 
 
 @pytest.fixture(scope="session")
-def tiny_sweep(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
+def tiny_sweep(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory, new_store) -> dict:
     """A real two-job multirun (svae, seeds 0 and 1, one short epoch) in a store of its own."""
     root = tmp_path_factory.mktemp("sweep")
-    uri = f"sqlite:///{root / 'mlflow.db'}"
+    uri = new_store(root / "mlflow.db")
     command = [
         *tiny_sweep_command(tiny_dataset, root), "seed=0,1", "model=svae",
         "hydra.launcher.n_jobs=2",

@@ -64,10 +64,12 @@ def test_faults_are_scored_as_child_runs_and_severity_zero_is_the_clean_test(swe
     assert again.count("already evaluated, skipped") == 2
 
 
-def test_a_training_run_logs_event_scores_and_its_temperature(tiny_dataset, tmp_path, monkeypatch):
+def test_a_training_run_logs_event_scores_and_its_temperature(
+    tiny_dataset, tmp_path, monkeypatch, new_store
+):
     from svae_lab.train import compose_config, train
 
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    uri = new_store(tmp_path / "mlflow.db")
     monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
     cfg = compose_config([
         f"data.path={tiny_dataset}", f"tracking.artifact_location={(tmp_path / 'a').as_uri()}",

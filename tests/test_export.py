@@ -26,10 +26,10 @@ CASES = [(method, method, SMALL.get(method, [])) for method in METHODS] + [
 
 
 @pytest.fixture(scope="module")
-def trained(tiny_dataset, tmp_path_factory):
+def trained(tiny_dataset, tmp_path_factory, new_store):
     """One short run of each case in a store of this module."""
     root = tmp_path_factory.mktemp("export_store")
-    uri = f"sqlite:///{root / 'mlflow.db'}"
+    uri = new_store(root / "mlflow.db")
     runs = {}
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("MLFLOW_TRACKING_URI", uri)

@@ -108,11 +108,11 @@ def _metrics(method, seed):
 
 
 @pytest.fixture(scope="module")
-def store(tmp_path_factory):
+def store(tmp_path_factory, new_store):
     """Two sweeps: "paper" (mlp, svae; a FAILED, a RUNNING and a missing seed), then a later
     α sweep of svae on a 3-class robot."""
     tmp = tmp_path_factory.mktemp("report_store")
-    uri = f"sqlite:///{tmp / 'mlflow.db'}"
+    uri = new_store(tmp / "mlflow.db")
     client = MlflowClient(uri)
     experiment_id = client.create_experiment("svae_lab", (tmp / "artifacts").as_uri())
     art = tmp / "run_files"
@@ -338,10 +338,10 @@ FIELD_ROVER = {
 }
 
 
-def test_the_simplified_matrix_merges_the_robots_own_obstacle_classes(tmp_path):
+def test_the_simplified_matrix_merges_the_robots_own_obstacle_classes(tmp_path, new_store):
     """A robot made here, with other class names in another order: its obstacle classes (what
     its config labels the obstacle situations as) are merged, whatever they are called."""
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    uri = new_store(tmp_path / "mlflow.db")
     client = MlflowClient(uri)
     experiment_id = client.create_experiment("svae_lab", (tmp_path / "art").as_uri())
     tags = {"svae_lab.role": "sweep", "svae_lab.sweep_id": "rover"}
@@ -437,10 +437,9 @@ def test_missing_sweep_or_experiment_is_a_clear_error(store, tmp_path, capsys):
     assert "no sweep 'nope' in experiment 'svae_lab'" in capsys.readouterr().err
 
 
-def test_a_sweep_id_that_is_a_path_writes_only_inside_its_report_folder(tmp_path):
+def test_a_sweep_id_that_is_a_path_writes_only_inside_its_report_folder(tmp_path, new_store):
     """A shared store's sweep id `..` must not make the report delete or write outside `out/`."""
-    uri = f"sqlite:///{tmp_path / 'store' / 'mlflow.db'}"
-    (tmp_path / "store").mkdir()
+    uri = new_store(tmp_path / "store" / "mlflow.db")
     client = MlflowClient(uri)
     experiment_id = client.create_experiment("svae_lab", (tmp_path / "store" / "art").as_uri())
     tags = {"svae_lab.role": "sweep", "svae_lab.sweep_id": "..", "svae_lab.sweep_key": ".."}
@@ -461,8 +460,8 @@ def test_a_sweep_id_that_is_a_path_writes_only_inside_its_report_folder(tmp_path
     assert (tmp_path / "tables" / "keep.csv").read_text() == "mine"
 
 
-def test_methods_a_killed_sweep_never_started_are_listed_as_missing(tmp_path):
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+def test_methods_a_killed_sweep_never_started_are_listed_as_missing(tmp_path, new_store):
+    uri = new_store(tmp_path / "mlflow.db")
     client = MlflowClient(uri)
     experiment_id = client.create_experiment("svae_lab", (tmp_path / "art").as_uri())
     tags = {

@@ -27,9 +27,9 @@ def _log(client, run_id, metrics, params=None):
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
+def report(tmp_path_factory, new_store):
     tmp = tmp_path_factory.mktemp("report_evaluation")
-    uri = f"sqlite:///{tmp / 'mlflow.db'}"
+    uri = new_store(tmp / "mlflow.db")
     client = MlflowClient(uri)
     experiment = client.create_experiment("svae_lab", (tmp / "artifacts").as_uri())
     parent = client.create_run(experiment, 1, {"svae_lab.role": "sweep",

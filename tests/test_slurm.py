@@ -73,13 +73,12 @@ def _test_metrics(uri: str) -> dict[str, dict[str, float]]:
 
 @pytest.mark.integration
 def test_a_sweep_on_slurm_gives_the_runs_of_a_local_sweep(
-    slurm_cluster, tiny_dataset, tiny_sweep, tmp_path
+    slurm_cluster, tiny_dataset, tiny_sweep, tmp_path, new_store
 ):
     # As many CPUs per job as each of tiny_sweep's two local jobs had threads: same numbers.
     cpus = max(1, (os.cpu_count() or 1) // 2)
     env = dict(os.environ, **slurm_cluster)
-    env["MLFLOW_TRACKING_URI"] = slurm_uri = f"sqlite:///{tmp_path / 'slurm' / 'mlflow.db'}"
-    (tmp_path / "slurm").mkdir()
+    env["MLFLOW_TRACKING_URI"] = slurm_uri = new_store(tmp_path / "slurm" / "mlflow.db")
     command = [
         *tiny_sweep_command(tiny_dataset, tmp_path / "slurm"), "seed=0,1", "model=svae,mlp",
         "hydra/launcher=slurm", f"hydra.launcher.cpus_per_task={cpus}", "hydra.launcher.mem_gb=2",
@@ -111,8 +110,7 @@ def test_a_sweep_on_slurm_gives_the_runs_of_a_local_sweep(
 
     # the same runs launched locally: svae in tiny_sweep, mlp here
     local_root = tmp_path / "local"
-    local_root.mkdir()
-    local_uri = f"sqlite:///{local_root / 'mlflow.db'}"
+    local_uri = new_store(local_root / "mlflow.db")
     local = subprocess.run(
         [*tiny_sweep_command(tiny_dataset, local_root), "seed=0,1", "model=mlp",
          "hydra.launcher.n_jobs=2", "tracking.log_artifacts=false"],

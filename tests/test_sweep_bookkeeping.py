@@ -87,11 +87,11 @@ def _sweep_start(uri: str, dataset: Path, sweep_dir: Path) -> None:
     SweepCallback().on_multirun_start(compose_config(overrides, return_hydra_config=True))
 
 
-def test_a_later_sweep_closes_runs_whose_process_is_gone(tiny_dataset, tmp_path):
+def test_a_later_sweep_closes_runs_whose_process_is_gone(tiny_dataset, tmp_path, new_store):
     """A killed plain sweep left its parent and a job RUNNING; the next sweep marks them KILLED
     (their process is gone) but leaves alone a RUNNING run whose process is alive, or of another
     host, or of another machine with this host name."""
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    uri = new_store(tmp_path / "mlflow.db")
     client = tracking.open_client(uri)
     experiment_id = tracking.get_experiment_id(client, "svae_lab")
     dead = _dead_process_tags()
@@ -113,10 +113,12 @@ def test_a_later_sweep_closes_runs_whose_process_is_gone(tiny_dataset, tmp_path)
     assert "process was gone" in reason
 
 
-def test_a_plain_run_closes_runs_whose_process_is_gone_as_a_sweep_does(tiny_dataset, tmp_path):
+def test_a_plain_run_closes_runs_whose_process_is_gone_as_a_sweep_does(
+    tiny_dataset, tmp_path, new_store
+):
     """`python -m svae_lab.train` outside a sweep (a rerun after a kill) closes what the killed
     process left RUNNING, and leaves alone a RUNNING run whose process is alive."""
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    uri = new_store(tmp_path / "mlflow.db")
     client = tracking.open_client(uri)
     experiment_id = tracking.get_experiment_id(client, "svae_lab")
     killed = client.create_run(experiment_id, tags=_dead_process_tags(), run_name="pca_mlr-seed0")

@@ -22,9 +22,9 @@ GENERATIVE = {"svae", "svae_uni", "vae_mlp"}
 
 
 @pytest.fixture()
-def store(tmp_path, monkeypatch):
+def store(tmp_path, monkeypatch, new_store):
     """An MLflow store of this test alone."""
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    uri = new_store(tmp_path / "mlflow.db")
     monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
     return uri, (tmp_path / "artifacts").as_uri()
 
@@ -211,8 +211,8 @@ def test_two_job_multirun_lands_in_one_store_under_one_parent(tiny_sweep):
     assert "sweep finished" in tiny_sweep["stdout"]
 
 
-def test_a_restarted_sweep_skips_finished_runs(tiny_dataset, tmp_path):
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+def test_a_restarted_sweep_skips_finished_runs(tiny_dataset, tmp_path, new_store):
+    uri = new_store(tmp_path / "mlflow.db")
     command = [
         sys.executable, "-m", "svae_lab.train", "-m", "seed=0,1", "model=mlp",
         f"data.path={tiny_dataset}", f"tracking.artifact_location={(tmp_path / 'a').as_uri()}",
@@ -265,10 +265,12 @@ def test_every_experiment_config_composes_and_trains(experiment, tiny_dataset, s
     assert "test/kappa" in train(cfg)
 
 
-def test_a_sweep_generates_the_simulated_benchmark_once_before_its_jobs(tmp_path, monkeypatch):
+def test_a_sweep_generates_the_simulated_benchmark_once_before_its_jobs(
+    tmp_path, monkeypatch, new_store
+):
     from svae_lab.sweep import SweepCallback, sweep_record
 
-    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", new_store(tmp_path / "mlflow.db"))
     cache = tmp_path / "cache"
     overrides = [
         "data.simulator=tiny", f"data.cache_dir={cache}", "model=mlp",
