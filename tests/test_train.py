@@ -118,8 +118,10 @@ def test_second_robot_trains_without_code_change(tiny_dataset_orchard, store):
 
 def test_same_seed_gives_the_same_test_metrics(tiny_dataset, store):
     _, artifacts = store
-    first = train(make_cfg(tiny_dataset, artifacts, "model=svae", "seed=5"))
-    second = train(make_cfg(tiny_dataset, artifacts, "model=svae", "seed=5"))
+    # The test metrics are logged before any artefact is written: figures would only cost time.
+    quiet = ("model=svae", "seed=5", "tracking.log_artifacts=false")
+    first = train(make_cfg(tiny_dataset, artifacts, *quiet))
+    second = train(make_cfg(tiny_dataset, artifacts, *quiet))
     for key in ("test/kappa", "test/avg_acc", "test/recon_mae_m", "test/loss"):
         assert first[key] == second[key]
 
