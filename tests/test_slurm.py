@@ -108,12 +108,13 @@ def test_a_sweep_on_slurm_gives_the_runs_of_a_local_sweep(
     (parent,) = [run for run in runs if run.data.tags.get("svae_lab.role") == "sweep"]
     assert parent.info.status == "FINISHED" and parent.data.metrics["sweep/n_finished"] == 4
 
-    # the same runs launched locally: svae in tiny_sweep, mlp here
+    # the same runs launched locally: svae in tiny_sweep, mlp here, one job after the other in
+    # the launching process (no worker processes to start) with the threads of a parallel job
     local_root = tmp_path / "local"
     local_uri = new_store(local_root / "mlflow.db")
     local = subprocess.run(
         [*tiny_sweep_command(tiny_dataset, local_root), "seed=0,1", "model=mlp",
-         "hydra.launcher.n_jobs=2", "tracking.log_artifacts=false"],
+         "hydra.launcher.n_jobs=1", f"threads={cpus}", "tracking.log_artifacts=false"],
         env=dict(os.environ, MLFLOW_TRACKING_URI=local_uri), capture_output=True, text=True,
         timeout=600,
     )  # fmt: skip
