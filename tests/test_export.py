@@ -27,7 +27,8 @@ CASES = [(method, method, SMALL.get(method, [])) for method in METHODS] + [
 
 @pytest.fixture(scope="module")
 def trained(tiny_dataset, tmp_path_factory, new_store):
-    """One short run of each case in a store of this module."""
+    """One short run of each case in a store of this module, without the figures (export reads
+    none of them; tests/test_train.py checks that a run writes them)."""
     root = tmp_path_factory.mktemp("export_store")
     uri = new_store(root / "mlflow.db")
     runs = {}
@@ -38,7 +39,7 @@ def trained(tiny_dataset, tmp_path_factory, new_store):
                 f"data.path={tiny_dataset}", f"tracking.artifact_location={(root / 'a').as_uri()}",
                 "trainer.max_epochs=1", "trainer.limit_train_batches=2",
                 "trainer.limit_val_batches=1", "trainer.enable_progress_bar=false",
-                f"model={method}", "seed=1", *extra,
+                "tracking.log_figures=false", f"model={method}", "seed=1", *extra,
             ]  # fmt: skip
             with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
                 metrics = train(compose("train", overrides=overrides))
@@ -81,6 +82,21 @@ def test_every_method_exports_with_parity(trained, case, tmp_path):
     logged = trained["runs"][case]["metrics"]["test/kappa"]
     assert parity["kappa"] == pytest.approx(logged, abs=1e-6)
     assert parity["logged_kappa"] == pytest.approx(parity["kappa"], abs=1e-6)
+
+
+def test_a_run_without_figures_logs_its_data_and_model_but_no_png(trained):
+    client = MlflowClient(trained["uri"])
+
+    def names(run_id, path=None):
+        found = set()
+        for entry in client.list_artifacts(run_id, path):
+            found |= names(run_id, entry.path) if entry.is_dir else {entry.path}
+        return found
+
+    for case, run in trained["runs"].items():
+        logged = names(run["run_id"])
+        assert {"confusion.json", "timeline.npz", "model/network.pt"} <= logged, case
+        assert not [name for name in logged if name.endswith(".png")], case
 
 
 def test_export_errors(trained, tmp_path):

@@ -157,7 +157,7 @@ def test_a_run_is_not_finished_before_its_artefacts_are_written(tiny_dataset, st
     uri, artifacts = store
     seen = []
 
-    def write_artifacts(model, datamodule, robot, out):
+    def write_artifacts(model, datamodule, robot, out, figures=True):
         client, run = the_run(uri)
         seen.append((run.info.status, "test/kappa" in run.data.metrics))
         out.mkdir(parents=True)

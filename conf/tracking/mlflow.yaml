@@ -7,3 +7,5 @@ tracking_uri: null        # null: $MLFLOW_TRACKING_URI, else sqlite:///<project>
 experiment_name: svae_lab
 artifact_location: null   # null: <project>/mlruns/artifacts for the default store
 log_artifacts: true       # figures, confusion matrices, timeline and checkpoint
+log_figures: true         # the PNG figures among them (false: the data and the model only, and
+                          # the report shows no reconstructions or latent grid of the sweep)

@@ -42,7 +42,9 @@ def _save(figure: Figure, path: Path) -> None:
     figure.savefig(path, dpi=110, bbox_inches="tight")
 
 
-def write_confusion(counts: np.ndarray, class_names: list[str], out: Path) -> None:
+def write_confusion(
+    counts: np.ndarray, class_names: list[str], out: Path, figure: bool = True
+) -> None:
     percent = percent_predicted_by_actual(counts)
     (out / "confusion.json").write_text(
         json.dumps(
@@ -59,6 +61,8 @@ def write_confusion(counts: np.ndarray, class_names: list[str], out: Path) -> No
         writer.writerow(["predicted \\ actual (%)", *class_names])
         for name, row in zip(class_names, percent):
             writer.writerow([name, *(f"{value:.2f}" for value in row)])
+    if not figure:
+        return
     _save(plot_confusion_matrix(percent, class_names, title="test confusion (% of actual)"),
           out / "confusion.png")  # fmt: skip
 
@@ -77,13 +81,15 @@ def write_artifacts(
     datamodule: FieldDataModule,
     robot: RobotConfig,
     out: Path,
+    figures: bool = True,
 ) -> None:
-    """Write every artefact of a trained (selected) model into `out`."""
+    """Write every artefact of a trained (selected) model into `out`; without the PNG figures
+    (`tracking.log_figures=false`) the data and the model only."""
     out.mkdir(parents=True, exist_ok=True)
     model = model.cpu().eval()
     class_names = list(robot.class_names)
     if model.test_confusion is not None:
-        write_confusion(model.test_confusion, class_names, out)
+        write_confusion(model.test_confusion, class_names, out, figures)
 
     run = datamodule.test_run()
     probs = _in_chunks(model.predict_proba, run["x_h"], run["x_l"].astype(np.float32))
@@ -92,11 +98,12 @@ def write_artifacts(
         out / "timeline.npz", run_id=run["run_id"], t=run["t"], y_true=run["y"],
         y_pred=pred, probs=probs, reset=run["reset"], class_names=np.array(class_names),
     )  # fmt: skip
-    title = f"test run {run['run_id']} (output held over operator resets)"
-    _save(plot_timeline(run["t"], run["y"], pred, probs, class_names, title=title),
-          out / "timeline.png")  # fmt: skip
+    if figures:
+        title = f"test run {run['run_id']} (output held over operator resets)"
+        _save(plot_timeline(run["t"], run["y"], pred, probs, class_names, title=title),
+              out / "timeline.png")  # fmt: skip
 
-    if model.is_generative:
+    if model.is_generative and figures:
         test = datamodule.test_split
         x_l = datamodule.stats.apply(test.x_l)
         # Only the scans the figure shows: a season's test split need not fit in memory twice.

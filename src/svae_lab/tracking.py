@@ -50,6 +50,7 @@ class TrackingConfig:
     experiment_name: str = "svae_lab"
     artifact_location: str | None = None
     log_artifacts: bool = True
+    log_figures: bool = True
 
 
 ConfigStore.instance().store(group="tracking", name="base_tracking", node=TrackingConfig)

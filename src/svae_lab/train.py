@@ -88,7 +88,9 @@ def train(cfg: DictConfig) -> dict[str, float]:
         run.log_metrics(metrics, step=trainer.global_step)
         run.log_config()
         if cfg.tracking.log_artifacts:
-            write_artifacts(model, datamodule, robot, Path(tmp) / "out")
+            write_artifacts(
+                model, datamodule, robot, Path(tmp) / "out", figures=cfg.tracking.log_figures
+            )
             run.log_artifacts(Path(tmp) / "out")
             run.log_artifacts(Path(tmp) / "scores")  # PR curve, reliability bins
     del model, trainer, datamodule, best
