@@ -20,6 +20,9 @@
 #              store and its CSRF key
 #   *.pid, log/
 # Ports: SERVER_PORT (default 5001), SERVER_PG_PORT (default: a free port, kept in pg.port).
+# SERVER_AUTH_CACHE_S (default 60): how long a worker trusts a user/password it has checked
+# instead of checking the scrypt hash again, MLflow's auth_cache_ttl_seconds (0: every request,
+# MLflow's default). A password change or a deleted user may take that long to reach every worker.
 set -euo pipefail
 
 PROJECT_DIR="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -129,6 +132,7 @@ database_uri = sqlite:///$DIR/auth.db
 admin_username = $user
 admin_password = $password
 authorization_function = mlflow.server.auth:authenticate_request_basic_auth
+auth_cache_ttl_seconds = ${SERVER_AUTH_CACHE_S:-60}
 EOF
     )
     if [[ ! -s "$DIR/flask.key" ]]; then  # the auth app's CSRF key, the same across restarts

@@ -50,6 +50,9 @@ def server(tiny_sweep):
         [sys.executable, "-m", "mlflow", "server", "--backend-store-uri", tiny_sweep["uri"],
          "--host", "127.0.0.1", "--port", str(port), "--workers", "1"],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        # no job runner (MLflow's GenAI jobs, unused here, as in scripts/tracking-server.sh): one
+        # interpreter less to start, and SIGTERM stops the server in about a second, not several
+        env=dict(os.environ, MLFLOW_SERVER_ENABLE_JOB_EXECUTION="false"),
     )  # fmt: skip
     base = f"http://127.0.0.1:{port}"
     try:
@@ -69,6 +72,7 @@ def server(tiny_sweep):
         process.wait(timeout=30)
 
 
+@pytest.mark.integration
 def test_server_shows_sweep_runs_metrics_and_artifacts(server):
     experiment = get(server, "/api/2.0/mlflow/experiments/get-by-name?experiment_name=svae_lab")
     experiment_id = experiment["experiment"]["experiment_id"]
@@ -186,8 +190,11 @@ def test_the_server_refuses_anonymous_requests_and_an_authenticated_sweep_logs(
     assert _status(uri, search) == 401
     assert _status(uri, search, (USER, "not-the-password")) == 401
     assert _status(uri, search, (USER, PASSWORD)) == 200
+    # the server caches checked credentials (SERVER_AUTH_CACHE_S): a wrong password still fails
+    assert _status(uri, search, (USER, PASSWORD + "x")) == 401
+    # mlp: its artefacts are the figures every method writes, without the generative ones
     done = subprocess.run(
-        _server_sweep(tiny_dataset, tmp_path / "auth", "model=svae", "seed=0,1",
+        _server_sweep(tiny_dataset, tmp_path / "auth", "model=mlp", "seed=0,1",
                       "hydra.launcher.n_jobs=2", "sweep_key=server_auth"),
         env=env, capture_output=True, text=True, timeout=600,
     )  # fmt: skip
@@ -197,7 +204,7 @@ def test_the_server_refuses_anonymous_requests_and_an_authenticated_sweep_logs(
         for key in ("MLFLOW_TRACKING_USERNAME", "MLFLOW_TRACKING_PASSWORD"):
             patch.setenv(key, env[key])
         runs = _children(client, "server_auth")
-        assert sorted(run.info.run_name for run in runs) == ["svae-seed0", "svae-seed1"]
+        assert sorted(run.info.run_name for run in runs) == ["mlp-seed0", "mlp-seed1"]
         for run in runs:
             assert run.info.status == "FINISHED" and "test/kappa" in run.data.metrics
             assert run.info.artifact_uri.startswith("mlflow-artifacts:")
