@@ -32,6 +32,13 @@ def _import(source, destination, **options):
     return lambda: import_authors_csv(source, destination, **options)
 
 
+def _edited(tmp_path, file: str, line: int, edit, labels=(0, 1, 0)):
+    """Import one authors' run whose `file` ("lidar" or "system") has line `line` edited."""
+    lidar, system = write_authors_run(tmp_path / "src", "run", list(labels))
+    edit_line(lidar if file == "lidar" else system, line, edit)
+    return _import(tmp_path / "src", tmp_path / "out")
+
+
 def non_empty_destination(tmp_path):
     write_authors_run(tmp_path / "src", "run", [0, 1, 0])
     (tmp_path / "out").mkdir()
@@ -53,59 +60,42 @@ def existing_dataset_without_overwrite(tmp_path):
 
 
 def first_cell_not_a_number(tmp_path):
-    lidar, _ = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
-    edit_line(lidar, 0, lambda line: "oops" + line[line.index(",") :])
-    return _import(tmp_path / "src", tmp_path / "out")
+    return _edited(tmp_path, "lidar", 0, lambda line: "oops" + line[line.index(",") :])
 
 
 def time_going_back(tmp_path):
-    lidar, _ = write_authors_run(tmp_path / "src", "run", [0, 1, 0, 0])
-    edit_line(lidar, 16, lambda line: "99.000" + line[line.index(",") :])
-    return _import(tmp_path / "src", tmp_path / "out")
+    return _edited(
+        tmp_path, "lidar", 16, lambda line: "99.000" + line[line.index(",") :], labels=[0, 1, 0, 0]
+    )
+
+
+def with_cell(index: int, value: str):
+    """An edit that sets cell `index` of a CSV line to `value`."""
+    return lambda line: ",".join(value if k == index else c for k, c in enumerate(line.split(",")))
 
 
 def negative_range(tmp_path):
-    lidar, _ = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
-    edit_line(lidar, 8, lambda line: line.replace(",1010,", ",-1010,", 1))
-    return _import(tmp_path / "src", tmp_path / "out")
+    return _edited(tmp_path, "lidar", 8, lambda line: line.replace(",1010,", ",-1010,", 1))
 
 
 def nan_wheel_velocity(tmp_path):
-    _, system = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
-    edit_line(
-        system,
-        2,
-        lambda line: ",".join("inf" if k == 41 else c for k, c in enumerate(line.split(","))),
-    )
-    return _import(tmp_path / "src", tmp_path / "out")
+    return _edited(tmp_path, "system", 2, with_cell(41, "inf"))
 
 
 def float_label_in_csv(tmp_path):
-    _, system = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
-    edit_line(system, 1, lambda line: line.rsplit(",", 1)[0] + ",0.7")
-    return _import(tmp_path / "src", tmp_path / "out")
+    return _edited(tmp_path, "system", 1, lambda line: line.rsplit(",", 1)[0] + ",0.7")
 
 
 def short_lidar_line(tmp_path):
-    lidar, _ = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
-    edit_line(lidar, 16, lambda line: line.rsplit(",", 3)[0])
-    return _import(tmp_path / "src", tmp_path / "out")
+    return _edited(tmp_path, "lidar", 16, lambda line: line.rsplit(",", 3)[0])
 
 
 def empty_lidar_line(tmp_path):
-    lidar, _ = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
-    edit_line(lidar, 8, lambda line: "")
-    return _import(tmp_path / "src", tmp_path / "out")
+    return _edited(tmp_path, "lidar", 8, lambda line: "")
 
 
 def empty_cell_in_a_system_line(tmp_path):
-    _, system = write_authors_run(tmp_path / "src", "run", [0, 1, 0])
-    edit_line(
-        system,
-        1,
-        lambda line: ",".join("" if k == 10 else c for k, c in enumerate(line.split(","))),
-    )
-    return _import(tmp_path / "src", tmp_path / "out")
+    return _edited(tmp_path, "system", 1, with_cell(10, ""))
 
 
 def lidar_lines_whose_cells_balance_out(tmp_path):
