@@ -31,7 +31,7 @@ system-packages: ## Install the Debian packages of scripts/system-packages.txt t
 ros-bridge: $(STAMP) system-packages ## Let .venv import the system's rospy and ROS message packages (svae_lab.ros.bridge)
 	$(BIN)/python -m svae_lab.ros.bridge
 
-test: $(STAMP) system-packages ros-bridge ## Install if needed, then run the whole test suite (last measured: 19 min from a fresh clone on 2 cores; README)
+test: $(STAMP) system-packages ros-bridge ## Install if needed, then run the whole test suite (about 12 min from a fresh clone on 2 cores; README)
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP) ## ruff check and format check
