@@ -38,10 +38,7 @@ def fold_scan_scale(model: onnx.ModelProto, scan_input: str = "ranges") -> bool:
     read it, where those are its only readers; returns whether the graph changed."""
     graph = model.graph
     producers = {output: node for node in graph.node for output in node.output}
-    readers: dict[str, list[tuple[onnx.NodeProto, int]]] = defaultdict(list)
-    for node in graph.node:
-        for position, name in enumerate(node.input):
-            readers[name].append((node, position))
+    readers = _readers(graph)
     initializers = {tensor.name: tensor for tensor in graph.initializer}
     clips = [node for node, _ in readers[scan_input] if node.op_type == "Clip"]
     divisions = [node for clip in clips for node, position in readers[clip.output[0]]
@@ -72,6 +69,15 @@ def fold_scan_scale(model: onnx.ModelProto, scan_input: str = "ranges") -> bool:
     return True
 
 
+def _readers(graph: onnx.GraphProto) -> dict[str, list[tuple[onnx.NodeProto, int]]]:
+    """Each tensor name → the (node, input position) pairs that read it."""
+    readers: dict[str, list[tuple[onnx.NodeProto, int]]] = defaultdict(list)
+    for node in graph.node:
+        for position, name in enumerate(node.input):
+            readers[name].append((node, position))
+    return readers
+
+
 def _constant(name: str, producers: dict, initializers: dict) -> np.ndarray | None:
     if name in initializers:
         return numpy_helper.to_array(initializers[name])
@@ -83,7 +89,12 @@ def _constant(name: str, producers: dict, initializers: dict) -> np.ndarray | No
 
 def _foldable(node: onnx.NodeProto, position: int, readers: dict, initializers: dict) -> bool:
     """x_h is the first factor of a product whose second is a weight no other node reads."""
-    if node.op_type not in ("Gemm", "MatMul") or position != 0 or len(node.input) < 2:
+    return position == 0 and _product_by_own_weight(node, readers, initializers)
+
+
+def _product_by_own_weight(node: onnx.NodeProto, readers: dict, initializers: dict) -> bool:
+    """A Gemm (no transA) or MatMul whose second factor is a weight no other node reads."""
+    if node.op_type not in ("Gemm", "MatMul") or len(node.input) < 2:
         return False
     if any(a.name == "transA" and a.i for a in node.attribute):
         return False
@@ -95,10 +106,7 @@ def fold_wheel_speeds(model: onnx.ModelProto, speeds_input: str = "wheel_speeds"
     """Feed `speeds_input` to the layer that reads x_l instead of to x_l's Gemm (see the module
     docstring); returns whether the graph changed."""
     graph = model.graph
-    readers: dict[str, list[tuple[onnx.NodeProto, int]]] = defaultdict(list)
-    for node in graph.node:
-        for position, name in enumerate(node.input):
-            readers[name].append((node, position))
+    readers = _readers(graph)
     initializers = {tensor.name: tensor for tensor in graph.initializer}
     outputs = {output.name for output in graph.output}
     joins = [node for node, position in readers[speeds_input]
@@ -153,24 +161,19 @@ def _only_reader(name: str, readers: dict, outputs: set[str]) -> tuple[onnx.Node
 def _plain_product(
     node: onnx.NodeProto | None, initializers: dict, readers: dict, transposed: bool
 ) -> bool:
-    """A Gemm (alpha 1, no transA, transB as given) or a MatMul, by a 2-D weight that no other
-    node reads."""
-    if node is None:
+    """A Gemm (alpha 1, transB as given) or a MatMul (`transposed` False) by a 2-D weight that
+    no other node reads."""
+    if node is None or not _product_by_own_weight(node, readers, initializers):
         return False
     attributes = {a.name: a for a in node.attribute}
     if node.op_type == "Gemm":
-        if "transA" in attributes and attributes["transA"].i:
-            return False
         if "alpha" in attributes and attributes["alpha"].f != 1.0:
             return False
         if bool("transB" in attributes and attributes["transB"].i) != transposed:
             return False
-    elif node.op_type != "MatMul" or transposed:
+    elif transposed:
         return False
-    weight = node.input[1] if len(node.input) > 1 else None
-    return (
-        weight in initializers and len(readers[weight]) == 1 and len(initializers[weight].dims) == 2
-    )
+    return len(initializers[node.input[1]].dims) == 2
 
 
 def _widths(model: onnx.ModelProto, names: list[str]) -> list[int] | None:
