@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from svae_lab.data.importers.csv_lines import parse_lines, read_lines
+from svae_lab.data.importers.csv_lines import parse_lines, parse_lines_split, read_lines
 from svae_lab.data.importers.writer import DatasetWriter, Locate
 from svae_lab.data.run_checks import first_row
 from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, RunProblem
@@ -112,8 +112,8 @@ def import_run(
         {SYSTEM_LEFT_COLUMN: "v_left", SYSTEM_RIGHT_COLUMN: "v_right", system_last: "label"},
     )
     lidar_fields = {0: "timestamp"} | {1 + k: f"range r_{k}" for k in range(n_beams)}
-    lidar_t, lidar_ranges = parse_lines(
-        lidar, range(0, stride * n_steps, stride), lidar_fields, integers_from=1
+    lidar_t, lidar_ranges = parse_lines_split(
+        lidar, range(0, stride * n_steps, stride), lidar_fields, head=1
     )
 
     raw_label = system_table[:, system_last]

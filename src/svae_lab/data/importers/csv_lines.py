@@ -5,6 +5,7 @@ newline, never copied.
 
     lines = read_lines(path)                                 # no line parsed yet
     table = parse_lines(lines, range(0, len(lines), 8), {0: "timestamp", 1: "range r_0"})
+    t, ranges = parse_lines_split(lines, range(0, len(lines), 8), {0: "timestamp"}, head=1)
 """
 
 from __future__ import annotations
@@ -74,18 +75,12 @@ def read_lines(path: Path) -> CsvLines:
     return lines
 
 
-def parse_lines(
-    lines: CsvLines, indices: range, columns: dict[int, str], integers_from: int | None = None
-) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+def parse_lines(lines: CsvLines, indices: range, columns: dict[int, str]) -> np.ndarray:
     """Parse the lines at `indices` into a (lines, cells) float64 table.
 
     `columns` names the cells that are used (index → field name), for the messages; a cell
     that is not a number is an error wherever it is. Every line must have as many cells as the
     first.
-
-    With `integers_from=k`: the float64 table of the first k cells of each line, and the table
-    of the others, int32 if every one of them is an integer (the authors' millimetres; parsed
-    faster, and the same values float64 would hold), else float64.
 
     The cells of all lines are parsed as one column of numbers (each comma becomes a line
     break), which is several times faster for pyarrow than a table of a thousand columns. The
@@ -94,8 +89,46 @@ def parse_lines(
     is empty, without counting commas line by line. Only lines that fail this are searched one
     by one for the error to report.
     """
+    spans, n_columns, data = _spans(lines, indices, columns)
+    table, error = _parse_block([data[a:b] for a, b in spans], n_columns, [pa.float64()])
+    if table is None:
+        _raise_bad_line(lines, indices, columns, n_columns, error)
+    return table
+
+
+def parse_lines_split(
+    lines: CsvLines, indices: range, columns: dict[int, str], head: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """`parse_lines` in two tables: the float64 (lines, head) table of each line's first `head`
+    cells, and the table of the others, int32 if every one of them is an integer (the authors'
+    millimetres; parsed faster, and the same values float64 would hold), else float64."""
+    spans, n_columns, data = _spans(lines, indices, columns)
+    cuts = [a - 1 for a, _ in spans]
+    find = lines.data.find
+    for _ in range(head):  # the comma that ends the head of each line
+        cuts = [find(b",", cut + 1, b) for cut, (_, b) in zip(cuts, spans)]
+    if -1 in cuts:  # a line of fewer cells than the head
+        _raise_bad_line(lines, indices, columns, n_columns, "")
+    first, error = _parse_block(
+        [data[a:cut] for (a, _), cut in zip(spans, cuts)], head, [pa.float64()]
+    )
+    rest, rest_error = _parse_block(
+        [data[cut + 1 : b] for (_, b), cut in zip(spans, cuts)],
+        n_columns - head,
+        [pa.int32(), pa.float64()],
+    )
+    if first is None or rest is None:
+        _raise_bad_line(lines, indices, columns, n_columns, error or rest_error)
+    return first, rest
+
+
+def _spans(
+    lines: CsvLines, indices: range, columns: dict[int, str]
+) -> tuple[list[tuple[int, int]], int, memoryview]:
+    """The (start, end) byte span of each line at `indices`, the first line's cell count, and
+    the file's bytes as a memoryview (slices of it are joined without a copy each); an error if
+    the first line lacks a used column."""
     starts = lines.starts
-    spans = [(starts[index], starts[index + 1] - 1) for index in indices]
     n_columns = lines.line(indices[0]).count(b",") + 1
     missing = [k for k in columns if k >= n_columns]
     if missing:
@@ -103,29 +136,8 @@ def parse_lines(
             f"{lines.path}: line {lines.line_number(indices[0])}: {n_columns} columns, "
             f"expected column {missing[0]} ({columns[missing[0]]})"
         )
-    data = memoryview(lines.data)  # slices of it are joined without a copy each
-    if integers_from is None:
-        table, error = _parse_block([data[a:b] for a, b in spans], n_columns, [pa.float64()])
-        if table is None:
-            _raise_bad_line(lines, indices, columns, n_columns, error)
-        return table
-    cuts = [a - 1 for a, _ in spans]
-    find = lines.data.find
-    for _ in range(integers_from):  # the comma that ends the head of each line
-        cuts = [find(b",", cut + 1, b) for cut, (_, b) in zip(cuts, spans)]
-    if -1 in cuts:  # a line of fewer cells than the head
-        _raise_bad_line(lines, indices, columns, n_columns, "")
-    head, error = _parse_block(
-        [data[a:cut] for (a, _), cut in zip(spans, cuts)], integers_from, [pa.float64()]
-    )
-    tail, tail_error = _parse_block(
-        [data[cut + 1 : b] for (_, b), cut in zip(spans, cuts)],
-        n_columns - integers_from,
-        [pa.int32(), pa.float64()],
-    )
-    if head is None or tail is None:
-        _raise_bad_line(lines, indices, columns, n_columns, error or tail_error)
-    return head, tail
+    spans = [(starts[index], starts[index + 1] - 1) for index in indices]
+    return spans, n_columns, memoryview(lines.data)
 
 
 def _parse_block(
