@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from svae_lab.data.features import FeatureStats
-from svae_lab.deploy.folding import fold_scan_scale, fold_wheel_speeds
+from svae_lab.deploy.folding import fold_scan_scale, fold_wheel_speeds, transpose_gemm_weights
 from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.deploy.writer import export_onnx
@@ -128,3 +128,51 @@ def test_the_wheel_speeds_move_into_the_layer_that_reads_x_l(name, tmp_path):
     with torch.inference_mode():
         expected = graph(torch.from_numpy(ranges), torch.from_numpy(speeds))[0].numpy()
     np.testing.assert_allclose(folded, expected, atol=1e-6)
+
+
+def gemms_by_constant(model: onnx.ModelProto) -> dict[str, int]:
+    """Each Gemm whose weight is an initializer → its transB."""
+    constants = {tensor.name for tensor in model.graph.initializer}
+    return {
+        node.name: next((a.i for a in node.attribute if a.name == "transB"), 0)
+        for node in model.graph.node
+        if node.op_type == "Gemm" and node.input[1] in constants
+    }
+
+
+@pytest.mark.parametrize("name", SPEED_FOLDS)
+def test_every_gemm_weight_is_stored_for_the_one_scan_kernel(name, tmp_path):
+    """After the folds, every Gemm's weight is stored (N, K): the same values, so a prepacking
+    session gives the same bits and the Detector's unpacked one the same to float32 rounding."""
+    build, sector_features, _ = SPEED_FOLDS[name]
+    torch.manual_seed(0)
+    stats = FeatureStats(mean=[0.2] * ROBOT.n_low_dim, std=[0.5] * ROBOT.n_low_dim)
+    pre = Preprocessing.for_robot(ROBOT, stats, sector_features)
+    graph = DetectorGraph(pre, build().eval()).eval()
+    export_onnx(graph, tmp_path / "model.onnx", ROBOT.n_beams, graph.output_names)
+    model = onnx.load(str(tmp_path / "model.onnx"))
+    fold_scan_scale(model)
+    fold_wheel_speeds(model)
+    original = onnx.ModelProto()
+    original.CopyFrom(model)
+    untransposed = [gemm for gemm, trans_b in gemms_by_constant(original).items() if not trans_b]
+    assert transpose_gemm_weights(model) is bool(untransposed)
+    onnx.checker.check_model(model)
+    assert gemms_by_constant(model) == dict.fromkeys(gemms_by_constant(original), 1)
+    assert transpose_gemm_weights(model) is False  # nothing left to do
+    rng = np.random.default_rng(0)
+    ranges = rng.uniform(0.0, 3.0, (64, ROBOT.n_beams)).astype(np.float32)
+    ranges[:, ::7] = np.inf
+    speeds = rng.uniform(-0.5, 0.5, (64, 2)).astype(np.float32)
+    feeds = {"ranges": ranges, "wheel_speeds": speeds}
+    after, before = run(model, ranges, speeds), run(original, ranges, speeds)
+    np.testing.assert_array_equal(after, before)
+    unpacked = ort.SessionOptions()
+    unpacked.add_session_config_entry("session.disable_prepacking", "1")
+    session = ort.InferenceSession(
+        model.SerializeToString(), unpacked, providers=["CPUExecutionProvider"]
+    )
+    rows = [{key: value[i : i + 1] for key, value in feeds.items()} for i in range(len(ranges))]
+    one_by_one = np.concatenate([session.run(["probs"], row)[0] for row in rows])
+    np.testing.assert_allclose(one_by_one, before, atol=1e-6)
+    assert (one_by_one.argmax(axis=1) == before.argmax(axis=1)).all()

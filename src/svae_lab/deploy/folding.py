@@ -22,6 +22,14 @@ rows. The first Concat goes, about 2 µs a scan on this project's machine (READM
 every output is the same in real arithmetic: μ and log σ² bit for bit (they do not read x_l), the
 probabilities to float32 rounding. The authors' flags (x_l standardised by Sub and Div) and the
 uni-modal SVAE (x_l rescaled before its layer) do not match and are left as they are.
+
+    transpose_gemm_weights(model)        # every Gemm's constant weight stored (N, K), transB=1
+
+For one scan (M = 1) the Detector's session takes ONNX Runtime's unpacked M = 1 kernels
+(`deploy.detector.open_session`), which are fast for a weight stored (N, K), a dot product per
+output, and slow for one stored (K, N) with few columns (x_l's (H, L) Gemm: L = 6). The layout
+changes nothing else: the same values, the same products; a session that prepacks the weights
+packs either layout into the same panels and gives the same bits.
 """
 
 from __future__ import annotations
@@ -142,6 +150,30 @@ def fold_wheel_speeds(model: onnx.ModelProto, speeds_input: str = "wheel_speeds"
     concat.input.append(speeds_input)
     graph.node.remove(join)
     return True
+
+
+def transpose_gemm_weights(model: onnx.ModelProto) -> bool:
+    """Store the weight of every Gemm with transB=0 whose weight is a 2-D initializer read by no
+    other node as its transpose, with transB=1; returns whether the graph changed."""
+    graph = model.graph
+    readers = _readers(graph)
+    initializers = {tensor.name: tensor for tensor in graph.initializer}
+    changed = False
+    for node in graph.node:
+        if node.op_type != "Gemm" or not _product_by_own_weight(node, readers, initializers):
+            continue
+        attributes = {a.name: a for a in node.attribute}
+        weight = initializers[node.input[1]]
+        if (attributes["transB"].i if "transB" in attributes else 0) or len(weight.dims) != 2:
+            continue
+        value = numpy_helper.to_array(weight)
+        weight.CopyFrom(numpy_helper.from_array(np.ascontiguousarray(value.T), weight.name))
+        if "transB" in attributes:
+            attributes["transB"].i = 1
+        else:
+            node.attribute.append(onnx.helper.make_attribute("transB", 1))
+        changed = True
+    return changed
 
 
 def _is_concat(node: onnx.NodeProto) -> bool:

@@ -25,7 +25,7 @@ from svae_lab.data.features import FeatureStats
 from svae_lab.deploy.bundle import file_sha256, write_spec
 from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.deploy.detector import open_session
-from svae_lab.deploy.folding import fold_scan_scale, fold_wheel_speeds
+from svae_lab.deploy.folding import fold_scan_scale, fold_wheel_speeds, transpose_gemm_weights
 from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.deploy.spec import METADATA_KEY, ONNX_FILE, DetectorSpec, InputPolicy, Source
@@ -91,6 +91,7 @@ def write_bundle(
     model = onnx.load(str(partial))
     fold_scan_scale(model)  # one operator fewer per scan where x_h feeds only the first layer
     fold_wheel_speeds(model)  # and one Concat fewer where x_l feeds one layer's Concat
+    transpose_gemm_weights(model)  # the layout of ONNX Runtime's fast one-scan kernel
     entry = model.metadata_props.add()
     entry.key, entry.value = METADATA_KEY, json.dumps(spec.graph_fields(), sort_keys=True)
     model.producer_name = "svae_lab"
