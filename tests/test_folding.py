@@ -86,6 +86,19 @@ SPEED_FOLDS = {  # network, x_l reading, whether the wheel speeds move
 }
 
 
+def exported_with_scale_folded(build, sector_features: str, tmp_path) -> tuple:
+    """The seeded network behind the robot's preprocessing, and its exported graph after
+    `fold_scan_scale`."""
+    torch.manual_seed(0)
+    stats = FeatureStats(mean=[0.2] * ROBOT.n_low_dim, std=[0.5] * ROBOT.n_low_dim)
+    pre = Preprocessing.for_robot(ROBOT, stats, sector_features)
+    graph = DetectorGraph(pre, build().eval()).eval()
+    export_onnx(graph, tmp_path / "model.onnx", ROBOT.n_beams, graph.output_names)
+    model = onnx.load(str(tmp_path / "model.onnx"))
+    fold_scan_scale(model)
+    return graph, model
+
+
 def concats_of_the_speeds(model: onnx.ModelProto) -> int:
     return sum(
         node.op_type == "Concat" and "wheel_speeds" in node.input for node in model.graph.node
@@ -95,13 +108,7 @@ def concats_of_the_speeds(model: onnx.ModelProto) -> int:
 @pytest.mark.parametrize("name", SPEED_FOLDS)
 def test_the_wheel_speeds_move_into_the_layer_that_reads_x_l(name, tmp_path):
     build, sector_features, foldable = SPEED_FOLDS[name]
-    torch.manual_seed(0)
-    stats = FeatureStats(mean=[0.2] * ROBOT.n_low_dim, std=[0.5] * ROBOT.n_low_dim)
-    pre = Preprocessing.for_robot(ROBOT, stats, sector_features)
-    graph = DetectorGraph(pre, build().eval()).eval()
-    export_onnx(graph, tmp_path / "model.onnx", ROBOT.n_beams, graph.output_names)
-    model = onnx.load(str(tmp_path / "model.onnx"))
-    fold_scan_scale(model)
+    graph, model = exported_with_scale_folded(build, sector_features, tmp_path)
     original = onnx.ModelProto()
     original.CopyFrom(model)
     assert fold_wheel_speeds(model) is foldable
@@ -145,13 +152,7 @@ def test_every_gemm_weight_is_stored_for_the_one_scan_kernel(name, tmp_path):
     """After the folds, every Gemm's weight is stored (N, K): the same values, so a prepacking
     session gives the same bits and the Detector's unpacked one the same to float32 rounding."""
     build, sector_features, _ = SPEED_FOLDS[name]
-    torch.manual_seed(0)
-    stats = FeatureStats(mean=[0.2] * ROBOT.n_low_dim, std=[0.5] * ROBOT.n_low_dim)
-    pre = Preprocessing.for_robot(ROBOT, stats, sector_features)
-    graph = DetectorGraph(pre, build().eval()).eval()
-    export_onnx(graph, tmp_path / "model.onnx", ROBOT.n_beams, graph.output_names)
-    model = onnx.load(str(tmp_path / "model.onnx"))
-    fold_scan_scale(model)
+    _, model = exported_with_scale_folded(build, sector_features, tmp_path)
     fold_wheel_speeds(model)
     original = onnx.ModelProto()
     original.CopyFrom(model)
