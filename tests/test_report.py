@@ -309,6 +309,22 @@ def test_confusion_matrices_and_simplified_matrix_from_counts(paper_report):
         assert (paper_report / "figures" / f"{name}.png").stat().st_size > 1000
 
 
+def test_each_confusion_matrix_beside_the_papers_appendix_a(paper_report):
+    rows = _read_csv(paper_report / "tables" / "confusion_svae_beside_paper.csv")
+    assert list(rows)[:3] == ["normal", "normal, paper", "normal: ours − paper"]
+    assert len(rows) == 12  # three rows per predicted class
+    column = "untraversable obstacle mean"
+    assert float(rows["row collision"][column]) == pytest.approx(30.0)  # ours, as above
+    assert float(rows["row collision, paper"][column]) == pytest.approx(19.56)  # SVAE, appendix A
+    assert float(rows["row collision: ours − paper"][column]) == pytest.approx(30.0 - 19.56)
+    assert float(rows["untraversable obstacle, paper"][column]) == pytest.approx(58.45)
+    mlp = _read_csv(paper_report / "tables" / "confusion_mlp_beside_paper.csv")
+    assert float(mlp["normal, paper"]["row collision mean"]) == pytest.approx(26.03)
+    assert rows["normal, paper"]["normal std"] == ""  # the paper's std is not ours
+    report = (paper_report / "report.md").read_text()
+    assert "Confusion matrix of svae beside SVAE's in the paper" in report
+
+
 def test_merge_obstacles_sums_both_obstacle_rows_and_columns():
     obstacles = ["untraversable_obstacle", "traversable_obstacle"]
     merged = merge_obstacles(np.array(SVAE_COUNTS[0]), CLASSES, obstacles)

@@ -10,6 +10,7 @@ import numpy as np
 
 from svae_lab.report import figures
 from svae_lab.report.markdown import Markdown
+from svae_lab.report.paper import confusion_beside_paper
 from svae_lab.report.runs import Group
 from svae_lab.report.stats import merge_obstacles, percent_predicted_by_actual, simplified_classes
 from svae_lab.report.tables import confusion_table, to_markdown, write_table
@@ -40,7 +41,10 @@ def add_appendix_a(
     class_names: list[str],
     obstacles: list[str],
     ddof: int,
+    by_method: bool = False,
 ) -> None:
+    """The confusion matrices of every group and the simplified matrix of `best`; with
+    `by_method` (groups are methods), each method's matrix also beside the paper's."""
     doc.add(
         "## Appendix A: confusion matrices",
         "",
@@ -64,6 +68,10 @@ def add_appendix_a(
         png = doc.root / "figures" / f"{stem}.png"
         title = f"{group.label}, mean ± std over {len(percent)} seeds"
         doc.image(figures.confusion_figure(table.mean, table.std, class_names, title, png), title)
+        paper = confusion_beside_paper(table, group.label, class_names) if by_method else None
+        if paper is not None:
+            doc.add(f"Beside the paper's (field data): {paper.title}.", "", to_markdown(paper))
+            doc.files(write_table(paper, doc.root / "tables", f"{stem}_beside_paper"))
 
     doc.add(f"### Simplified matrix (obstacles merged): {best.label}")
     merged_names = simplified_classes(class_names, obstacles)

@@ -174,7 +174,9 @@ def write_report(
         add_event_sections(doc, groups, artifacts, class_names, ddof, corner=group_by)
         add_robustness_section(doc, groups, sweep.evaluations, ddof)
         obstacles = sweep_obstacle_classes(sweep.runs)
-        add_appendix_a(doc, groups, best, artifacts, class_names, obstacles, ddof)
+        add_appendix_a(
+            doc, groups, best, artifacts, class_names, obstacles, ddof, group_by == "method"
+        )
         _figures(doc, groups, artifacts, class_names)
     _write_runs_csv(groups, report_dir / "runs.csv")
     doc.add("Every run of the sweep and whether it counted: [runs.csv](runs.csv)")
