@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
 .DEFAULT_GOAL := help
-.PHONY: help install system-packages ros-bridge ros-demo test lint format simulate reproduce reproduce-quick robustness ui benchmark clean slurm-up slurm-down server server-down
+.PHONY: help install system-packages ros-bridge ros-demo test test-fast lint format simulate reproduce reproduce-quick robustness ui benchmark clean slurm-up slurm-down server server-down
 UI_PORT ?= 5000
 SERVER_PORT ?= 5001
 BUNDLE ?=
@@ -33,6 +33,9 @@ ros-bridge: $(STAMP) system-packages ## Let .venv import the system's rospy and 
 
 test: $(STAMP) system-packages ros-bridge ## Install if needed, then run the whole test suite (about 12 min from a fresh clone on 2 cores; README)
 	$(BIN)/python -m pytest -q
+
+test-fast: $(STAMP) ## Install if needed, then the tests not marked slow or integration (676 of 696, under 2 min; README)
+	$(BIN)/python -m pytest -q -m 'not slow and not integration'
 
 lint: $(STAMP) ## ruff check and format check
 	$(BIN)/ruff check src tests benchmarks

@@ -73,6 +73,7 @@ def test_an_option_left_in_the_old_group_folder_is_named_with_where_to_move_it(
         renamed_overrides(["logger=mine"], "train")
 
 
+@pytest.mark.slow
 def test_the_training_command_reads_the_old_group_name(tmp_path):
     """`python -m svae_lab.train logger.…=…` composes as `tracking.…=…` (printed, not run)."""
     done = subprocess.run(

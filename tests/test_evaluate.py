@@ -40,6 +40,7 @@ def _evaluate(uri, sweep_id, tmp_path, *overrides):
     return done.stdout
 
 
+@pytest.mark.slow
 def test_faults_are_scored_as_child_runs_and_severity_zero_is_the_clean_test(sweep_copy, tmp_path):
     uri, client, experiment_id, parent = sweep_copy
     sweep_id = parent.data.tags["svae_lab.sweep_id"]

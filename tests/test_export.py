@@ -115,6 +115,7 @@ def test_export_errors(trained, tmp_path):
         moved.rename(weights)
 
 
+@pytest.mark.slow
 def test_sweep_median_run_is_logged_and_registered(tiny_sweep, tmp_path, capsys):
     client = MlflowClient(tiny_sweep["uri"])
     experiment = client.get_experiment_by_name("svae_lab")

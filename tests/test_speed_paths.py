@@ -40,6 +40,7 @@ def page_faults(mode: str) -> int:
     return int(done.stdout.split()[-1])
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
 def test_reused_memory_is_not_page_faulted_again():
     default, reused = page_faults("default"), page_faults("reuse")

@@ -31,6 +31,7 @@ def _dead_process_tags() -> dict[str, str]:
             "svae_lab.process_start": "1"}  # fmt: skip
 
 
+@pytest.mark.slow
 def test_two_sweeps_started_together_on_a_new_store(tiny_dataset, tmp_path):
     """Both sweeps record all their runs under their own parent, exit 0, keep their artefacts
     beside the store (not in the current directory), and close the runs a killed sweep left
@@ -113,6 +114,7 @@ def test_a_later_sweep_closes_runs_whose_process_is_gone(tiny_dataset, tmp_path,
     assert "process was gone" in reason
 
 
+@pytest.mark.slow
 def test_a_plain_run_closes_runs_whose_process_is_gone_as_a_sweep_does(
     tiny_dataset, tmp_path, new_store
 ):

@@ -58,6 +58,7 @@ def artifact_names(client, run_id, path=None):
     return names
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", METHODS)
 def test_every_method_trains_tests_and_is_tracked(method, tiny_dataset, store, tmp_path):
     uri, artifacts = store
@@ -108,6 +109,7 @@ def test_every_method_trains_tests_and_is_tracked(method, tiny_dataset, store, t
     assert type(network).kind == json.loads((model_dir / "network.json").read_text())["network"]
 
 
+@pytest.mark.slow
 def test_second_robot_trains_without_code_change(tiny_dataset_orchard, store):
     uri, artifacts = store
     cfg = make_cfg(tiny_dataset_orchard, artifacts, "robot=orchard_scout", "model=svae")
@@ -192,6 +194,7 @@ def test_bad_overrides_name_what_is_wrong(tiny_dataset, store):
         train(cfg)
 
 
+@pytest.mark.slow
 def test_two_job_multirun_lands_in_one_store_under_one_parent(tiny_sweep):
     client = MlflowClient(tiny_sweep["uri"])
     experiment = client.get_experiment_by_name("svae_lab")
@@ -213,6 +216,7 @@ def test_two_job_multirun_lands_in_one_store_under_one_parent(tiny_sweep):
     assert "sweep finished" in tiny_sweep["stdout"]
 
 
+@pytest.mark.slow
 def test_a_restarted_sweep_skips_finished_runs(tiny_dataset, tmp_path, new_store):
     uri = new_store(tmp_path / "mlflow.db")
     command = [
