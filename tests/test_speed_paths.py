@@ -33,17 +33,30 @@ print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
 """
 
 
-def page_faults(mode: str) -> int:
-    done = subprocess.run(
-        [sys.executable, "-c", PAGE_FAULTS, mode], capture_output=True, text=True, check=True
-    )
-    return int(done.stdout.split()[-1])
+def page_faults(*modes: str) -> list[int]:
+    """The faults of the last 10 steps, one fresh interpreter per mode, all at once: each counts
+    its own process's faults, so they need not wait for one another."""
+    processes = [
+        subprocess.Popen([sys.executable, "-c", PAGE_FAULTS, mode], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+        for mode in modes
+    ]  # fmt: skip
+    try:
+        outputs = [process.communicate(timeout=300) for process in processes]
+    finally:
+        for process in processes:
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+    for process, (_, stderr) in zip(processes, outputs):
+        assert process.returncode == 0, stderr[-2000:]
+    return [int(stdout.split()[-1]) for stdout, _ in outputs]
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
 def test_reused_memory_is_not_page_faulted_again():
-    default, reused = page_faults("default"), page_faults("reuse")
+    default, reused = page_faults("default", "reuse")
     # 10 steps × 2 blocks × 64 MB in 4 KiB pages: ≈ 312 000 faults when each comes fresh. Kept
     # memory still faults now and then while the heap settles (at most 31 250 seen here).
     assert default > 200_000
