@@ -17,10 +17,11 @@ from svae_lab.train import compose_config, train
 
 
 def _sweep_command(dataset: Path, seeds: str, sweep_dir: Path) -> list[str]:
+    """A plain sweep of pca_mlr; its artefacts without the PNG figures (the test reads none)."""
     return [
         sys.executable, "-m", "svae_lab.train", "-m", "model=pca_mlr", f"seed={seeds}",
         f"data.path={dataset}", "trainer.max_epochs=1", "trainer.enable_progress_bar=false",
-        "hydra.launcher.n_jobs=1", f"hydra.sweep.dir={sweep_dir}",
+        "tracking.log_figures=false", "hydra.launcher.n_jobs=1", f"hydra.sweep.dir={sweep_dir}",
     ]  # fmt: skip
 
 
