@@ -34,7 +34,7 @@ ros-bridge: $(STAMP) system-packages ## Let .venv import the system's rospy and 
 test: $(STAMP) system-packages ros-bridge ## Install if needed, then run the whole test suite (about 12 min from a fresh clone on 2 cores; README)
 	$(BIN)/python -m pytest -q
 
-test-fast: $(STAMP) ## Install if needed, then the tests not marked slow or integration (676 of 696, under 2 min; README)
+test-fast: $(STAMP) ## Install if needed, then the tests not marked slow or integration (about 2 min on 2 cores; README)
 	$(BIN)/python -m pytest -q -m 'not slow and not integration'
 
 lint: $(STAMP) ## ruff check and format check
