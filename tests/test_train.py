@@ -12,7 +12,9 @@ import torch
 from hydra import compose, initialize_config_dir
 from hydra.errors import InstantiationException, MissingConfigException
 from mlflow.tracking import MlflowClient
+from threadpoolctl import threadpool_info
 
+from svae_lab.builders import limit_threads
 from svae_lab.models.networks import read_network
 from svae_lab.paths import CONF_DIR
 from svae_lab.train import train
@@ -288,3 +290,17 @@ def test_a_sweep_generates_the_simulated_benchmark_once_before_its_jobs(
     (dataset,) = cache.iterdir()
     assert (dataset / "dataset.json").is_file()
     assert sweep_record(tmp_path / "sweep")["jobs"] == {"mlp": 1}
+
+
+def test_a_job_limits_blas_as_well_as_torch_to_its_threads():
+    """numpy's BLAS pool (scikit-learn's PCA and logistic regression run on it), not only
+    torch's, runs on the job's threads."""
+    torch_threads = torch.get_num_threads()
+    limiter = limit_threads(1)
+    try:
+        assert torch.get_num_threads() == 1
+        pools = [pool for pool in threadpool_info() if pool["user_api"] == "blas"]
+        assert pools and all(pool["num_threads"] == 1 for pool in pools), pools
+    finally:
+        limiter.restore_original_limits()
+        torch.set_num_threads(torch_threads)

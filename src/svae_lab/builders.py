@@ -16,9 +16,11 @@ from pathlib import Path
 from typing import Any
 
 import lightning as L
+import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
+from threadpoolctl import threadpool_limits
 
 from svae_lab.cluster import job_cpus
 from svae_lab.data.datamodule import FieldDataModule
@@ -54,6 +56,17 @@ def thread_count(cfg: DictConfig) -> int:
     if multirun:
         n_jobs = parallel_jobs(hydra_cfg.launcher.get("n_jobs", 1), cores)
     return max(1, cores // n_jobs)
+
+
+def limit_threads(threads: int) -> threadpool_limits:
+    """Run this process's math on `threads` threads: torch's intra-op pool and the BLAS and
+    OpenMP pools of numpy, SciPy and scikit-learn (threadpoolctl), which otherwise start one
+    thread per core in every parallel job. OpenBLAS threads spin while they wait, so two jobs of
+    one thread each whose PCA and logistic regression ran two BLAS threads apiece took 4-7 times
+    as long as with one (README "Training throughput"). Returns threadpoolctl's limiter, whose
+    `restore_original_limits()` gives the BLAS and OpenMP pools back their sizes."""
+    torch.set_num_threads(threads)
+    return threadpool_limits(threads)
 
 
 def method_name(cfg: DictConfig) -> str:

@@ -28,7 +28,7 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from svae_lab import tracking
-from svae_lab.builders import build_datamodule, thread_count
+from svae_lab.builders import build_datamodule, limit_threads, thread_count
 from svae_lab.data.features import FeatureStats
 from svae_lab.data.runlog import read_dataset
 from svae_lab.evaluation.corruptions import CORRUPTIONS
@@ -136,7 +136,7 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
     """
     if cfg.corruption not in CORRUPTIONS:
         raise ValueError(f"corruption={cfg.corruption}: unknown; known: {', '.join(CORRUPTIONS)}")
-    torch.set_num_threads(thread_count(cfg))
+    limit_threads(thread_count(cfg))
     client = MlflowClient(tracking.tracking_uri(cfg.tracking_uri))
     sweep = load_sweep(client, cfg.experiment, str(cfg.sweep))
     class_names = sweep_class_names(sweep.runs)

@@ -21,7 +21,6 @@ from typing import Any
 
 import hydra
 import lightning as L
-import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig, OmegaConf
 
@@ -33,6 +32,7 @@ from svae_lab.builders import (
     build_task,
     build_trainer,
     hydra_config,
+    limit_threads,
     method_name,
     thread_count,
 )
@@ -51,7 +51,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
     """Train one method as `cfg` says, select on validation, test once; return the metrics."""
     check_config(cfg)  # before any data, model or MLflow run: a bad value fails naming its key
     started = time.perf_counter()
-    torch.set_num_threads(thread_count(cfg))
+    limit_threads(thread_count(cfg))
     robot = load_robot(cfg.robot)
     L.seed_everything(cfg.seed, workers=False, verbose=False)
     datamodule = build_datamodule(cfg, robot)
