@@ -89,17 +89,19 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="svae_lab-layout-") as tmp:
         for method in args.methods.split(","):
             steps = detectors(method, runs, Path(tmp))
+            # Every variant's probabilities over all the scans, which also warms it up.
             probs = {
                 name: np.stack([d.step(ranges[i], *speeds[i]).probs for i in range(n)])
                 for name, d in steps.items()
-            }  # fmt: skip (also the warm-up)
+            }
             before = next(iter(probs.values()))
             names = list(steps)
             elapsed = {name: [] for name in names}
             on_cpu = {name: [] for name in names}
             gc.disable()
             for block in range(args.blocks):
-                for name in names[block % 4 :] + names[: block % 4]:
+                turn = block % len(names)
+                for name in names[turn:] + names[:turn]:
                     step = steps[name].step
                     for j in range(100):
                         k = (block * 100 + j) % n

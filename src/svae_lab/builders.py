@@ -61,10 +61,9 @@ def thread_count(cfg: DictConfig) -> int:
 def limit_threads(threads: int) -> threadpool_limits:
     """Run this process's math on `threads` threads: torch's intra-op pool and the BLAS and
     OpenMP pools of numpy, SciPy and scikit-learn (threadpoolctl), which otherwise start one
-    thread per core in every parallel job. OpenBLAS threads spin while they wait, so two jobs of
-    one thread each whose PCA and logistic regression ran two BLAS threads apiece took 4-7 times
-    as long as with one (README "Training throughput"). Returns threadpoolctl's limiter, whose
-    `restore_original_limits()` gives the BLAS and OpenMP pools back their sizes."""
+    thread per core in every parallel job, and OpenBLAS threads spin while they wait: parallel
+    jobs oversubscribed the cores (README "Training throughput"). Returns threadpoolctl's
+    limiter, whose `restore_original_limits()` gives the BLAS and OpenMP pools back their sizes."""
     torch.set_num_threads(threads)
     return threadpool_limits(threads)
 

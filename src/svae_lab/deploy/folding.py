@@ -153,25 +153,23 @@ def fold_wheel_speeds(model: onnx.ModelProto, speeds_input: str = "wheel_speeds"
 
 
 def transpose_gemm_weights(model: onnx.ModelProto) -> bool:
-    """Store the weight of every Gemm with transB=0 whose weight is a 2-D initializer read by no
-    other node as its transpose, with transB=1; returns whether the graph changed."""
+    """Store the weight of every plain Gemm with transB=0 (`_plain_product`: a 2-D weight no
+    other node reads) as its transpose, with transB=1; returns whether the graph changed."""
     graph = model.graph
     readers = _readers(graph)
     initializers = {tensor.name: tensor for tensor in graph.initializer}
     changed = False
     for node in graph.node:
-        if node.op_type != "Gemm" or not _product_by_own_weight(node, readers, initializers):
+        if node.op_type != "Gemm" or not _plain_product(node, initializers, readers, False):
             continue
-        attributes = {a.name: a for a in node.attribute}
         weight = initializers[node.input[1]]
-        if (attributes["transB"].i if "transB" in attributes else 0) or len(weight.dims) != 2:
-            continue
         value = numpy_helper.to_array(weight)
         weight.CopyFrom(numpy_helper.from_array(np.ascontiguousarray(value.T), weight.name))
-        if "transB" in attributes:
-            attributes["transB"].i = 1
-        else:
+        trans_b = next((a for a in node.attribute if a.name == "transB"), None)
+        if trans_b is None:
             node.attribute.append(onnx.helper.make_attribute("transB", 1))
+        else:
+            trans_b.i = 1
         changed = True
     return changed
 

@@ -174,8 +174,9 @@ def write_report(
         add_event_sections(doc, groups, artifacts, class_names, ddof, corner=group_by)
         add_robustness_section(doc, groups, sweep.evaluations, ddof)
         obstacles = sweep_obstacle_classes(sweep.runs)
+        by_method = group_by == "method"
         add_appendix_a(
-            doc, groups, best, artifacts, class_names, obstacles, ddof, group_by == "method"
+            doc, groups, best, artifacts, class_names, obstacles, ddof, by_method=by_method
         )
         _figures(doc, groups, artifacts, class_names)
     _write_runs_csv(groups, report_dir / "runs.csv")
