@@ -105,7 +105,7 @@ def time_steps(
     """(n,) wall-clock and (n,) on-CPU seconds per call of `step(ranges, v_left, v_right, t=…)`,
     cycling over the scans, and the number of garbage collections while timing. The on-CPU time
     (the thread's CPU clock) leaves out the time the thread was preempted, i.e. what the code
-    needs when it has a core to itself."""
+    needs when it has a core to itself; it includes the two wall-clock reads (about 0.1 µs)."""
     n_scans = len(ranges)
     wall, cpu = time.perf_counter_ns, time.thread_time_ns
     for i in range(WARMUP):
@@ -117,9 +117,14 @@ def time_steps(
     for i in range(n):
         j = i % n_scans
         v_left, v_right, t = float(speeds[j, 0]), float(speeds[j, 1]), (WARMUP + i) * period_s
-        start, start_cpu = wall(), cpu()
+        # The wall clock reads inside the thread clock's: reading the thread's CPU clock is a
+        # system call (about 1.1 µs here, against 0.1 µs for the wall clock's vDSO read), and
+        # two of them inside the wall-clock window made every step 2.2 µs longer.
+        start_cpu = cpu()
+        start = wall()
         step(ranges[j], v_left, v_right, t=t)
-        on_cpu[i], elapsed[i] = cpu() - start_cpu, wall() - start
+        end = wall()
+        on_cpu[i], elapsed[i] = cpu() - start_cpu, end - start
     collections = sum(generation["collections"] for generation in gc.get_stats()) - collections
     return elapsed * 1e-9, on_cpu * 1e-9, collections
 

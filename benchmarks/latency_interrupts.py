@@ -64,9 +64,11 @@ gc.collect()
 for i in range(n):
     j = (500 + i) % len(ranges)
     v_left, v_right, t = float(speeds[j, 0]), float(speeds[j, 1]), (500 + i) * period
-    s, c = wall(), thread()
+    c = thread()  # the thread clock is a system call: read outside the wall clock's window
+    s = wall()
     detector.step(ranges[j], v_left, v_right, t=t)
-    on_cpu[i], end[i], start[i] = thread() - c, wall(), s
+    e = wall()
+    on_cpu[i], end[i], start[i] = thread() - c, e, s
 np.savez(out, start=start, end=end, on_cpu=on_cpu)
 """
 

@@ -106,10 +106,12 @@ def main() -> None:
                     for j in range(100):
                         k = (block * 100 + j) % n
                         scan, v_left, v_right = ranges[k], float(speeds[k, 0]), float(speeds[k, 1])
-                        start, start_cpu = wall(), cpu()
+                        start_cpu = cpu()  # outside the wall clock's window: a system call
+                        start = wall()
                         step(scan, v_left, v_right)
+                        end = wall()
                         on_cpu[name].append(cpu() - start_cpu)
-                        elapsed[name].append(wall() - start)
+                        elapsed[name].append(end - start)
             gc.enable()
             print(f"\n{method}: {args.blocks * 100} scans each, load average after "
                   f"{os.getloadavg()[0]:.1f}; µs")  # fmt: skip
