@@ -10,7 +10,10 @@ what one read of each costs, then times the same `Detector.step` (the method's b
   2026-12-17 evening);
 - `cpu clock outside`: the CPU-clock reads around the wall-clock window (latency.py now);
 - `wall clock only`: no CPU-clock read at all.
-The first is longer by the two system calls; the last two should agree.
+The first is longer by the two system calls; the last two should agree. Before and after, it
+reads the wall clock in a tight loop for a second and prints how often the loop lost more than
+3 µs and how much: time taken from this thread by an interrupt, the host or another process,
+which lands in a step with the chance (its length) × (that rate) and sets the p99.
 """
 
 from __future__ import annotations
@@ -43,6 +46,22 @@ def read_ns(clock, n: int = 200_000) -> float:
     return (time.perf_counter_ns() - start) / n
 
 
+def clock_gaps(seconds: float = 1.0, over_ns: int = 3000) -> str:
+    """How often, and for how long, a tight loop of wall-clock reads lost more than `over_ns`."""
+    n = int(seconds * 4e6)  # a few million reads, about `seconds` at 0.2-0.3 µs each
+    reads = np.empty(n, np.int64)
+    wall = time.perf_counter_ns
+    for i in range(n):
+        reads[i] = wall()
+    gaps, span_ms = np.diff(reads), (reads[-1] - reads[0]) / 1e6
+    lost = gaps[gaps > over_ns] / 1e3  # µs
+    if not len(lost):
+        return f"no gap over {over_ns / 1e3:.0f} µs in {span_ms / 1e3:.2f} s"
+    p50, p90 = np.percentile(lost, [50, 90])
+    return (f"{len(lost) / span_ms:.2f} gaps over {over_ns / 1e3:.0f} µs per ms, p50 {p50:.1f} "
+            f"µs, p90 {p90:.1f} µs, {lost.sum() / (span_ms * 1e3):.1%} of the time")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--method", default="svae")
@@ -56,6 +75,7 @@ def main() -> None:
     wall, cpu = time.perf_counter_ns, time.thread_time_ns
     print(f"CPU: {cpu_name()}; load average before {os.getloadavg()[0]:.1f}")
     print(f"one read: perf_counter_ns {read_ns(wall):.0f} ns, thread_time_ns {read_ns(cpu):.0f} ns")
+    print(f"wall-clock loop before: {clock_gaps()}")
     with tempfile.TemporaryDirectory(prefix="svae_lab-clocks-") as tmp:
         graph, robot = method_graph(args.method, robot.name, runs)
         source = Source(run_id=None, git_commit="benchmark", dataset_fingerprint=None)
@@ -87,6 +107,7 @@ def main() -> None:
                     elapsed[way].append(took)
     print(f"\n{args.method}: {args.blocks * BLOCK} scans each way, load average after "
           f"{os.getloadavg()[0]:.1f}; wall clock, µs")  # fmt: skip
+    print(f"wall-clock loop after: {clock_gaps()}")
     print("| timed with | p50 | p99 | p99.9 |")
     print("|---|---|---|---|")
     for way, times in elapsed.items():
