@@ -175,6 +175,25 @@ def cpu_name() -> str:
     return names[0] if names else platform.processor() or "unknown CPU"
 
 
+BENCHMARK_SOURCE = Source(run_id=None, git_commit="benchmark", dataset_fingerprint=None)
+
+
+def simulated_scans(robot: RobotConfig) -> tuple[list, np.ndarray, np.ndarray]:
+    """The tiny simulator's runs for the robot, with their scans and wheel speeds stacked:
+    (runs, (N, H) float32 ranges in metres with +inf for no return, (N, 2) speeds)."""
+    runs = generate_runs(robot, load_simulator("tiny"))
+    ranges = np.concatenate([run.ranges for run in runs]).astype(np.float32)
+    speeds = np.concatenate([np.stack([run.v_left, run.v_right], axis=1) for run in runs])
+    return runs, ranges, speeds
+
+
+def seeded_bundle(method: str, robot_name: str, runs, folder: Path) -> tuple[Path, DetectorGraph]:
+    """`method_graph` written to `folder` as `python -m svae_lab.export` writes a bundle."""
+    graph, robot = method_graph(method, robot_name, runs)
+    write_bundle(graph.eval(), folder, method=method, robot=robot, source=BENCHMARK_SOURCE)
+    return folder, graph
+
+
 def method_graph(method: str, robot_name: str, stats_runs) -> tuple[DetectorGraph, RobotConfig]:
     """The method's network as its config sizes it for the robot, seeded, behind preprocessing."""
     cfg = compose_config([f"model={method}", f"robot={robot_name}"])
@@ -195,9 +214,7 @@ def main() -> None:
 
     torch.set_num_threads(1)
     robot = load_robot(args.robot)
-    runs = generate_runs(robot, load_simulator("tiny"))
-    ranges = np.concatenate([run.ranges for run in runs])  # (N, H) metres, +inf for no return
-    speeds = np.concatenate([np.stack([run.v_left, run.v_right], axis=1) for run in runs])
+    runs, ranges, speeds = simulated_scans(robot)
     period_s = 1.0 / robot.system_rate_hz
     load_before = os.getloadavg()
     print(f"CPU: {cpu_name()}; {os.cpu_count()} cores; onnxruntime {ort.__version__}, "
@@ -209,10 +226,7 @@ def main() -> None:
         np.save(scans[0], ranges[:100])
         np.save(scans[1], speeds[:100])
         for method in args.methods.split(","):
-            graph, robot = method_graph(method, args.robot, runs)
-            bundle = Path(tmp) / method
-            source = Source(run_id=None, git_commit="benchmark", dataset_fingerprint=None)
-            write_bundle(graph.eval(), bundle, method=method, robot=robot, source=source)
+            bundle, graph = seeded_bundle(method, args.robot, runs, Path(tmp) / method)
             detector = Detector(bundle, threads=1)
             eager = EagerDetector(graph, detector.spec)
             for backend, step in [("onnxruntime", detector.step), ("torch eager", eager.step)]:

@@ -25,14 +25,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from latency import cpu_name, method_graph  # benchmarks/latency.py: the same seeded network
+from latency import cpu_name, seeded_bundle, simulated_scans  # benchmarks/latency.py
 
 from svae_lab.deploy import Detector
-from svae_lab.deploy.spec import Source
-from svae_lab.deploy.writer import write_bundle
 from svae_lab.robot import load_robot
-from svae_lab.simulate.benchmark import generate_runs
-from svae_lab.simulate.config import load_simulator
 
 WAYS = ("cpu clock inside", "cpu clock outside", "wall clock only")
 BLOCK = 200
@@ -69,19 +65,14 @@ def main() -> None:
     args = parser.parse_args()
 
     robot = load_robot("terrasentia")
-    runs = generate_runs(robot, load_simulator("tiny"))
-    ranges = np.concatenate([run.ranges for run in runs])
-    speeds = np.concatenate([np.stack([run.v_left, run.v_right], axis=1) for run in runs])
+    runs, ranges, speeds = simulated_scans(robot)
     wall, cpu = time.perf_counter_ns, time.thread_time_ns
     print(f"CPU: {cpu_name()}; load average before {os.getloadavg()[0]:.1f}")
     print(f"one read: perf_counter_ns {read_ns(wall):.0f} ns, thread_time_ns {read_ns(cpu):.0f} ns")
     print(f"wall-clock loop before: {clock_gaps()}")
     with tempfile.TemporaryDirectory(prefix="svae_lab-clocks-") as tmp:
-        graph, robot = method_graph(args.method, robot.name, runs)
-        source = Source(run_id=None, git_commit="benchmark", dataset_fingerprint=None)
-        write_bundle(graph.eval(), Path(tmp) / args.method, method=args.method, robot=robot,
-                     source=source)  # fmt: skip
-        step = Detector(Path(tmp) / args.method).step
+        bundle, _ = seeded_bundle(args.method, robot.name, runs, Path(tmp) / args.method)
+        step = Detector(bundle).step
         elapsed = {way: [] for way in WAYS}
         k = 0
         for block in range(args.blocks):

@@ -27,13 +27,9 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from latency import method_graph  # benchmarks/latency.py: the same seeded network
+from latency import seeded_bundle, simulated_scans  # benchmarks/latency.py: the same network
 
-from svae_lab.deploy.spec import Source
-from svae_lab.deploy.writer import write_bundle
 from svae_lab.robot import load_robot
-from svae_lab.simulate.benchmark import generate_runs
-from svae_lab.simulate.config import load_simulator
 
 TIMER = "irq_vectors:local_timer_entry"
 SWITCH = "sched:sched_switch"
@@ -106,15 +102,11 @@ def main() -> None:
         sys.exit("perf is not installed")
 
     robot = load_robot(args.robot)
-    runs = generate_runs(robot, load_simulator("tiny"))
+    runs, ranges, speeds = simulated_scans(robot)
     period_s = 1.0 / robot.system_rate_hz
     with tempfile.TemporaryDirectory(prefix="svae_lab-interrupts-") as tmp:
         tmp = Path(tmp)
-        graph, robot = method_graph(args.method, args.robot, runs)
-        source = Source(run_id=None, git_commit="benchmark", dataset_fingerprint=None)
-        write_bundle(graph.eval(), tmp / "bundle", method=args.method, robot=robot, source=source)
-        ranges = np.concatenate([run.ranges for run in runs])
-        speeds = np.concatenate([np.stack([run.v_left, run.v_right], axis=1) for run in runs])
+        seeded_bundle(args.method, args.robot, runs, tmp / "bundle")
         np.savez(tmp / "scans.npz", ranges=ranges, speeds=speeds)
         load_before = os.getloadavg()[0]
         child = [sys.executable, "-c", CHILD, str(tmp / "bundle"), str(tmp / "scans.npz"),

@@ -31,16 +31,13 @@ from unittest import mock
 import numpy as np
 import onnxruntime as ort
 import torch
-from latency import cpu_name, method_graph
+from latency import BENCHMARK_SOURCE, cpu_name, method_graph, simulated_scans
 
 import svae_lab.deploy.detector
 import svae_lab.deploy.writer
 from svae_lab.deploy import Detector
-from svae_lab.deploy.spec import Source
 from svae_lab.deploy.writer import write_bundle
 from svae_lab.robot import load_robot
-from svae_lab.simulate.benchmark import generate_runs
-from svae_lab.simulate.config import load_simulator
 
 UNPACKED = "session.disable_prepacking"
 
@@ -55,7 +52,7 @@ class PackedOptions(ort.SessionOptions):
 
 def detectors(method: str, runs, tmp: Path) -> dict[str, Detector]:
     graph, robot = method_graph(method, "terrasentia", runs)
-    source = Source(run_id=None, git_commit="benchmark", dataset_fingerprint=None)
+    source = BENCHMARK_SOURCE
     write_bundle(graph.eval(), tmp / f"{method}-new", method=method, robot=robot, source=source)
     with mock.patch.object(svae_lab.deploy.writer, "transpose_gemm_weights", lambda model: False):
         write_bundle(graph.eval(), tmp / f"{method}-old", method=method, robot=robot, source=source)
@@ -79,9 +76,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     robot = load_robot("terrasentia")
-    runs = generate_runs(robot, load_simulator("tiny"))
-    ranges = np.concatenate([run.ranges for run in runs]).astype(np.float32)
-    speeds = np.concatenate([np.stack([run.v_left, run.v_right], axis=1) for run in runs])
+    runs, ranges, speeds = simulated_scans(robot)
     print(f"CPU: {cpu_name()}; {os.cpu_count()} cores; onnxruntime {ort.__version__}; "
           f"load average before {os.getloadavg()[0]:.1f}")  # fmt: skip
     wall, cpu = time.perf_counter_ns, time.thread_time_ns

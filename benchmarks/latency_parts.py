@@ -26,17 +26,13 @@ from pathlib import Path
 import numpy as np
 import onnx
 import onnxruntime as ort
-from latency import cpu_name, method_graph  # benchmarks/latency.py: the same seeded network
+from latency import cpu_name, seeded_bundle, simulated_scans  # benchmarks/latency.py
 from onnx import TensorProto, helper, numpy_helper
 from threadpoolctl import threadpool_limits
 
 from svae_lab.deploy import Detector
 from svae_lab.deploy.decision import DecisionState
-from svae_lab.deploy.spec import Source
-from svae_lab.deploy.writer import write_bundle
 from svae_lab.robot import load_robot
-from svae_lab.simulate.benchmark import generate_runs
-from svae_lab.simulate.config import load_simulator
 
 
 def bound_session(model: onnx.ModelProto, inputs: dict[str, np.ndarray]):
@@ -96,16 +92,11 @@ def main() -> None:
     threadpool_limits(1)
 
     robot = load_robot("terrasentia")
-    runs = generate_runs(robot, load_simulator("tiny"))
-    ranges = np.concatenate([run.ranges for run in runs]).astype(np.float32)
-    speeds = np.concatenate([np.stack([run.v_left, run.v_right], axis=1) for run in runs])
+    runs, ranges, speeds = simulated_scans(robot)
     print(f"CPU: {cpu_name()}; onnxruntime {ort.__version__}; "
           f"load average before {os.getloadavg()[0]:.1f}")  # fmt: skip
     with tempfile.TemporaryDirectory(prefix="svae_lab-parts-") as tmp:
-        bundle = Path(tmp) / args.method
-        graph, robot = method_graph(args.method, robot.name, runs)
-        source = Source(run_id=None, git_commit="benchmark", dataset_fingerprint=None)
-        write_bundle(graph.eval(), bundle, method=args.method, robot=robot, source=source)
+        bundle, _ = seeded_bundle(args.method, robot.name, runs, Path(tmp) / args.method)
         detector = Detector(bundle)
         state = DecisionState(detector.spec.decision, period_s=1 / robot.system_rate_hz)
         bound, step_count = detector._run, [0]
