@@ -4,7 +4,8 @@ import os
 import shutil
 import subprocess
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -48,6 +49,19 @@ def new_store(tmp_path_factory: pytest.TempPathFactory) -> Callable[[Path], str]
         return f"sqlite:///{path}"
 
     return make
+
+
+@contextmanager
+def killed_at_exit(processes: list[subprocess.Popen]) -> Iterator[list[subprocess.Popen]]:
+    """On leaving the block, however it is left, kill (by PID) and reap every process still
+    running: a timeout or a failed assertion leaves none behind."""
+    try:
+        yield processes
+    finally:
+        for process in processes:
+            if process.poll() is None:
+                process.kill()
+                process.wait()
 
 
 def tiny_sweep_command(dataset: Path, root: Path) -> list[str]:

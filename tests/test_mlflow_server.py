@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 from mlflow.tracking import MlflowClient
 
+from conftest import killed_at_exit
 from svae_lab.provenance import pid_running
 from svae_lab.tracking import PROJECT_DIR
 
@@ -252,22 +253,17 @@ def test_eight_clients_logging_at_once_lose_nothing(tracking_server, tmp_path):
         client.create_experiment("load")
         go = tmp_path / "go"
         clients = []
-        for index in range(8):
-            out = tmp_path / str(index)
-            out.mkdir()
-            clients.append(subprocess.Popen(
-                [sys.executable, "-c", LOAD_CLIENT, str(index), str(go), str(out)],
-                env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            ))  # fmt: skip
-        try:
+        with killed_at_exit(clients):  # also the ones started if a later start fails
+            for index in range(8):
+                out = tmp_path / str(index)
+                out.mkdir()
+                clients.append(subprocess.Popen(
+                    [sys.executable, "-c", LOAD_CLIENT, str(index), str(go), str(out)],
+                    env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                ))  # fmt: skip
             time.sleep(2)
             go.touch()
             results = [process.communicate(timeout=300) for process in clients]
-        finally:
-            for process in clients:
-                if process.poll() is None:
-                    process.kill()
-                    process.wait()
         assert all(process.returncode == 0 for process in clients), [r[1][-1500:] for r in results]
         run_ids = [out.strip().splitlines()[-1] for out, _ in results]  # after MLflow's notes
         assert len(set(run_ids)) == 8

@@ -10,6 +10,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from lightning.pytorch.callbacks import TQDMProgressBar
 
+from conftest import killed_at_exit
 from svae_lab.builders import build_datamodule, build_model, build_task
 from svae_lab.paths import CONF_DIR
 from svae_lab.progress_bar import ThrottledProgressBar
@@ -41,13 +42,8 @@ def page_faults(*modes: str) -> list[int]:
                          stderr=subprocess.PIPE, text=True)
         for mode in modes
     ]  # fmt: skip
-    try:
+    with killed_at_exit(processes):
         outputs = [process.communicate(timeout=300) for process in processes]
-    finally:
-        for process in processes:
-            if process.poll() is None:
-                process.kill()
-                process.wait()
     for process, (_, stderr) in zip(processes, outputs):
         assert process.returncode == 0, stderr[-2000:]
     return [int(stdout.split()[-1]) for stdout, _ in outputs]
