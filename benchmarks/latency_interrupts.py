@@ -13,7 +13,7 @@ median; what share of the slowest 1 % they make; and the percentiles of the step
 none: what the p99 would be without them.
 
 Needs `perf` and read access to the tracepoints (root, or kernel.perf_event_paranoid <= -1).
-README "What bounds the p99" has what it found on this project's machine.
+benchmarks/LATENCY.md ("What bounds the p99") has what it found on this project's machine.
 """
 
 from __future__ import annotations

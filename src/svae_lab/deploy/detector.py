@@ -100,7 +100,7 @@ def open_session(bundle: str | Path, threads: int = 1) -> tuple[DetectorSpec, or
     # Unpacked weights: for one scan ONNX Runtime then takes its M = 1 kernels (a dot product
     # per output over a weight stored (N, K), as export stores every Gemm's) instead of the
     # packed kernel's chain of dependent FMAs; 1-2 µs less per SVAE scan, and batches of
-    # 4096 run at the same rate (README "Latency"). One scan and a batch row then agree to
+    # 4096 run at the same rate (benchmarks/LATENCY.md). One scan and a batch row then agree to
     # float32 rounding (about 1e-7) instead of bit for bit.
     options.add_session_config_entry("session.disable_prepacking", "1")
     try:
