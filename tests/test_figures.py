@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import io
+
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
+from PIL import Image
 
 from svae_lab.figures import (
     hold_over_resets,
@@ -17,6 +20,7 @@ from svae_lab.figures import (
     plot_timeline,
     scan_to_xy,
 )
+from svae_lab.figures import scans as scan_figures
 
 CLASS_NAMES = ["normal", "row_collision", "obstacle"]
 N_BEAMS = 64
@@ -130,6 +134,34 @@ def test_latent_grid_titles_follow_z1_columns_and_z2_down_rows(tmp_path):
     assert titles[:3] == ["z=(-1.0, 1.0)", "z=(0.0, 1.0)", "z=(1.0, 1.0)"]
     assert titles[-1] == "z=(1.0, -1.0)"
     _saves(fig, tmp_path)
+
+
+def _pixels(fig: Figure) -> np.ndarray:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=60, bbox_inches="tight")  # as artifacts.py saves
+    return np.asarray(Image.open(io.BytesIO(buffer.getvalue())))
+
+
+def test_scan_panels_draw_what_shared_axes_drew(scans, monkeypatch):
+    """The scan figures' unshared panels with outer labels only (faster to draw) give the same
+    pixels as panels sharing x and y, which they replaced."""
+    x_h, x_h_hat, labels = scans  # classes of 6, 4 and 3 scans: the last row has an empty panel
+
+    def figures() -> list[Figure]:
+        decode = lambda z: np.tile(x_h[:1], (z.shape[0], 1))  # noqa: E731
+        return [
+            plot_reconstructions(x_h, x_h_hat, labels, CLASS_NAMES, ANGLES, CLIP_M, per_class=4),
+            plot_latent_grid(decode, ANGLES, CLIP_M, values=np.array([-1.0, 0.0, 1.0])),
+        ]
+
+    new = [_pixels(fig) for fig in figures()]
+    monkeypatch.setattr(
+        scan_figures, "_scan_panels",
+        lambda fig, rows, cols: fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True),
+    )  # fmt: skip
+    shared = [_pixels(fig) for fig in figures()]
+    for a, b in zip(new, shared):
+        assert a.shape == b.shape and np.array_equal(a, b)
 
 
 def test_latent_grid_rejects_a_decoder_of_the_wrong_width():

@@ -67,6 +67,20 @@ def _draw_scan(
     ax.scatter(x[clipped], y[clipped], s=size, color=color, alpha=CLIPPED_ALPHA, linewidths=0)
 
 
+def _scan_panels(fig: Figure, rows: int, cols: int) -> np.ndarray:
+    """(rows, cols) axes for scans, tick labels on the outer panels only.
+
+    Every scan panel sets the same limits (`style_scan_axes`), so the axes are not shared:
+    with 36 panels in one share group, matplotlib's bookkeeping of shared view limits was a
+    quarter of the latent grid's drawing time. `label_outer` hides the inner panels' tick
+    labels as sharing did, to the same pixels (tests/test_figures.py).
+    """
+    axes = fig.subplots(rows, cols, squeeze=False)
+    for ax in axes.ravel():
+        ax.label_outer()
+    return axes
+
+
 def shown_scans(labels: np.ndarray, per_class: int = 3, seed: int = 0) -> dict[int, np.ndarray]:
     """The scans `plot_reconstructions` shows: class → its chosen indices, for each class
     present, so a caller can compute the reconstructions of those alone (and pass `indices`)."""
@@ -122,7 +136,7 @@ def plot_reconstructions(
         raise ValueError("plot_reconstructions: no labelled scans to show")
 
     fig = Figure(figsize=(2.4 * per_class, 2.5 * len(shown) + 0.6), layout="constrained")
-    axes = fig.subplots(len(shown), per_class, squeeze=False, sharex=True, sharey=True)
+    axes = _scan_panels(fig, len(shown), per_class)
     for row, (k, chosen) in enumerate(shown.items()):
         for col, ax in enumerate(axes[row]):
             style_scan_axes(ax, clip_m)
@@ -185,7 +199,7 @@ def plot_latent_grid(
     decimals = 1 if np.allclose(values, np.round(values, 1)) else 2
 
     fig = Figure(figsize=(1.6 * n + 0.4, 1.6 * n + 0.7), layout="constrained")
-    axes = fig.subplots(n, n, squeeze=False, sharex=True, sharey=True)
+    axes = _scan_panels(fig, n, n)
     for i, ax in enumerate(axes.ravel()):
         style_scan_axes(ax, clip_m)
         _draw_scan(ax, scans[i], angles, clip_m, ORIGINAL_COLOR)
