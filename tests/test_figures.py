@@ -147,8 +147,10 @@ def test_scan_panels_draw_what_shared_axes_drew(scans, monkeypatch):
     pixels as panels sharing x and y, which they replaced."""
     x_h, x_h_hat, labels = scans  # classes of 6, 4 and 3 scans: the last row has an empty panel
 
+    def decode(z: np.ndarray) -> np.ndarray:
+        return np.tile(x_h[:1], (z.shape[0], 1))
+
     def figures() -> list[Figure]:
-        decode = lambda z: np.tile(x_h[:1], (z.shape[0], 1))  # noqa: E731
         return [
             plot_reconstructions(x_h, x_h_hat, labels, CLASS_NAMES, ANGLES, CLIP_M, per_class=4),
             plot_latent_grid(decode, ANGLES, CLIP_M, values=np.array([-1.0, 0.0, 1.0])),
