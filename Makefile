@@ -31,10 +31,10 @@ system-packages: ## Install the Debian packages of scripts/system-packages.txt t
 ros-bridge: $(STAMP) system-packages ## Let .venv import the system's rospy and ROS message packages (svae_lab.ros.bridge)
 	$(BIN)/python -m svae_lab.ros.bridge
 
-test: $(STAMP) system-packages ros-bridge ## Install if needed, then run the whole test suite (8-12 min from a fresh clone on 2 cores; README)
+test: $(STAMP) system-packages ros-bridge ## Install if needed, then run the whole test suite (7-9 min from a fresh clone on an idle 2-core machine; README)
 	$(BIN)/python -m pytest -q
 
-test-fast: $(STAMP) ## Install if needed, then the tests not marked slow or integration (about 2 min on 2 cores; README)
+test-fast: $(STAMP) ## Install if needed, then the tests not marked slow or integration (1-2.5 min on 2 cores; README)
 	$(BIN)/python -m pytest -q -m 'not slow and not integration'
 
 lint: $(STAMP) ## ruff check and format check
