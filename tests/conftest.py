@@ -87,4 +87,4 @@ def tiny_sweep(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory, new
     env = dict(os.environ, MLFLOW_TRACKING_URI=uri)
     done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
-    return {"uri": uri, "root": root, "stdout": done.stdout}
+    return {"uri": uri, "root": root, "stdout": done.stdout, "stderr": done.stderr}

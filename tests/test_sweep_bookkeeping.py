@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 from mlflow.tracking import MlflowClient
 
+from conftest import killed_at_exit
 from svae_lab import tracking
 from svae_lab.provenance import process_tags
 from svae_lab.sweep import SweepCallback
@@ -53,14 +54,12 @@ def test_two_sweeps_started_together_on_a_new_store(tiny_dataset, tmp_path):
         )  # fmt: skip
         for k, seeds in enumerate(("0,1", "2,3"))
     ]
-    try:
+    with killed_at_exit(sweeps):
         outputs = [sweep.communicate(timeout=600) for sweep in sweeps]
-    finally:
-        for sweep in sweeps:
-            sweep.kill()
     for sweep, (_, stderr) in zip(sweeps, outputs):
         assert sweep.returncode == 0, stderr[-3000:]
         assert "Callback" not in stderr, stderr[-3000:]  # no Hydra warning about our callback
+        assert "configure_optimizers" not in stderr  # pca_mlr has no optimiser by design
 
     client = MlflowClient(uri)
     experiment = client.get_experiment_by_name("svae_lab")

@@ -219,6 +219,17 @@ def test_two_job_multirun_lands_in_one_store_under_one_parent(tiny_sweep):
 
 
 @pytest.mark.slow
+def test_a_sweep_prints_no_lightning_notice_that_repeats_on_every_run(tiny_sweep):
+    """Lightning's tip, device summary without a GPU and "fit stopped" are not printed, nor its
+    srun hint (SLURM is installed for the integration tests); the runs' own lines are."""
+    output = tiny_sweep["stdout"] + tiny_sweep["stderr"]
+    for notice in ("💡 Tip", "GPU available: False", "TPU available", "`Trainer.fit` stopped",
+                   "`srun` command is available", "LeafSpec"):  # fmt: skip
+        assert notice not in output, notice
+    assert output.count("svae seed=0: kappa") == 1 and output.count("svae seed=1: kappa") == 1
+
+
+@pytest.mark.slow
 def test_a_restarted_sweep_skips_finished_runs(tiny_dataset, tmp_path, new_store):
     uri = new_store(tmp_path / "mlflow.db")
     command = [

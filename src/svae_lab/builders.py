@@ -11,7 +11,9 @@ all of them build a run the same way.
 
 from __future__ import annotations
 
+import logging
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -119,10 +121,46 @@ def planned_epochs(cfg: DictConfig, method: str, model: FailureIdentifier) -> in
     return model.planned_epochs(cfg.epochs_by_method.get(method, cfg.trainer.max_epochs))
 
 
+class _LightningNotices(logging.Filter):
+    """Drops Lightning's per-run notices that say nothing about this run: a run prints its own
+    start and end lines (`sweep_progress`), and a sweep of 50 runs would repeat these 50 times.
+    A GPU found, and every warning, still show."""
+
+    DROPPED = ("💡 Tip:", "GPU available: False", "TPU available: False", "`Trainer.fit` stopped:")
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith(self.DROPPED)
+
+
+_NOTICES = _LightningNotices()
+# Lightning's warnings that never apply to a run here, each seen on every job of a sweep.
+_NOT_APPLICABLE = (
+    # A job is one process on its CPUs; the SLURM launcher starts it, not `srun python …`.
+    r"The `srun` command is available on your system but is not used",
+    # pca_mlr fits in closed form (models/pca_mlr/lightning_model.py); every other method's
+    # `configure_optimizers` returns its optimiser (models/base.py), so only pca_mlr meets this.
+    r"`LightningModule.configure_optimizers` returned `None`",
+    # Lightning 2.6's own call into torch's pytree, not the project's code.
+    r"`isinstance\(treespec, LeafSpec\)` is deprecated",
+)
+
+
+def quiet_lightning() -> None:
+    """Leave out Lightning's notices and warnings that repeat on every run and do not apply
+    (above); idempotent."""
+    for name in ("lightning.pytorch.utilities.rank_zero", "lightning.fabric.utilities.rank_zero"):
+        logger = logging.getLogger(name)
+        if _NOTICES not in logger.filters:
+            logger.addFilter(_NOTICES)
+    for message in _NOT_APPLICABLE:
+        warnings.filterwarnings("ignore", message=f".*{message}")
+
+
 def build_trainer(
     cfg: DictConfig, method: str, model: FailureIdentifier, logger: Any, root_dir: Path
 ) -> tuple[L.Trainer, BestWeights]:
     """The Trainer of `cfg.trainer` with the selection of `cfg.select_metric`."""
+    quiet_lightning()
     trainer_args = OmegaConf.to_container(cfg.trainer, resolve=True)
     trainer_args.pop("max_epochs")
     best = BestWeights(cfg.select_metric)
