@@ -64,6 +64,16 @@ credential() {  # credential username|password: from the environment, else ~/.ml
     echo "$value"
 }
 
+check_password() {  # the rules MLflow's basic-auth app applies to its admin, checked before anything starts
+    local password source
+    password="$(credential password)"
+    source="MLFLOW_TRACKING_PASSWORD"
+    [[ -n "${MLFLOW_TRACKING_PASSWORD:-}" ]] || source="mlflow_tracking_password in ~/.mlflow/credentials"
+    (( ${#password} >= 12 )) ||
+        die "$source: the server's admin password must have at least 12 characters (MLflow's rule), it has ${#password}"
+    [[ "$password" != password1234 ]] ||
+        die "$source: password1234, the default of older MLflow versions, is refused by MLflow's server; choose another"
+}
 
 stop_pid() {  # stop_pid TARGET NAME: SIGTERM, then SIGKILL after 30 s (TARGET: PID, or -PGID)
     local target="$1" name="$2"
@@ -162,6 +172,7 @@ EOF
 }
 
 up() {
+    alive "$DIR/mlflow.pid" || check_password
     start_postgres
     if alive "$DIR/mlflow.pid"; then
         echo "tracking-server: mlflow server already up (PID $(cat "$DIR/mlflow.pid"))"

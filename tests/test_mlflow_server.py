@@ -122,6 +122,17 @@ def _server_pids(state: Path) -> list[int]:
     return [int(path.read_text().split()[0]) for path in files if path.is_file()]
 
 
+@pytest.mark.parametrize("password", ["eleven-char", "password1234"])
+def test_up_refuses_a_password_mlflows_server_would_refuse_before_starting_anything(
+    password, tmp_path
+):
+    env = dict(_server_env(tmp_path / "state", free_port()), MLFLOW_TRACKING_PASSWORD=password)
+    done = _script(env, "up")
+    assert done.returncode != 0
+    assert "MLFLOW_TRACKING_PASSWORD" in done.stderr and "password" in done.stderr
+    assert not (tmp_path / "state").exists()  # no database initialised, no server started
+
+
 @pytest.fixture(scope="module")
 def tracking_server():
     if not list(Path("/usr/lib/postgresql").glob("*/bin/pg_ctl")) and not shutil.which("pg_ctl"):
