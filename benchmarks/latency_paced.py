@@ -58,7 +58,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--method", default="svae")
     parser.add_argument("--scans", type=int, default=400, help="scans for each way of waiting")
-    parser.add_argument("--rate-hz", type=float, default=None, help="default: the robot's rate")
+    parser.add_argument("--rate-hz", type=float, default=None, help="default: system_rate_hz")
     args = parser.parse_args()
 
     robot = load_robot("terrasentia")
@@ -72,7 +72,7 @@ def main() -> None:
         bundle, _ = seeded_bundle(args.method, robot.name, runs, Path(tmp) / args.method)
         detector = Detector(bundle)
     wall, cpu = time.perf_counter_ns, time.thread_time_ns
-    period_ns, k = int(1e9 / rate_hz), 0
+    period_ns = int(1e9 / rate_hz)
     for k in range(500):  # warm-up
         detector.step(ranges[k % len(ranges)], 0.0, 0.0, t=k / rate_hz)
     elapsed = {way: [] for way in WAYS}

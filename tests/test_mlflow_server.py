@@ -122,14 +122,19 @@ def _server_pids(state: Path) -> list[int]:
     return [int(path.read_text().split()[0]) for path in files if path.is_file()]
 
 
-@pytest.mark.parametrize("password", ["eleven-char", "password1234"])
+@pytest.mark.parametrize(
+    ("password", "said"),
+    [("eleven-char", "the server's admin password must have at least 12 characters (MLflow's "
+                     "rule), it has 11"),
+     ("password1234", "password1234, the default of older MLflow versions")],
+)  # fmt: skip
 def test_up_refuses_a_password_mlflows_server_would_refuse_before_starting_anything(
-    password, tmp_path
+    password, said, tmp_path
 ):
     env = dict(_server_env(tmp_path / "state", free_port()), MLFLOW_TRACKING_PASSWORD=password)
     done = _script(env, "up")
     assert done.returncode != 0
-    assert "MLFLOW_TRACKING_PASSWORD" in done.stderr and "password" in done.stderr
+    assert f"tracking-server: MLFLOW_TRACKING_PASSWORD: {said}" in done.stderr, done.stderr
     assert not (tmp_path / "state").exists()  # no database initialised, no server started
 
 
