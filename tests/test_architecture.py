@@ -1,6 +1,8 @@
 """The package's structure (issue 10): data flows one way and no module imports itself back."""
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -85,3 +87,18 @@ def test_networks_are_plain_torch() -> None:
 def test_no_file_is_over_300_lines(module: str) -> None:
     n_lines = len(MODULES[module].read_text().splitlines())
     assert n_lines <= 300, f"{MODULES[module].name}: {n_lines} lines; split it by idea"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("module", ["svae_lab.report.__main__", "svae_lab.export"])
+def test_commands_that_only_read_the_store_do_not_import_lightning(module: str) -> None:
+    """`python -m svae_lab.report` and `python -m svae_lab.export` (without --verify) read runs
+    from MLflow and never train: Lightning, seconds of every such command's start, stays out.
+    Run in a fresh interpreter, as the command is; the import must succeed for the test to pass."""
+    code = (
+        f"import sys, {module}; "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'lightning'))"
+    )  # the package itself: lightning_utilities (torchmetrics') is small
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "[]", f"{module} imports {out.stdout.strip()[:300]}"

@@ -7,7 +7,8 @@ from hydra import compose, initialize_config_dir
 from mlflow.tracking import MlflowClient
 
 from svae_lab.deploy import Detector
-from svae_lab.export import ExportError, export_run, main, verify_parity
+from svae_lab.export import ExportError, export_run, main
+from svae_lab.parity import verify_parity
 from svae_lab.paths import CONF_DIR
 from svae_lab.robot import load_robot
 from svae_lab.train import train

@@ -3,10 +3,12 @@ trainer.
 
     datamodule = build_datamodule(cfg, robot); datamodule.setup()   # on dataset_path(cfg.data)
     model = build_model(cfg, build_task(robot, datamodule))
-    trainer, best = build_trainer(cfg, model, logger=False, root_dir=tmp)
+    logger = RunLogger(run_id=run.run_id, tracking_uri=run.client.tracking_uri)  # or False
+    trainer, best = build_trainer(cfg, method, model, logger, root_dir=tmp)
 
 Used by `svae_lab.train`, by the sweep's cost model (`svae_lab.sweep`) and by the benchmarks, so
-all of them build a run the same way.
+all of them build a run the same way. `svae_lab.tracking` is MLflow alone: Lightning's logger is
+here, so that what only reads the store (report, export, evaluate) does not import Lightning.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import lightning as L
 import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
+from lightning.pytorch.loggers import MLFlowLogger
 from omegaconf import DictConfig, OmegaConf
 from threadpoolctl import threadpool_limits
 
@@ -154,6 +157,20 @@ def quiet_lightning() -> None:
             logger.addFilter(_NOTICES)
     for message in _NOT_APPLICABLE:
         warnings.filterwarnings("ignore", message=f".*{message}")
+
+
+class RunLogger(MLFlowLogger):
+    """Lightning's MLflow logger on an existing run, leaving the run's status to `train`.
+
+    `MLFlowLogger.finalize` marks the run FINISHED at the end of `fit`, before the test metrics
+    and the artefacts are written: a job killed in between would look finished, and a restarted
+    sweep would skip it. `train` sets FINISHED (or FAILED) itself, as its last step
+    (`tracking.RunRecord.running`). Here rather than in `tracking`, so that the commands that
+    read the store without training (report, export, evaluate) do not import Lightning.
+    """
+
+    def finalize(self, status: str = "success") -> None:
+        """Leave the run open (no checkpoints are logged as models here)."""
 
 
 def build_trainer(

@@ -41,7 +41,6 @@ from svae_lab.deploy.writer import write_bundle
 from svae_lab.evaluation.run_scores import read_temperature
 from svae_lab.model_registry import log_bundle
 from svae_lab.models.networks import read_network
-from svae_lab.parity import verify_parity
 from svae_lab.report.runs import SweepNotFoundError, group_runs, load_sweep, sweep_class_names
 from svae_lab.robot import load_robot
 
@@ -216,6 +215,10 @@ def main(argv: list[str] | None = None) -> int:
         spec = export_run(client, run_id, args.out, decision_from_args(args), args.nan_ranges)
         line = f"[svae_lab] {spec.method} run {run_id} exported to {args.out}"
         if args.verify:
+            # Only here: the parity check rebuilds the run's data module, which needs Lightning;
+            # an export alone does not.
+            from svae_lab.parity import verify_parity
+
             parity = verify_parity(client, run_id, args.out)
             print(
                 f"[svae_lab] parity on {parity['n_steps']} test steps: same class on "

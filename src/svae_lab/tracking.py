@@ -30,7 +30,6 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from hydra.core.config_store import ConfigStore
-from lightning.pytorch.loggers import MLFlowLogger
 from mlflow.entities import Metric, Param
 from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
@@ -128,18 +127,6 @@ def get_experiment_id(client: MlflowClient, name: str, artifact_root: str | None
         return client.create_experiment(name, artifact_location=artifact_root)
     except MlflowException:  # created meanwhile by a parallel job
         return client.get_experiment_by_name(name).experiment_id
-
-
-class RunLogger(MLFlowLogger):
-    """Lightning's MLflow logger on an existing run, leaving the run's status to `train`.
-
-    `MLFlowLogger.finalize` marks the run FINISHED at the end of `fit`, before the test metrics
-    and the artefacts are written: a job killed in between would look finished, and a restarted
-    sweep would skip it. `train` sets FINISHED (or FAILED) itself, as its last step.
-    """
-
-    def finalize(self, status: str = "success") -> None:
-        """Leave the run open (no checkpoints are logged as models here)."""
 
 
 def flatten(config: Mapping[str, Any], prefix: str = "") -> Iterator[tuple[str, str]]:
@@ -262,10 +249,6 @@ class RunRecord:
             retry(lambda: self.client.set_terminated(run_id, "FAILED"))
             raise
         retry(lambda: self.client.set_terminated(run_id, "FINISHED"))
-
-    def lightning_logger(self) -> RunLogger:
-        """Lightning's logger into this run (per-epoch curves), leaving its status to `running`."""
-        return RunLogger(run_id=self.run_id, tracking_uri=self.client.tracking_uri)
 
     def log_metrics(self, metrics: Mapping[str, float], step: int = 0) -> None:
         log_metrics(self.client, self.run_id, metrics, step)

@@ -27,6 +27,7 @@ from omegaconf import DictConfig, OmegaConf
 from svae_lab.allocator import release_freed_memory, reuse_freed_memory
 from svae_lab.artifacts import write_artifacts
 from svae_lab.builders import (
+    RunLogger,
     build_datamodule,
     build_model,
     build_task,
@@ -71,7 +72,8 @@ def train(cfg: DictConfig) -> dict[str, float]:
     with record.running() as run, tempfile.TemporaryDirectory(prefix="svae_lab-") as tmp:
         counts = datamodule.train_class_counts()
         run.log_metrics({f"data/n_train/{name}": count for name, count in counts.items()})
-        trainer, best = build_trainer(cfg, method, model, run.lightning_logger(), Path(tmp))
+        logger = RunLogger(run_id=run.run_id, tracking_uri=run.client.tracking_uri)
+        trainer, best = build_trainer(cfg, method, model, logger, Path(tmp))
         report(f"training, {trainer.max_epochs} epochs")
         trainer.fit(model, datamodule=datamodule)
         best_score = best.restore(model)
