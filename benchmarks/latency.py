@@ -23,9 +23,13 @@ loads the bundle into a `Detector` and steps 100 scans, with the training packag
 (none: tests/test_deploy_imports.py).
 
 The wall-clock p99 and beyond measure the machine as much as the code: on a shared machine other
-processes preempt the benchmark. The CPU, the load average before and after are printed with
-the figures. The default, 10 000 scans for each of the five methods, takes a few minutes, most
-of it svae_uni's (about 3-4 ms a scan).
+processes and the host take the core from the benchmark. The CPU, the load average before and
+after, and before and after the runs a second of wall-clock reads in a tight loop (how often it
+lost more than 3 µs, and how much: `clock_gaps`) are printed with the figures. From that rate
+the last line works out the chance that a step of the SVAE's median length holds such a gap:
+above 1 %, the p99 is the median plus a gap, and what the host does sets it. The default,
+10 000 scans for each of the five methods, takes a few minutes, most of it svae_uni's (about
+3-4 ms a scan).
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -178,6 +183,44 @@ def cpu_name() -> str:
 BENCHMARK_SOURCE = Source(run_id=None, git_commit="benchmark", dataset_fingerprint=None)
 
 
+@dataclass(frozen=True)
+class ClockGaps:
+    """What a tight loop of wall-clock reads lost: the time the host, an interrupt or another
+    process took from this thread, in gaps over `over_us`."""
+
+    over_us: float
+    span_ms: float
+    gaps_us: np.ndarray
+
+    @property
+    def per_ms(self) -> float:
+        return len(self.gaps_us) / self.span_ms
+
+    def chance_in(self, step_us: float) -> float:
+        """The chance that a step of `step_us` holds a gap (rare gaps: length × rate)."""
+        return min(1.0, step_us * self.per_ms / 1e3)
+
+    def describe(self) -> str:
+        if not len(self.gaps_us):
+            return f"no gap over {self.over_us:.0f} µs in {self.span_ms / 1e3:.2f} s"
+        p50, p90 = np.percentile(self.gaps_us, [50, 90])
+        share = self.gaps_us.sum() / (self.span_ms * 1e3)
+        return (f"{self.per_ms:.2f} gaps over {self.over_us:.0f} µs per ms, p50 {p50:.1f} µs, "
+                f"p90 {p90:.1f} µs, {share:.1%} of the time")  # fmt: skip
+
+
+def clock_gaps(seconds: float = 1.0, over_ns: int = 3000) -> ClockGaps:
+    """Read the wall clock in a tight loop for about `seconds`; the gaps over `over_ns`."""
+    n = int(seconds * 4e6)  # a few million reads, about `seconds` at 0.2-0.3 µs each
+    reads = np.empty(n, np.int64)
+    wall = time.perf_counter_ns
+    for i in range(n):
+        reads[i] = wall()
+    gaps = np.diff(reads)
+    span_ms = (reads[-1] - reads[0]) / 1e6
+    return ClockGaps(over_ns / 1e3, span_ms, gaps[gaps > over_ns] / 1e3)
+
+
 def simulated_scans(robot: RobotConfig) -> tuple[list, np.ndarray, np.ndarray]:
     """The tiny simulator's runs for the robot, with their scans and wheel speeds stacked:
     (runs, (N, H) float32 ranges in metres with +inf for no return, (N, 2) speeds)."""
@@ -219,7 +262,9 @@ def main() -> None:
     load_before = os.getloadavg()
     print(f"CPU: {cpu_name()}; {os.cpu_count()} cores; onnxruntime {ort.__version__}, "
           f"torch {torch.__version__}; load average before {load_before[0]:.1f}")  # fmt: skip
-    print(f"{args.scans} scans one at a time on 1 thread ({len(ranges)} simulated scans, cycled)\n")
+    print(f"{args.scans} scans one at a time on 1 thread ({len(ranges)} simulated scans, cycled)")
+    gaps = [clock_gaps()]
+    print(f"host before (a tight loop of clock reads, 1 s): {gaps[0].describe()}\n")
     rows, footprints = [], []
     with tempfile.TemporaryDirectory(prefix="svae_lab-latency-") as tmp:
         scans = [Path(tmp) / "ranges.npy", Path(tmp) / "speeds.npy"]
@@ -246,6 +291,7 @@ def main() -> None:
             import_ms("from svae_lab.deploy import Detector"),
         ]
     load_after = os.getloadavg()[0]
+    gaps.append(clock_gaps())
     print("| method | backend | p50 µs | p99 µs | p99.9 µs | worst µs | on-CPU p50 µs | "
           "on-CPU p99 µs | on-CPU p99.9 µs | GC runs | "
           f"predict scans/s ({args.batch_threads} threads) |")  # fmt: skip
@@ -255,7 +301,7 @@ def main() -> None:
         cells.append(str(collections))
         cells.append(f"{throughput:,.0f}" if throughput else "")
         print(f"| {method} | {backend} | {' | '.join(cells)} |")
-    print(f"\nload average after: {load_after:.1f} (the figures above p50 mostly measure it)")
+    print(f"\nload average after: {load_after:.1f}; host after: {gaps[1].describe()}")
     print(f"\nimport svae_lab.deploy: {imports[0]:.0f} ms; with Detector: {imports[1]:.0f} ms "
           "(fresh interpreter, median of 5)")  # fmt: skip
     for method, figures in footprints:
@@ -265,6 +311,11 @@ def main() -> None:
         verdict = "met" if svae[0][3] <= 50.0 else "NOT met"
         print(f"target SVAE p99 <= 50 µs end to end (onnxruntime, wall clock): {verdict} "
               f"({svae[0][3]:.1f} µs; on-CPU p99 {svae[0][7]:.1f} µs)")  # fmt: skip
+        chance = max(gap.chance_in(svae[0][2]) for gap in gaps)
+        print(f"a step of the SVAE's p50 ({svae[0][2]:.1f} µs) holds one of the host's gaps with "
+              f"a chance of about {chance:.1%} (the larger of before and after): "
+              + ("over 1 %, so the p99 is the median plus a gap" if chance > 0.01
+                 else "under 1 %, so the p99 is the code's own"))  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from latency import cpu_name, seeded_bundle, simulated_scans  # benchmarks/latency.py
+from latency import clock_gaps, cpu_name, seeded_bundle, simulated_scans  # benchmarks/
 
 from svae_lab.deploy import Detector
 from svae_lab.robot import load_robot
@@ -42,22 +42,6 @@ def read_ns(clock, n: int = 200_000) -> float:
     return (time.perf_counter_ns() - start) / n
 
 
-def clock_gaps(seconds: float = 1.0, over_ns: int = 3000) -> str:
-    """How often, and for how long, a tight loop of wall-clock reads lost more than `over_ns`."""
-    n = int(seconds * 4e6)  # a few million reads, about `seconds` at 0.2-0.3 µs each
-    reads = np.empty(n, np.int64)
-    wall = time.perf_counter_ns
-    for i in range(n):
-        reads[i] = wall()
-    gaps, span_ms = np.diff(reads), (reads[-1] - reads[0]) / 1e6
-    lost = gaps[gaps > over_ns] / 1e3  # µs
-    if not len(lost):
-        return f"no gap over {over_ns / 1e3:.0f} µs in {span_ms / 1e3:.2f} s"
-    p50, p90 = np.percentile(lost, [50, 90])
-    return (f"{len(lost) / span_ms:.2f} gaps over {over_ns / 1e3:.0f} µs per ms, p50 {p50:.1f} "
-            f"µs, p90 {p90:.1f} µs, {lost.sum() / (span_ms * 1e3):.1%} of the time")  # fmt: skip
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--method", default="svae")
@@ -69,7 +53,7 @@ def main() -> None:
     wall, cpu = time.perf_counter_ns, time.thread_time_ns
     print(f"CPU: {cpu_name()}; load average before {os.getloadavg()[0]:.1f}")
     print(f"one read: perf_counter_ns {read_ns(wall):.0f} ns, thread_time_ns {read_ns(cpu):.0f} ns")
-    print(f"wall-clock loop before: {clock_gaps()}")
+    print(f"wall-clock loop before: {clock_gaps().describe()}")
     with tempfile.TemporaryDirectory(prefix="svae_lab-clocks-") as tmp:
         bundle, _ = seeded_bundle(args.method, robot.name, runs, Path(tmp) / args.method)
         step = Detector(bundle).step
@@ -98,7 +82,7 @@ def main() -> None:
                     elapsed[way].append(took)
     print(f"\n{args.method}: {args.blocks * BLOCK} scans each way, load average after "
           f"{os.getloadavg()[0]:.1f}; wall clock, µs")  # fmt: skip
-    print(f"wall-clock loop after: {clock_gaps()}")
+    print(f"wall-clock loop after: {clock_gaps().describe()}")
     print("| timed with | p50 | p99 | p99.9 |")
     print("|---|---|---|---|")
     for way, times in elapsed.items():
