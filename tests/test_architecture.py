@@ -1,6 +1,7 @@
 """The package's structure (issue 10): data flows one way and no module imports itself back."""
 
 import ast
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -89,16 +90,31 @@ def test_no_file_is_over_300_lines(module: str) -> None:
     assert n_lines <= 300, f"{MODULES[module].name}: {n_lines} lines; split it by idea"
 
 
+STORE_READERS = ("svae_lab.report.__main__", "svae_lab.export")
+"""`python -m svae_lab.report` and `python -m svae_lab.export` (without --verify): they read runs
+from MLflow and never train."""
+
+# Each imported in turn in a fresh interpreter, as the command is; prints, after each, the modules
+# of Lightning loaded so far (the package itself: lightning_utilities, torchmetrics', is small).
+IMPORT_IN_TURN = """
+import importlib, json, sys
+loaded = {}
+for module in sys.argv[1:]:
+    importlib.import_module(module)
+    loaded[module] = sorted(m for m in sys.modules if m.split(".")[0] == "lightning")
+print(json.dumps(loaded))
+"""
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("module", ["svae_lab.report.__main__", "svae_lab.export"])
-def test_commands_that_only_read_the_store_do_not_import_lightning(module: str) -> None:
-    """`python -m svae_lab.report` and `python -m svae_lab.export` (without --verify) read runs
-    from MLflow and never train: Lightning, seconds of every such command's start, stays out.
-    Run in a fresh interpreter, as the command is; the import must succeed for the test to pass."""
-    code = (
-        f"import sys, {module}; "
-        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'lightning'))"
-    )  # the package itself: lightning_utilities (torchmetrics') is small
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+def test_commands_that_only_read_the_store_do_not_import_lightning() -> None:
+    """Lightning is seconds of every such command's start; the imports must succeed to pass."""
+    out = subprocess.run(
+        [sys.executable, "-c", IMPORT_IN_TURN, *STORE_READERS],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
     assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.strip() == "[]", f"{module} imports {out.stdout.strip()[:300]}"
+    loaded = json.loads(out.stdout)
+    assert list(loaded) == list(STORE_READERS)
+    for module, lightning in loaded.items():
+        assert not lightning, f"after importing {module}: {lightning[:5]}"
