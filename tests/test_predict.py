@@ -1,6 +1,8 @@
 """Batch prediction over a dataset, and the same decisions streamed scan by scan."""
 
+import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -8,7 +10,7 @@ import pytest
 from sklearn.metrics import cohen_kappa_score
 
 from bundle_factory import make_toy_bundle
-from svae_lab.data.runlog import read_dataset
+from svae_lab.data.runlog import read_dataset, write_dataset
 from svae_lab.deploy import Detector
 from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.predict import main, predict
@@ -73,3 +75,45 @@ def test_dataset_of_another_robot(toy_bundle, tiny_dataset_orchard, tmp_path, ca
     error = capsys.readouterr().err
     assert "dataset.json: field 'robot' is 'orchard_scout'" in error
     assert "bundle is for robot 'terrasentia'" in error
+
+
+def unlabelled_copy(dataset: Path, root: Path) -> Path:
+    """The dataset's first two runs with every label -1, as a new dataset."""
+    source = read_dataset(dataset)
+    runs = [dataclasses.replace(run, label=np.full(run.n_steps, -1, np.int8))
+            for run in source.runs[:2]]  # fmt: skip
+    return write_dataset(root, source.info, runs)
+
+
+def test_unlabelled_data_leaves_no_scores_of_earlier_data_beside_its_predictions(
+    toy_bundle, tiny_dataset, tmp_path
+):
+    out, scores = tmp_path / "preds.parquet", tmp_path / "preds.metrics.json"
+    predict(toy_bundle, tiny_dataset, out, threads=1, progress=False)
+    assert json.loads(scores.read_text())["raw"]["n_steps"] > 0
+    unlabelled = unlabelled_copy(tiny_dataset, tmp_path / "unlabelled")
+    summary = predict(toy_bundle, unlabelled, out, threads=1, progress=False)
+    assert "raw" not in summary
+    assert not scores.exists()  # the labelled data's scores are gone with its predictions
+    assert len(pq.read_table(out)) == read_dataset(unlabelled).n_steps
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["preds.parquet", "unlabelled"]
+
+
+def test_a_failed_write_leaves_the_earlier_predictions_and_no_partial_file(
+    toy_bundle, tiny_dataset, tmp_path, monkeypatch
+):
+    out, scores = tmp_path / "preds.parquet", tmp_path / "preds.metrics.json"
+    predict(toy_bundle, tiny_dataset, out, threads=1, progress=False)
+    before = out.read_bytes(), scores.read_bytes()
+
+    def disk_full(table, path, **_):
+        Path(path).write_bytes(b"PAR1 half a file")
+        raise OSError(28, "No space left on device")
+
+    unlabelled = unlabelled_copy(tiny_dataset, tmp_path / "unlabelled")
+    monkeypatch.setattr(pq, "write_table", disk_full)
+    with pytest.raises(OSError, match="No space left"):
+        predict(toy_bundle, unlabelled, out, threads=1, progress=False)
+    assert (out.read_bytes(), scores.read_bytes()) == before  # the old pair, whole
+    names = ["preds.metrics.json", "preds.parquet", "unlabelled"]
+    assert sorted(path.name for path in tmp_path.iterdir()) == names

@@ -8,7 +8,10 @@ bundle's robot. The Parquet file has one row per step: `run_id`, `step`, `t`, `p
 `decision` settings say: the same as `svae_lab.deploy.Detector` streaming the run), `reset`,
 `label` (-1: unlabelled). Where labels exist it prints, and writes beside the Parquet file as
 `<out>.metrics.json`, the report's scores of the raw classes (kappa, per-class accuracy,
-confusion normalised per actual class) and the same of the held decisions.
+confusion normalised per actual class) and the same of the held decisions. Both files are
+written whole and renamed into place, so a reader finds the old pair or the new one, never a
+half-written file; where DATA has no labels, a metrics file of an earlier prediction to the same
+`--out` is removed, so no scores of other data stay beside the new predictions.
 
 With DATA given it needs numpy, ONNX Runtime, pyarrow and tqdm, not torch, Lightning, MLflow or
 Hydra (tests/test_deploy_imports.py), so it runs where the detector runs.
@@ -18,7 +21,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -122,16 +127,38 @@ def predict(bundle: Path, data: Path, out: Path, threads: int = 2, progress: boo
         }
     )
     table = table.replace_schema_metadata({"svae_lab.class_names": json.dumps(spec.class_names)})
-    out.parent.mkdir(parents=True, exist_ok=True)
-    pq.write_table(table, out, compression="zstd")
-
     summary: dict[str, Any] = {"bundle": str(bundle), "data": str(data), "method": spec.method}
     if (joined["label"] >= 0).any():
         summary["raw"] = metrics(joined["label"], joined["class"], spec.class_names)
         summary["held"] = metrics(joined["label"], joined["decision"], spec.class_names)
-        metrics_path = out.with_name(out.stem + ".metrics.json")
-        metrics_path.write_text(json.dumps(summary, indent=2) + "\n")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    metrics_path = out.with_name(out.stem + ".metrics.json")
+    parts = [(out, lambda path: pq.write_table(table, path, compression="zstd"))]
+    if "raw" in summary:
+        text = json.dumps(summary, indent=2) + "\n"
+        parts.append((metrics_path, lambda path: path.write_text(text)))
+    # Without labels, no scores: those of an earlier prediction to the same --out go.
+    write_then_rename(parts, remove=[metrics_path])
     return summary
+
+
+def write_then_rename(
+    parts: list[tuple[Path, Callable[[Path], None]]], remove: Iterable[Path] = ()
+) -> None:
+    """Each `write(partial)` of the (path, write) `parts` to `.<name>.partial` beside its path;
+    once all are written, the files of `remove` go and each partial file is renamed over its path.
+    A failed write leaves every path as it was and no partial file behind."""
+    partials = [path.with_name(f".{path.name}.partial") for path, _ in parts]
+    try:
+        for (_, write), partial in zip(parts, partials, strict=True):
+            write(partial)
+        for path in remove:
+            path.unlink(missing_ok=True)
+        for (path, _), partial in zip(parts, partials, strict=True):
+            os.replace(partial, path)
+    finally:
+        for partial in partials:
+            partial.unlink(missing_ok=True)
 
 
 def format_metrics(summary: dict[str, Any]) -> str:
