@@ -8,7 +8,7 @@ trainer.
 
 Used by `svae_lab.train`, by the sweep's cost model (`svae_lab.sweep`) and by the benchmarks, so
 all of them build a run the same way. `svae_lab.tracking` is MLflow alone: Lightning's logger is
-here, so that what only reads the store (report, export, evaluate) does not import Lightning.
+here, so that what only reads the store (the report, export) does not import Lightning.
 """
 
 from __future__ import annotations
@@ -166,7 +166,7 @@ class RunLogger(MLFlowLogger):
     and the artefacts are written: a job killed in between would look finished, and a restarted
     sweep would skip it. `train` sets FINISHED (or FAILED) itself, as its last step
     (`tracking.RunRecord.running`). Here rather than in `tracking`, so that the commands that
-    read the store without training (report, export, evaluate) do not import Lightning.
+    read the store without training (the report, export) do not import Lightning.
     """
 
     def finalize(self, status: str = "success") -> None:
