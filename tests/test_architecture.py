@@ -90,25 +90,29 @@ def test_no_file_is_over_300_lines(module: str) -> None:
     assert n_lines <= 300, f"{MODULES[module].name}: {n_lines} lines; split it by idea"
 
 
-STORE_READERS = ("svae_lab.report.__main__", "svae_lab.export")
-"""`python -m svae_lab.report` and `python -m svae_lab.export` (without --verify): they read runs
-from MLflow and never train."""
+STORE_READERS = {
+    "svae_lab.report.__main__": ("lightning", "torch", "sklearn"),
+    "svae_lab.export": ("lightning",),  # it exports torch networks
+}
+"""`python -m svae_lab.report` and `python -m svae_lab.export` (without --verify) read runs from
+MLflow and never train: what each must not load, seconds of every such command's start."""
 
-# Each imported in turn in a fresh interpreter, as the command is; prints, after each, the modules
-# of Lightning loaded so far (the package itself: lightning_utilities, torchmetrics', is small).
+# Each imported in turn in a fresh interpreter, as the command is; prints, after each, the
+# top-level packages loaded so far (`lightning` is the package itself: lightning_utilities,
+# torchmetrics', is small).
 IMPORT_IN_TURN = """
 import importlib, json, sys
 loaded = {}
 for module in sys.argv[1:]:
     importlib.import_module(module)
-    loaded[module] = sorted(m for m in sys.modules if m.split(".")[0] == "lightning")
+    loaded[module] = sorted({m.split(".")[0] for m in sys.modules})
 print(json.dumps(loaded))
 """
 
 
 @pytest.mark.slow
-def test_commands_that_only_read_the_store_do_not_import_lightning() -> None:
-    """Lightning is seconds of every such command's start; the imports must succeed to pass."""
+def test_commands_that_only_read_the_store_load_neither_lightning_nor_more() -> None:
+    """The imports must succeed for the test to pass."""
     out = subprocess.run(
         [sys.executable, "-c", IMPORT_IN_TURN, *STORE_READERS],
         capture_output=True, text=True, timeout=120,
@@ -116,5 +120,7 @@ def test_commands_that_only_read_the_store_do_not_import_lightning() -> None:
     assert out.returncode == 0, out.stderr[-2000:]
     loaded = json.loads(out.stdout)
     assert list(loaded) == list(STORE_READERS)
-    for module, lightning in loaded.items():
-        assert not lightning, f"after importing {module}: {lightning[:5]}"
+    for module, packages in loaded.items():
+        assert "mlflow" in packages, module  # it did import what it reads the store with
+        unwanted = sorted(set(STORE_READERS[module]) & set(packages))
+        assert not unwanted, f"after importing {module}: {unwanted}"

@@ -17,8 +17,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import torch
-from torchmetrics.functional.classification import multiclass_calibration_error
 
 N_BINS = 15
 
@@ -39,6 +37,11 @@ def _check(probs, y_true, what: str) -> tuple[np.ndarray, np.ndarray]:
 
 def expected_calibration_error(probs, y_true, n_bins: int = N_BINS) -> float:
     """ECE of the top-class confidence over `n_bins` equal-width bins (torchmetrics, L1)."""
+    # Only here and in fit_temperature: the report reads this module's bins and needs no torch,
+    # seconds of its start (tests/test_architecture.py).
+    import torch
+    from torchmetrics.functional.classification import multiclass_calibration_error
+
     probs, y_true = _check(probs, y_true, "expected_calibration_error")
     return float(
         multiclass_calibration_error(
@@ -124,6 +127,8 @@ def fit_temperature(logits, y_true, max_iter: int = 200) -> float:
 
     Fitted over log T with L-BFGS, so T stays positive; T > 1 softens over-confident outputs.
     """
+    import torch
+
     logits = torch.as_tensor(np.asarray(logits), dtype=torch.float64)
     y_true = torch.as_tensor(np.asarray(y_true), dtype=torch.int64)
     if logits.ndim != 2 or y_true.shape != logits.shape[:1] or not len(y_true):

@@ -6,7 +6,6 @@ from collections.abc import Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
-from sklearn.decomposition import PCA
 
 from svae_lab.figures._style import check_labels, class_color
 
@@ -33,6 +32,9 @@ def plot_latent_space(mu: np.ndarray, labels: np.ndarray, class_names: Sequence[
         points = mu
         xlabel, ylabel = "z1 (mean μ)", "z2 (mean μ)"
     else:
+        # Only here: a 2-D latent (the SVAE's) needs no scikit-learn, nor does the report.
+        from sklearn.decomposition import PCA
+
         pca = PCA(n_components=2).fit(mu)
         points = pca.transform(mu)  # (N, 2)
         share = 100 * pca.explained_variance_ratio_
