@@ -15,6 +15,18 @@ from svae_lab.simulate.benchmark import ensure_benchmark
 from svae_lab.simulate.config import load_simulator
 
 
+@pytest.fixture(autouse=True)
+def _lightning_as_a_run_sets_it() -> Iterator[None]:
+    """Tests that build a Trainer themselves meet the Lightning notices and warnings a run leaves
+    out (`builders.quiet_lightning`); pytest resets warning filters for every test, so they are
+    set again for each one whose session has loaded Lightning. Other warnings still show."""
+    if "lightning" in sys.modules:
+        from svae_lab.builders import quiet_lightning
+
+        quiet_lightning()
+    yield
+
+
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The directory of the tiny TerraSentia benchmark (`conf/simulate/tiny.yaml`)."""

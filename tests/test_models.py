@@ -18,7 +18,7 @@ from sklearn.linear_model import LogisticRegression
 from sklearn.pipeline import make_pipeline
 from torch.utils.data import DataLoader
 
-from svae_lab.builders import build_model
+from svae_lab.builders import build_model, quiet_lightning
 from svae_lab.models.base import FailureIdentifier, TaskSpec
 from svae_lab.models.networks import build_network, load_network, network_spec
 from svae_lab.models.pca_mlr.lightning_model import PCAMLR
@@ -80,6 +80,7 @@ def fit_and_test(config: Path, seed: int = 0, **overrides) -> tuple[FailureIdent
 
 @pytest.fixture(scope="module", params=MODEL_CONFIGS, ids=lambda path: path.stem)
 def trained(request: pytest.FixtureRequest) -> tuple[FailureIdentifier, dict]:
+    quiet_lightning()  # set up before conftest's per-test filters: the module scope comes first
     return fit_and_test(request.param)
 
 
