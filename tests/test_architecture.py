@@ -111,7 +111,7 @@ print(json.dumps(loaded))
 
 
 @pytest.mark.slow
-def test_commands_that_only_read_the_store_load_neither_lightning_nor_more() -> None:
+def test_commands_that_only_read_the_store_leave_out_what_they_do_not_use() -> None:
     """The imports must succeed for the test to pass."""
     out = subprocess.run(
         [sys.executable, "-c", IMPORT_IN_TURN, *STORE_READERS],
