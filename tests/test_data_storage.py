@@ -11,7 +11,14 @@ import torch
 from runlog_factory import make_run
 from svae_lab.config import ConfigError
 from svae_lab.data.datamodule import FieldDataModule, storage_for
-from svae_lab.data.runlog import DatasetInfo, RunLogError, read_info, write_dataset
+from svae_lab.data.runlog import (
+    DatasetInfo,
+    RunLogError,
+    read_dataset,
+    read_info,
+    read_runs,
+    write_dataset,
+)
 from svae_lab.data.scan_cache import ScanStore, ensure_scan_cache
 from svae_lab.robot import load_robot
 
@@ -75,6 +82,34 @@ def test_memory_mapped_batches_equal_the_in_memory_ones(tmp_path, options, units
     np.testing.assert_array_equal(np.asarray(mapped.test_split.x_h), split.x_h)
     np.testing.assert_array_equal(mapped.test_split.x_h[5:9], split.x_h[5:9])
     np.testing.assert_array_equal(mapped.test_split.x_h[3], split.x_h[3])
+
+
+@pytest.mark.parametrize("storage", ["memory", "mmap"])
+def test_the_test_logs_are_the_raw_test_runs_one_at_a_time(tmp_path, storage):
+    root = write_runs(tmp_path, "mm")
+    datamodule = FieldDataModule(ROBOT, root, storage=storage)
+    datamodule.setup()
+    logs = datamodule.test_logs()
+    first = next(logs)  # a generator: the runs are read as they are asked for
+    whole = {run.run_id: run for run in read_dataset(root, ROBOT).runs}
+    runs = [first, *logs]
+    assert [run.run_id for run in runs] == datamodule.test_split.run_ids
+    for run in runs:
+        for field in ("t", "ranges", "v_left", "v_right", "label", "reset"):
+            expected = getattr(whole[run.run_id], field)
+            np.testing.assert_array_equal(getattr(run, field), expected, err_msg=field)
+            assert getattr(run, field).dtype == expected.dtype, field
+
+
+def test_read_runs_checks_the_manifest_before_reading_a_run(tmp_path):
+    root = write_runs(tmp_path)
+    (run,) = read_runs(root, ["run_003"], ROBOT)
+    assert run.run_id == "run_003" and run.n_steps == 50 + 9 * 3
+    unknown = r"dataset\.json: field 'runs' has no run\(s\) \['run_9'\]"
+    with pytest.raises(RunLogError, match=unknown):
+        read_runs(root, ["run_001", "run_9"])
+    with pytest.raises(RunLogError, match="dataset.json"):
+        read_runs(root, ["run_001"], load_robot("orchard_scout"))
 
 
 def test_a_small_mapping_budget_remaps_and_reads_the_same(tmp_path):

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, fields, make_dataclass
 from pathlib import Path
 from typing import Any, get_type_hints
@@ -42,7 +43,7 @@ from svae_lab.data.balance import (
 )
 from svae_lab.data.batches import IndexedBatches, InMemoryBatches
 from svae_lab.data.features import FeatureStats, check_sector_features, sector_columns
-from svae_lab.data.runlog import Dataset, DatasetInfo, read_dataset, read_info
+from svae_lab.data.runlog import Dataset, DatasetInfo, RunLog, read_dataset, read_info, read_runs
 from svae_lab.data.scan_cache import ScanStore, ensure_scan_cache
 from svae_lab.data.split_steps import (
     Split,
@@ -148,6 +149,7 @@ class FieldDataModule(L.LightningDataModule):
         self.class_balance = balance_rules(given, robot.class_names, f"robot '{robot.name}'")
         self.storage_used: str | None = None
         self.dataset: Dataset | None = None
+        self.scans: ScanStore | None = None  # the scan cache, with memory-mapped storage
 
     def setup(self, stage: str | None = None) -> None:
         if self.dataset is not None:
@@ -156,7 +158,7 @@ class FieldDataModule(L.LightningDataModule):
         info = read_info(self.path)
         self.storage_used = storage_for(info, settings.storage, settings.mmap_threshold_gb)
         if self.storage_used == "mmap":
-            scans = ScanStore(ensure_scan_cache(self.path, self.robot))
+            scans = self.scans = ScanStore(ensure_scan_cache(self.path, self.robot))
             runs = scans.runs
 
             def gather(ids):
@@ -272,6 +274,16 @@ class FieldDataModule(L.LightningDataModule):
 
     def test_dataloader(self) -> InMemoryBatches:
         return self._eval_loader(self.test_split)
+
+    def test_logs(self) -> Iterator[RunLog]:
+        """The raw logs of the test runs, whole (unlabelled steps too), one at a time in the test
+        split's order: from the scan cache with memory-mapped storage, else read again from
+        their run files (the data module keeps features, not raw scans)."""
+        assert self.dataset is not None, "call setup() first"
+        if self.scans is not None:
+            index = {run.run_id: i for i, run in enumerate(self.scans.runs)}
+            return (self.scans.run_log(index[run_id]) for run_id in self.run_split.test)
+        return read_runs(self.path, self.run_split.test, self.robot)
 
     def test_run(self, run_id: str | None = None) -> dict[str, np.ndarray]:
         """One whole test run as standardised arrays (for timelines); default: the test run

@@ -16,7 +16,7 @@ and the field; nothing is silently dropped or reordered. The records are in
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -58,6 +58,7 @@ __all__ = [
     "read_dataset",
     "read_info",
     "read_run_table",
+    "read_runs",
     "run_files",
     "write_dataset",
     "write_run",
@@ -135,6 +136,25 @@ def read_dataset(root: str | Path, robot: RobotConfig | None = None) -> Dataset:
         check_robot_matches(info, robot, str(root / "dataset.json"))
     runs = [_read_run(path, run_id, info) for run_id, path in run_files(root, info).items()]
     return Dataset(root=root, info=info, runs=runs)
+
+
+def read_runs(
+    root: str | Path, run_ids: Sequence[str], robot: RobotConfig | None = None
+) -> Iterator[RunLog]:
+    """Runs `run_ids` of a dataset, read and validated as `read_dataset` does, one at a time as
+    they are asked for: only one run is in memory at once unless the caller keeps them.
+
+    The dataset's manifest (and `robot`, when given) is checked, and every id looked up, before
+    the first run is read."""
+    root = Path(root)
+    info = read_info(root)
+    if robot is not None:
+        check_robot_matches(info, robot, str(root / "dataset.json"))
+    files = run_files(root, info)
+    unknown = [run_id for run_id in run_ids if run_id not in files]
+    if unknown:
+        raise RunLogError(f"{root / 'dataset.json'}: field 'runs' has no run(s) {unknown}")
+    return (_read_run(files[run_id], run_id, info) for run_id in run_ids)
 
 
 def run_files(root: Path, info: DatasetInfo) -> dict[str, Path]:
