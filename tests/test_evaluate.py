@@ -65,6 +65,43 @@ def test_faults_are_scored_as_child_runs_and_severity_zero_is_the_clean_test(swe
     assert again.count("already evaluated, skipped") == 2
 
 
+@pytest.mark.parametrize("storage", ["memory", "mmap"])
+def test_faults_are_scored_on_the_x_l_reading_the_run_was_trained_with(tmp_path, storage):
+    import numpy as np
+
+    from runlog_factory import make_dataset
+    from svae_lab.builders import build_datamodule
+    from svae_lab.evaluate import TestRuns
+    from svae_lab.evaluation.robustness import faulty_outputs
+    from svae_lab.robot import load_robot
+    from svae_lab.train import compose_config
+
+    root, _ = make_dataset(tmp_path / "data", load_robot("terrasentia"))
+    trained = compose_config(
+        [f"data.path={root}", "data.sector_features=authors_flags", f"data.storage={storage}"]
+    )
+    datamodule = build_datamodule(trained, load_robot(trained.robot))
+    datamodule.setup()
+    data = TestRuns().of(trained)
+    assert data.sector_features == "authors_flags"
+    seen = []
+
+    def logits_of(x_h, x_l):
+        seen.append((x_h, x_l))
+        return np.zeros((len(x_h), 4))
+
+    for _ in range(2):  # every pass sees the same test runs
+        seen.clear()
+        faulty_outputs(logits_of, data.logs(), data.robot, datamodule.stats, "blocked_sector",
+                       0.0, sector_features=data.sector_features)  # fmt: skip
+        # No fault: what the detector sees is its test split, x_l read as in training.
+        test = datamodule.test_split
+        assert len(seen) == len(test.run_ids)  # one run at a time
+        np.testing.assert_array_equal(np.concatenate([x for x, _ in seen]), np.asarray(test.x_h))
+        x_l = np.concatenate([x for _, x in seen])
+        np.testing.assert_array_equal(x_l, datamodule.stats.apply(test.x_l))
+
+
 def test_a_training_run_logs_event_scores_and_its_temperature(
     tiny_dataset, tmp_path, monkeypatch, new_store
 ):

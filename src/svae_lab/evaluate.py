@@ -16,8 +16,9 @@ from __future__ import annotations
 import os
 import sys
 import tempfile
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import hydra
 import numpy as np
@@ -30,7 +31,7 @@ from tqdm import tqdm
 from svae_lab import tracking
 from svae_lab.builders import build_datamodule, limit_threads, thread_count
 from svae_lab.data.features import FeatureStats
-from svae_lab.data.runlog import read_dataset
+from svae_lab.data.runlog import RunLog
 from svae_lab.evaluation.corruptions import CORRUPTIONS
 from svae_lab.evaluation.robustness import score_under_fault
 from svae_lab.evaluation.scoring import EvaluationSettings
@@ -38,7 +39,7 @@ from svae_lab.models.networks import read_network
 from svae_lab.paths import CONF_DIR
 from svae_lab.report.robustness import ROLE
 from svae_lab.report.runs import RunRecord, group_runs, load_sweep, sweep_class_names
-from svae_lab.robot import load_robot
+from svae_lab.robot import RobotConfig, load_robot
 
 
 def _download(client: MlflowClient, run_id: str, name: str, scratch: Path) -> Path:
@@ -47,22 +48,38 @@ def _download(client: MlflowClient, run_id: str, name: str, scratch: Path) -> Pa
     return Path(client.download_artifacts(run_id, name, str(target)))
 
 
+@dataclass
+class TestData:
+    """What scoring a trained run under a fault needs of its data config."""
+
+    robot: RobotConfig
+    sector_features: str  # the x_l reading the runs were trained with
+    logs: Callable[[], Iterable[RunLog]]  # the raw test runs, for one pass
+
+
 class TestRuns:
-    """The raw test runs of each distinct data config, read once per job."""
+    """The raw test runs of each distinct data config, found once per job.
+
+    Where the data module holds its data in memory (`data.storage`), the test runs are read
+    once and kept; with memory-mapped storage every pass reads them one at a time from the scan
+    cache, so a job holds the scans of one test run at a time.
+    """
 
     def __init__(self) -> None:
-        self._cache: dict[str, tuple[Any, list]] = {}
+        self._cache: dict[str, TestData] = {}
 
-    def of(self, trained: DictConfig):
-        robot = load_robot(trained.robot)
+    def of(self, trained: DictConfig) -> TestData:
         key = OmegaConf.to_yaml({"robot": trained.robot, "data": trained.data}, resolve=True)
         if key not in self._cache:
+            robot = load_robot(trained.robot)
             datamodule = build_datamodule(trained, robot)
             datamodule.setup()
-            wanted = set(datamodule.run_split.test)
-            runs = [run for run in read_dataset(datamodule.dataset.root, robot).runs
-                    if run.run_id in wanted]  # fmt: skip
-            self._cache[key] = (robot, runs)
+            logs: Callable[[], Iterable[RunLog]] = datamodule.test_logs
+            if datamodule.storage_used == "memory":  # keep the runs, let the data module go
+                kept = list(datamodule.test_logs())
+                logs = kept.copy
+            sector_features = datamodule.settings.sector_features
+            self._cache[key] = TestData(robot, sector_features, logs)
         return self._cache[key]
 
 
@@ -81,7 +98,7 @@ def evaluate_run(client, sweep, run: RunRecord, cfg: DictConfig, test_runs: Test
     with tempfile.TemporaryDirectory(prefix="svae_lab-evaluate-") as scratch:
         scratch = Path(scratch)
         trained = OmegaConf.load(_download(client, run.run_id, "config.yaml", scratch))
-        robot, runs = test_runs.of(trained)
+        data = test_runs.of(trained)
         stats = FeatureStats.load(_download(client, run.run_id, "model/feature_stats.json",
                                             scratch))  # fmt: skip
         network = read_network(_download(client, run.run_id, "model", scratch)).cpu()
@@ -97,8 +114,9 @@ def evaluate_run(client, sweep, run: RunRecord, cfg: DictConfig, test_runs: Test
     node = trained.get("evaluation")  # runs trained before the event metrics have none
     settings = EvaluationSettings(**(OmegaConf.to_container(node) if node else {}))
     metrics = score_under_fault(
-        logits_of, runs, robot, stats, cfg.corruption, cfg.severity,
-        list(robot.class_names), settings, seed=cfg.fault_seed,
+        logits_of, data.logs(), data.robot, stats, cfg.corruption, cfg.severity,
+        list(data.robot.class_names), settings, seed=cfg.fault_seed,
+        sector_features=data.sector_features,
     )  # fmt: skip
     severity = f"{float(cfg.severity):g}"
     tags = {

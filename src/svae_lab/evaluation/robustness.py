@@ -1,18 +1,20 @@
 """Score a trained detector again on test runs with a sensor fault, without retraining.
 
     metrics = score_under_fault(logits_of, test_runs, robot, stats, "blocked_sector", 0.1,
-                                class_names, settings)
+                                class_names, settings, sector_features="mean")
 
 The fault is applied to the raw run logs (`svae_lab.evaluation.corruptions`), then the features
 are computed as in training (`svae_lab.data.features`) and standardised with the run's saved
-training statistics, so the detector sees what it would see on the robot. The metrics are the
+training statistics, so the detector sees what it would see on the robot. The x_l reading must
+be the one the detector was trained with (`data.sector_features`). The runs are read and scored
+one at a time; only the logits and labels of every step are kept. The metrics are the
 paper's (`kappa`, `avg_acc`, `acc/<class>`) and the event-level scores of
 `svae_lab.evaluation.scoring`, over the labelled steps only, as in training.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable
 from types import SimpleNamespace
 
 import numpy as np
@@ -29,33 +31,63 @@ LogitsFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """(N, H) x_h, (N, L) standardised x_l → (N, C) logits."""
 
 
-def faulty_split(
-    runs: Sequence[RunLog],
+def faulty_run(
+    run: RunLog,
     robot: RobotConfig,
     stats: FeatureStats,
     corruption: str,
     severity: float,
     seed: int = 0,
+    sector_features: str = "mean",
 ) -> SimpleNamespace:
-    """The labelled steps of `runs` after the fault: x_h, standardised x_l, y, t, run_index,
-    reset (the layout of the data module's `Split`)."""
-    parts = {key: [] for key in ("x_h", "x_l", "y", "t", "run_index", "reset")}
+    """The labelled steps of one run after the fault: x_h, standardised x_l, y, t, reset.
+
+    `sector_features` is the x_l reading the detector was trained with (`data.sector_features`).
+    """
+    faulty = corrupt(run, corruption, severity, robot, seed)
+    x_h, x_l = run_features(faulty, robot, sector_features)
+    rows = faulty.label >= 0
+    return SimpleNamespace(
+        x_h=x_h[rows],
+        x_l=stats.apply(x_l[rows]),
+        y=faulty.label[rows].astype(np.int64),
+        t=faulty.t[rows],
+        reset=faulty.reset[rows],
+    )
+
+
+def faulty_outputs(
+    logits_of: LogitsFunction,
+    runs: Iterable[RunLog],
+    robot: RobotConfig,
+    stats: FeatureStats,
+    corruption: str,
+    severity: float,
+    seed: int = 0,
+    sector_features: str = "mean",
+) -> SimpleNamespace:
+    """The detector's logits on the labelled steps of `runs` after the fault, with y, t,
+    run_index and reset (the layout of the data module's `Split`, logits in place of x_h).
+
+    One run at a time: only a run's features are held at once, so `runs` may be a generator
+    over a dataset larger than memory.
+    """
+    parts: dict[str, list] = {key: [] for key in ("logits", "y", "t", "run_index", "reset")}
     for index, run in enumerate(runs):
-        faulty = corrupt(run, corruption, severity, robot, seed)
-        x_h, x_l = run_features(faulty, robot)
-        rows = faulty.label >= 0
-        parts["x_h"].append(x_h[rows])
-        parts["x_l"].append(stats.apply(x_l[rows]))
-        parts["y"].append(faulty.label[rows].astype(np.int64))
-        parts["t"].append(faulty.t[rows])
-        parts["run_index"].append(np.full(int(rows.sum()), index))
-        parts["reset"].append(faulty.reset[rows])
+        steps = faulty_run(run, robot, stats, corruption, severity, seed, sector_features)
+        parts["logits"].append(logits_of(steps.x_h, steps.x_l))
+        parts["y"].append(steps.y)
+        parts["t"].append(steps.t)
+        parts["run_index"].append(np.full(len(steps.y), index))
+        parts["reset"].append(steps.reset)
+    if not parts["y"]:
+        raise ValueError("no test runs to score")
     return SimpleNamespace(**{key: np.concatenate(value) for key, value in parts.items()})
 
 
 def score_under_fault(
     logits_of: LogitsFunction,
-    runs: Sequence[RunLog],
+    runs: Iterable[RunLog],
     robot: RobotConfig,
     stats: FeatureStats,
     corruption: str,
@@ -64,10 +96,13 @@ def score_under_fault(
     settings: EvaluationSettings,
     seed: int = 0,
     temperature: float = 1.0,
+    sector_features: str = "mean",
 ) -> dict[str, float]:
-    """Paper scores and event-level scores of one detector on the faulty test runs."""
-    split = faulty_split(runs, robot, stats, corruption, severity, seed)
-    logits = logits_of(split.x_h, split.x_l)
+    """Paper scores and event-level scores of one detector on the faulty test runs (read one
+    at a time: `faulty_outputs`)."""
+    split = faulty_outputs(logits_of, runs, robot, stats, corruption, severity, seed,
+                           sector_features)  # fmt: skip
+    logits = split.logits
     n_classes = len(class_names)
     confusion = np.zeros((n_classes, n_classes), np.int64)
     np.add.at(confusion, (split.y, logits.argmax(axis=1)), 1)
