@@ -15,7 +15,6 @@ from mlflow.tracking import MlflowClient
 from omegaconf import OmegaConf
 
 from svae_lab.builders import build_datamodule
-from svae_lab.data.runlog import read_dataset
 from svae_lab.deploy.detector import Detector
 from svae_lab.evaluation.run_scores import read_temperature
 from svae_lab.evaluation.scoring import probabilities
@@ -30,7 +29,8 @@ def verify_parity(client: MlflowClient, run_id: str, bundle: Path) -> dict[str, 
     The platform side is the run's network (`model/`) on its data module's test split, rebuilt
     from the run's `config.yaml` (same data, same split), as `train` tests it, with the
     temperature the run fitted (`model.calibrate=temperature`) as its calibrated scores apply
-    it; the bundle side takes the raw ranges and wheel speeds of the same test steps.
+    it; the bundle side takes the raw ranges and wheel speeds of the same test steps. The test
+    runs are read and compared one at a time (`FieldDataModule.test_logs`).
 
     Returns:
         n_steps, argmax_agreement (fraction of steps), max_abs_diff of the probabilities, the
@@ -45,24 +45,25 @@ def verify_parity(client: MlflowClient, run_id: str, bundle: Path) -> dict[str, 
     datamodule = build_datamodule(cfg, robot)
     datamodule.setup()
     test = datamodule.test_split
-    x_l = datamodule.stats.apply(test.x_l)
-    with torch.no_grad():
-        logits = network(torch.from_numpy(np.asarray(test.x_h)), torch.from_numpy(x_l))  # (N, C)
-    platform = probabilities(logits.numpy(), temperature)  # (N, C) softmax(logits / T)
-
     detector = Detector(bundle, robot=robot)
-    logs = {run.run_id: run for run in read_dataset(datamodule.dataset.root, robot).runs}
-    parts = []
-    for name in test.run_ids:
-        log = logs[name]
+    starts = np.searchsorted(test.run_index, np.arange(len(test.run_ids) + 1))  # run after run
+    platform, probs = [], []  # (n, C) per test run
+    for index, log in enumerate(datamodule.test_logs()):  # one run's scans at a time
+        steps = slice(starts[index], starts[index + 1])
         rows = log.label >= 0  # the data module keeps the labelled steps
+        if rows.sum() != steps.stop - steps.start:
+            raise ValueError(
+                f"run {run_id}: test run {log.run_id} has {rows.sum()} labelled steps in its "
+                f"log, {steps.stop - steps.start} in the split"
+            )
+        x_h = torch.from_numpy(np.asarray(test.x_h[steps]))
+        x_l = torch.from_numpy(datamodule.stats.apply(test.x_l[steps]))
+        with torch.no_grad():
+            logits = network(x_h, x_l).numpy()  # (n, C)
+        platform.append(probabilities(logits, temperature))  # softmax(logits / T)
         speeds = np.stack([log.v_left, log.v_right], axis=1)[rows]
-        parts.append(detector.predict_proba(log.ranges[rows], speeds)["probs"])
-    probs = np.concatenate(parts)  # (N, C)
-    if probs.shape != platform.shape:
-        raise ValueError(
-            f"run {run_id}: {len(probs)} test steps from the logs, {len(platform)} in the split"
-        )
+        probs.append(detector.predict_proba(log.ranges[rows], speeds)["probs"])
+    platform, probs = np.concatenate(platform), np.concatenate(probs)  # (N, C)
     counts = np.zeros((robot.n_classes, robot.n_classes), np.int64)
     np.add.at(counts, (test.y, probs.argmax(axis=1)), 1)
     return {
