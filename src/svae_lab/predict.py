@@ -35,7 +35,7 @@ from tqdm import tqdm
 from svae_lab.cli import run_command
 from svae_lab.config_error import ConfigError
 from svae_lab.data.dataset_json import first_mismatch
-from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, read_dataset, read_info
+from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, read_info, read_runs
 from svae_lab.deploy.bundle import BundleError, DetectorSpec, read_spec
 from svae_lab.deploy.decision import decide
 from svae_lab.deploy.detector import Detector, ScanError
@@ -97,13 +97,13 @@ def predict(bundle: Path, data: Path, out: Path, threads: int = 2, progress: boo
     """Write the predictions of `bundle` over the dataset `data` to `out`; return the metrics."""
     detector = Detector(bundle, threads=threads)
     spec = detector.spec
-    check_dataset(spec, read_info(data), str(data / "dataset.json"))
-    dataset = read_dataset(data)
+    info = read_info(data)
+    check_dataset(spec, info, str(data / "dataset.json"))
     n_classes = spec.n_classes
     columns: dict[str, list] = {name: [] for name in ("run_id", "step", "t", "probs", "class",
                                                       "decision", "reset", "label")}  # fmt: skip
-    bar = tqdm(total=dataset.n_steps, desc="predicting", unit="step", disable=not progress)
-    for run in dataset.runs:
+    bar = tqdm(total=sum(info.runs.values()), desc="predicting", unit="step", disable=not progress)
+    for run in read_runs(data, list(info.runs)):  # one run's scans in memory at a time
         try:
             result = predict_run(detector, run)
         except ScanError as error:
