@@ -10,7 +10,7 @@ import pytest
 from sklearn.metrics import cohen_kappa_score
 
 from bundle_factory import make_toy_bundle
-from svae_lab.data.runlog import read_dataset, write_dataset
+from svae_lab.data.runlog import RunLogError, read_dataset, write_dataset
 from svae_lab.deploy import Detector
 from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.predict import main, predict
@@ -117,3 +117,17 @@ def test_a_failed_write_leaves_the_earlier_predictions_and_no_partial_file(
     assert (out.read_bytes(), scores.read_bytes()) == before  # the old pair, whole
     names = ["preds.metrics.json", "preds.parquet", "unlabelled"]
     assert sorted(path.name for path in tmp_path.iterdir()) == names
+
+
+def test_a_bad_run_late_in_the_dataset_names_its_file_and_nothing_is_written(
+    toy_bundle, tiny_dataset, tmp_path
+):
+    source = read_dataset(tiny_dataset)
+    runs = source.runs[:3]
+    runs[-1].ranges[4, 10] = np.nan  # read one run at a time: found after two runs predicted
+    bad = write_dataset(tmp_path / "bad", source.info, runs)
+    out = tmp_path / "preds.parquet"
+    message = rf"{runs[-1].run_id}\.parquet: row 4, field 'ranges': NaN"
+    with pytest.raises(RunLogError, match=message):
+        predict(toy_bundle, bad, out, threads=1, progress=False)
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["bad"]
