@@ -22,8 +22,10 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from svae_lab.data.bag_writer import write_bag
-from svae_lab.data.runlog import RunLogError, read_dataset
+from svae_lab.data.runlog import RunLogError, read_dataset, read_info, read_runs
 from svae_lab.robot import load_robot
 from svae_lab.simulate.benchmark import ensure_benchmark, write_benchmark
 from svae_lab.simulate.config import load_simulator
@@ -71,17 +73,20 @@ def main(argv: list[str] | None = None) -> Path:
             write_benchmark(robot, sim, root, args.overwrite, progress=True)
         except RunLogError as error:  # a DIR it may not write into: as the importers say it
             sys.exit(f"svae_lab.simulate: {error}")
-    dataset = read_dataset(root, robot)
-    counts = ", ".join(f"{name} {n}" for name, n in dataset.class_counts().items())
-    print(f"{root}: {len(dataset.runs)} runs, {dataset.n_steps} steps ({counts})")
-    if args.preview:
-        print(f"preview: {write_preview(dataset, robot, root / 'preview.png')}")
+    info = read_info(root)
+    counts = np.zeros(len(info.class_names), np.int64)
+    for run in read_runs(root, list(info.runs), robot):  # validated, one run in memory at a time
+        counts += np.bincount(run.label[run.label >= 0], minlength=len(counts))
+    per_class = ", ".join(f"{name} {n}" for name, n in zip(info.class_names, counts.tolist()))
+    print(f"{root}: {len(info.runs)} runs, {sum(info.runs.values())} steps ({per_class})")
+    if args.preview:  # examples drawn from every run: the whole dataset in memory
+        print(f"preview: {write_preview(read_dataset(root, robot), robot, root / 'preview.png')}")
     if args.bag is not None:
-        runs = {run.run_id: run for run in dataset.runs}
-        run_id = args.run or dataset.runs[0].run_id
-        if run_id not in runs:
-            sys.exit(f"error: --run {run_id}: no such run in {root} (runs: {sorted(runs)})")
-        print(f"bag of {run_id}: {write_bag(runs[run_id], robot, args.bag)}")
+        run_id = args.run or next(iter(info.runs))
+        if run_id not in info.runs:
+            sys.exit(f"error: --run {run_id}: no such run in {root} (runs: {sorted(info.runs)})")
+        (run,) = read_runs(root, [run_id], robot)
+        print(f"bag of {run_id}: {write_bag(run, robot, args.bag)}")
     print(f"done in {time.perf_counter() - start:.1f} s")
     return root
 
