@@ -147,7 +147,7 @@ def test_random_faults_are_seeded_and_bad_severities_named():
 def test_a_fault_reaches_the_detector_through_the_features(tiny_dataset):
     from svae_lab.data.features import FeatureStats
     from svae_lab.data.runlog import read_dataset
-    from svae_lab.evaluation.robustness import faulty_outputs, faulty_run, score_under_fault
+    from svae_lab.evaluation.robustness import faulty_outputs, score_under_fault
     from svae_lab.evaluation.scoring import EvaluationSettings
 
     runs = read_dataset(tiny_dataset, ROBOT).runs[:4]
@@ -158,14 +158,12 @@ def test_a_fault_reaches_the_detector_through_the_features(tiny_dataset):
         front = x_l[:, 2:].mean(axis=1)
         return np.where(front[:, None] < 0.1, np.eye(4)[2], np.eye(4)[0]) * 4.0
 
-    steps = faulty_run(runs[0], ROBOT, stats, "blocked_sector", 0.0)
-    labelled = int((runs[0].label >= 0).sum())
-    assert len(steps.y) == labelled and steps.x_h.shape == (labelled, ROBOT.n_beams)
     calls = []
-    clean = faulty_outputs(lambda x_h, x_l: calls.append(len(x_h)) or logits_of(x_h, x_l),
+    clean = faulty_outputs(lambda x_h, x_l: calls.append(x_h.shape) or logits_of(x_h, x_l),
                            iter(runs), ROBOT, stats, "blocked_sector", 0.0)  # fmt: skip
-    assert calls == [int((run.label >= 0).sum()) for run in runs]  # one run at a time
-    assert clean.logits.shape == (sum(calls), 4)
+    labelled = [int((run.label >= 0).sum()) for run in runs]
+    assert calls == [(n, ROBOT.n_beams) for n in labelled]  # one run at a time
+    assert clean.logits.shape == (sum(labelled), 4)
     assert clean.run_index[0] == 0 and clean.run_index[-1] == 3
     settings = EvaluationSettings()
     before = score_under_fault(logits_of, runs, ROBOT, stats, "blocked_sector", 0.0, names,

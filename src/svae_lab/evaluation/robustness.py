@@ -31,31 +31,6 @@ LogitsFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """(N, H) x_h, (N, L) standardised x_l → (N, C) logits."""
 
 
-def faulty_run(
-    run: RunLog,
-    robot: RobotConfig,
-    stats: FeatureStats,
-    corruption: str,
-    severity: float,
-    seed: int = 0,
-    sector_features: str = "mean",
-) -> SimpleNamespace:
-    """The labelled steps of one run after the fault: x_h, standardised x_l, y, t, reset.
-
-    `sector_features` is the x_l reading the detector was trained with (`data.sector_features`).
-    """
-    faulty = corrupt(run, corruption, severity, robot, seed)
-    x_h, x_l = run_features(faulty, robot, sector_features)
-    rows = faulty.label >= 0
-    return SimpleNamespace(
-        x_h=x_h[rows],
-        x_l=stats.apply(x_l[rows]),
-        y=faulty.label[rows].astype(np.int64),
-        t=faulty.t[rows],
-        reset=faulty.reset[rows],
-    )
-
-
 def faulty_outputs(
     logits_of: LogitsFunction,
     runs: Iterable[RunLog],
@@ -70,16 +45,19 @@ def faulty_outputs(
     run_index and reset (the layout of the data module's `Split`, logits in place of x_h).
 
     One run at a time: only a run's features are held at once, so `runs` may be a generator
-    over a dataset larger than memory.
+    over a dataset larger than memory. `sector_features` is the x_l reading the detector was
+    trained with (`data.sector_features`).
     """
     parts: dict[str, list] = {key: [] for key in ("logits", "y", "t", "run_index", "reset")}
     for index, run in enumerate(runs):
-        steps = faulty_run(run, robot, stats, corruption, severity, seed, sector_features)
-        parts["logits"].append(logits_of(steps.x_h, steps.x_l))
-        parts["y"].append(steps.y)
-        parts["t"].append(steps.t)
-        parts["run_index"].append(np.full(len(steps.y), index))
-        parts["reset"].append(steps.reset)
+        faulty = corrupt(run, corruption, severity, robot, seed)
+        x_h, x_l = run_features(faulty, robot, sector_features)
+        rows = faulty.label >= 0
+        parts["logits"].append(logits_of(x_h[rows], stats.apply(x_l[rows])))
+        parts["y"].append(faulty.label[rows].astype(np.int64))
+        parts["t"].append(faulty.t[rows])
+        parts["run_index"].append(np.full(int(rows.sum()), index))
+        parts["reset"].append(faulty.reset[rows])
     if not parts["y"]:
         raise ValueError("no test runs to score")
     return SimpleNamespace(**{key: np.concatenate(value) for key, value in parts.items()})
