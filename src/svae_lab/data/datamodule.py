@@ -10,12 +10,10 @@ collision and traversable) with multiplicative Gaussian noise — ranges ×(1 + 
 ×(1 + 0.4ε), clipped to [0, 1]. With `augmentation="fresh"` the noise is drawn anew every epoch;
 `"fixed"` draws the copies once, as the authors' code does; `"none"` repeats them unchanged.
 
-Storage (`data.storage`): `memory` reads every run into float32 arrays and slices batches from
-tensors gathered once per epoch; `mmap` writes an Arrow IPC cache of the run logs once
-(`svae_lab.data.scan_cache`), keeps only per-step x_l, labels and row numbers, and gathers each
-batch's scans from the memory-mapped cache, the noisy copies' noise regenerated per batch;
-`auto` (the default) takes `mmap` when the scans as float32 would pass `mmap_threshold_gb`.
-Both give the same batches, bit for bit, in the same order.
+Storage (`data.storage`): `memory` reads every run into float32 arrays; `mmap` keeps per-step
+x_l, labels and row numbers and gathers each batch's scans (and the copies' noise) from an Arrow
+IPC cache of the run logs written once (`svae_lab.data.scan_cache`), memory-mapped; `auto`
+maps once the float32 scans pass `mmap_threshold_gb`. Both give the same batches, bit for bit.
 """
 
 from __future__ import annotations
@@ -97,9 +95,8 @@ class DataSettings:
 
 
 # The schema of conf/data/*.yaml (`defaults: [base_data, _self_]`): where the runs come from
-# (`path` / `simulator` / `cache_dir`, which `svae_lab.builders.dataset_path` resolves to the
-# module's `path`), then the `DataSettings`, with their defaults, in their order. Mutable, as
-# Hydra needs it; the fields are not written twice.
+# (`path` / `simulator` / `cache_dir`: `svae_lab.builders.dataset_path` resolves them), then the
+# `DataSettings` with their defaults, in order, not written twice. Mutable, as Hydra needs it.
 _SETTINGS_TYPES = get_type_hints(DataSettings)
 DataConfig = make_dataclass(
     "DataConfig",
@@ -276,13 +273,11 @@ class FieldDataModule(L.LightningDataModule):
         return self._eval_loader(self.test_split)
 
     def test_logs(self) -> Iterator[RunLog]:
-        """The raw logs of the test runs, whole (unlabelled steps too), one at a time in the test
-        split's order: from the scan cache with memory-mapped storage, else read again from
-        their run files (the data module keeps features, not raw scans)."""
+        """The raw test runs, whole, one at a time in the split's order: from the scan cache with
+        mmap storage, else from their run files (the module keeps features, not raw scans)."""
         assert self.dataset is not None, "call setup() first"
         if self.scans is not None:
-            index = {run.run_id: i for i, run in enumerate(self.scans.runs)}
-            return (self.scans.run_log(index[run_id]) for run_id in self.run_split.test)
+            return self.scans.run_logs(self.run_split.test)
         return read_runs(self.path, self.run_split.test, self.robot)
 
     def test_run(self, run_id: str | None = None) -> dict[str, np.ndarray]:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -199,6 +200,11 @@ class ScanStore:
         self._touched += len(np.unique(windows)) * FAULT_AROUND_BYTES
         out *= self.range_scale  # as `read_dataset` scales: float32 values × float32 factor
         return out
+
+    def run_logs(self, run_ids: Sequence[str]) -> Iterator[RunLog]:
+        """Runs `run_ids` whole, one at a time as they are asked for (`run_log`)."""
+        index = {steps.run_id: i for i, steps in enumerate(self.runs)}
+        return (self.run_log(index[run_id]) for run_id in run_ids)
 
     def run_log(self, run: int) -> RunLog:
         """Run number `run` whole, with its ranges in metres (a copy)."""
