@@ -18,6 +18,24 @@ def test_command_line_turns_the_sweep_flag_into_an_override_of_a_multirun():
     assert command_line(["-m", "--sweep=paper"]) == ["-m", "sweep=paper"]
 
 
+@pytest.mark.parametrize(
+    ("corruption", "severity", "message"),
+    [
+        ("blocked_sector", 2, r"blocked_sector: severity is a share in \[0, 1\], got 2"),
+        ("scan_delay", 1.5, "scan_delay: severity is a whole number >= 0, got 1.5"),
+        ("mud", 0.1, "unknown corruption 'mud'; known: beam_dropout"),
+    ],
+)
+def test_a_bad_fault_is_refused_before_anything_is_read(corruption, severity, message):
+    from omegaconf import OmegaConf
+
+    from svae_lab.evaluate import evaluate
+
+    # Only the fault is set: reading the store or the sweep first would fail on a missing key.
+    with pytest.raises(ValueError, match=message):
+        evaluate(OmegaConf.create({"corruption": corruption, "severity": severity}))
+
+
 @pytest.fixture()
 def sweep_copy(tiny_sweep, tmp_path):
     """The tiny sweep's store, copied so its runs gain no children for other tests."""

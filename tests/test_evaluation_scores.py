@@ -136,8 +136,11 @@ def test_random_faults_are_seeded_and_bad_severities_named():
     a = corrupt(run, "beam_dropout", 0.3, ROBOT, seed=4).ranges
     np.testing.assert_array_equal(a, corrupt(run, "beam_dropout", 0.3, ROBOT, seed=4).ranges)
     assert not np.array_equal(a, corrupt(run, "beam_dropout", 0.3, ROBOT, seed=5).ranges)
-    with pytest.raises(ValueError, match="whole number of steps"):
-        corrupt(run, "scan_delay", 1.5, ROBOT)
+    for steps in (1.5, -1, float("inf")):
+        with pytest.raises(ValueError, match="scan_delay: severity is a whole number >= 0"):
+            corrupt(run, "scan_delay", steps, ROBOT)
+    with pytest.raises(ValueError, match=r"range_noise: severity is a std in m >= 0, got nan"):
+        corrupt(run, "range_noise", float("nan"), ROBOT)
     with pytest.raises(ValueError, match=r"share in \[0, 1\]"):
         corrupt(run, "beam_dropout", 2.0, ROBOT)
     with pytest.raises(ValueError, match="unknown corruption 'mud'; known: beam_dropout"):

@@ -32,7 +32,7 @@ from svae_lab import tracking
 from svae_lab.builders import build_datamodule, limit_threads, thread_count
 from svae_lab.data.features import FeatureStats
 from svae_lab.data.runlog import RunLog
-from svae_lab.evaluation.corruptions import CORRUPTIONS
+from svae_lab.evaluation.corruptions import check_fault
 from svae_lab.evaluation.robustness import score_under_fault
 from svae_lab.evaluation.scoring import EvaluationSettings
 from svae_lab.models.networks import read_network
@@ -152,8 +152,7 @@ def evaluate(cfg: DictConfig) -> dict[str, dict[str, float]]:
     Returns:
         Trained run id → kappa and average accuracy under the fault (skipped runs left out).
     """
-    if cfg.corruption not in CORRUPTIONS:
-        raise ValueError(f"corruption={cfg.corruption}: unknown; known: {', '.join(CORRUPTIONS)}")
+    check_fault(cfg.corruption, float(cfg.severity))  # before a job reads anything
     limit_threads(thread_count(cfg))
     client = MlflowClient(tracking.tracking_uri(cfg.tracking_uri))
     sweep = load_sweep(client, cfg.experiment, str(cfg.sweep))

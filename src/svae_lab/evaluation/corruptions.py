@@ -33,32 +33,22 @@ MUD_RANGE_M = 0.05
 """What a beam blocked by mud on the sensor window reads."""
 
 
-def _share(severity: float, name: str) -> float:
-    if not 0.0 <= severity <= 1.0:
-        raise ValueError(f"corruption {name}: severity is a share in [0, 1], got {severity}")
-    return float(severity)
-
-
 def beam_dropout(run: RunLog, severity: float, robot: RobotConfig, rng) -> RunLog:
-    share = _share(severity, "beam_dropout")
     ranges = run.ranges.copy()
-    ranges[rng.random(ranges.shape) < share] = np.inf
+    ranges[rng.random(ranges.shape) < severity] = np.inf
     return dataclasses.replace(run, ranges=ranges)
 
 
 def blocked_sector(run: RunLog, severity: float, robot: RobotConfig, rng) -> RunLog:
-    share = _share(severity, "blocked_sector")
     angles = np.asarray(robot.beam_angles_rad)
     field_of_view = angles.max() - angles.min()
-    blocked = np.abs(angles) < share * field_of_view / 2  # the arc, centred straight ahead
+    blocked = np.abs(angles) < severity * field_of_view / 2  # the arc, centred straight ahead
     ranges = run.ranges.copy()
     ranges[:, blocked] = MUD_RANGE_M
     return dataclasses.replace(run, ranges=ranges)
 
 
 def range_noise(run: RunLog, severity: float, robot: RobotConfig, rng) -> RunLog:
-    if severity < 0:
-        raise ValueError(f"corruption range_noise: severity is a std in m >= 0, got {severity}")
     noise = rng.standard_normal(run.ranges.shape).astype(np.float32) * np.float32(severity)
     ranges = np.maximum(run.ranges + noise, 0.0).astype(np.float32)  # +inf stays +inf
     return dataclasses.replace(run, ranges=ranges)
@@ -70,8 +60,7 @@ def encoder_bias(run: RunLog, severity: float, robot: RobotConfig, rng) -> RunLo
 
 
 def frozen_encoder(run: RunLog, severity: float, robot: RobotConfig, rng) -> RunLog:
-    share = _share(severity, "frozen_encoder")
-    first_frozen = int(np.floor((1.0 - share) * run.n_steps))
+    first_frozen = int(np.floor((1.0 - severity) * run.n_steps))
     v_left = run.v_left.copy()
     if first_frozen < run.n_steps:
         v_left[first_frozen:] = v_left[max(first_frozen - 1, 0)]
@@ -80,10 +69,6 @@ def frozen_encoder(run: RunLog, severity: float, robot: RobotConfig, rng) -> Run
 
 def scan_delay(run: RunLog, severity: float, robot: RobotConfig, rng) -> RunLog:
     k = int(severity)
-    if k != severity or k < 0:
-        raise ValueError(
-            f"corruption scan_delay: severity is a whole number of steps, got {severity}"
-        )
     source = np.maximum(np.arange(run.n_steps) - k, 0)
     return dataclasses.replace(run, ranges=run.ranges[source])
 
@@ -107,9 +92,29 @@ SEVERITY_UNITS = {
 }
 
 
-def corrupt(run: RunLog, name: str, severity: float, robot: RobotConfig, seed: int = 0) -> RunLog:
-    """`run` with the fault `name` at `severity`; random faults are seeded by (seed, run id)."""
+SEVERITY_RULES: dict[str, tuple[Callable[[float], bool], str]] = {
+    "beam_dropout": (lambda s: 0.0 <= s <= 1.0, "a share in [0, 1]"),
+    "blocked_sector": (lambda s: 0.0 <= s <= 1.0, "a share in [0, 1]"),
+    "range_noise": (lambda s: s >= 0.0, "a std in m >= 0"),
+    "encoder_bias": (np.isfinite, "a finite speed in m/s"),
+    "frozen_encoder": (lambda s: 0.0 <= s <= 1.0, "a share in [0, 1]"),
+    "scan_delay": (lambda s: np.isfinite(s) and s >= 0 and s == int(s), "a whole number >= 0"),
+}
+"""What each fault's severity may be, and how to say it."""
+
+
+def check_fault(name: str, severity: float) -> None:
+    """A ValueError unless `name` is a known fault and `severity` one of its values (the
+    evaluation checks this before it reads anything)."""
     if name not in CORRUPTIONS:
         raise ValueError(f"unknown corruption {name!r}; known: {', '.join(CORRUPTIONS)}")
+    allowed, rule = SEVERITY_RULES[name]
+    if not allowed(float(severity)):
+        raise ValueError(f"corruption {name}: severity is {rule}, got {severity}")
+
+
+def corrupt(run: RunLog, name: str, severity: float, robot: RobotConfig, seed: int = 0) -> RunLog:
+    """`run` with the fault `name` at `severity`; random faults are seeded by (seed, run id)."""
+    check_fault(name, severity)
     rng = np.random.default_rng([seed, zlib.crc32(run.run_id.encode())])
     return CORRUPTIONS[name](run, float(severity), robot, rng)
