@@ -36,6 +36,24 @@ def test_a_bad_fault_is_refused_before_anything_is_read(corruption, severity, me
         evaluate(OmegaConf.create({"corruption": corruption, "severity": severity}))
 
 
+def test_every_swept_fault_is_checked_before_the_first_job(monkeypatch, capsys):
+    from svae_lab.evaluate import check_swept_faults, main
+
+    check_swept_faults(["corruption=scan_delay,blocked_sector", "severity=0,1"])
+    check_swept_faults(["corruption=scan_delay", "severity=range(1,3)"])  # left to each job
+    monkeypatch.setattr(
+        "sys.argv",
+        ["evaluate", "--sweep", "quick", "corruption=blocked_sector,scan_delay", "severity=0.1,2"],
+    )
+    with pytest.raises(SystemExit) as exited:
+        main()
+    assert exited.value.code == 2
+    error = capsys.readouterr().err
+    assert "svae_lab.evaluate: corruption blocked_sector: severity is a share in [0, 1]" in error
+    with pytest.raises(ValueError, match="severity=high: not a number"):
+        check_swept_faults(["corruption=scan_delay", "severity=1,high"])
+
+
 @pytest.fixture()
 def sweep_copy(tiny_sweep, tmp_path):
     """The tiny sweep's store, copied so its runs gain no children for other tests."""

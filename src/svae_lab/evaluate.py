@@ -192,6 +192,26 @@ def command_line(argv: list[str]) -> list[str]:
     return out
 
 
+def check_swept_faults(overrides: list[str]) -> None:
+    """Check every corruption × severity of the command line before Hydra starts a job, where
+    both are plain values or comma lists; Hydra's other sweep syntax (`range(…)`, `choice(…)`)
+    is left to each job's own check."""
+    lists = {}
+    for override in overrides:
+        key, sep, value = override.partition("=")
+        if sep and key in ("corruption", "severity"):
+            if any(mark in value for mark in "()[]{}*"):
+                return
+            lists[key] = value.split(",")
+    for corruption in lists.get("corruption", []):
+        for severity in lists.get("severity", []):
+            try:
+                number = float(severity)
+            except ValueError:
+                raise ValueError(f"severity={severity}: not a number") from None
+            check_fault(corruption, number)
+
+
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="evaluate")
 def _main(cfg: DictConfig) -> None:
     evaluate(cfg)
@@ -201,6 +221,11 @@ def main() -> None:
     # One progress bar per downloaded artefact would bury the evaluation's own lines.
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
     sys.argv[1:] = command_line(sys.argv[1:])
+    try:
+        check_swept_faults(sys.argv[1:])
+    except ValueError as error:  # bad input: exit status 2, as the other commands give it
+        print(f"svae_lab.evaluate: {error}", file=sys.stderr)
+        sys.exit(2)
     _main()
 
 
