@@ -13,6 +13,7 @@ import numpy as np
 import torch
 from mlflow.tracking import MlflowClient
 from omegaconf import OmegaConf
+from tqdm import tqdm
 
 from svae_lab.builders import build_datamodule
 from svae_lab.deploy.detector import Detector
@@ -48,7 +49,9 @@ def verify_parity(client: MlflowClient, run_id: str, bundle: Path) -> dict[str, 
     detector = Detector(bundle, robot=robot)
     starts = np.searchsorted(test.run_index, np.arange(len(test.run_ids) + 1))  # run after run
     platform, probs = [], []  # (n, C) per test run
-    for index, log in enumerate(datamodule.test_logs()):  # one run's scans at a time
+    bar = {"desc": "[svae_lab] verify", "unit": "run", "disable": None}  # None: on a terminal
+    logs = tqdm(datamodule.test_logs(), total=len(test.run_ids), **bar)
+    for index, log in enumerate(logs):  # one run's scans at a time
         steps = slice(starts[index], starts[index + 1])
         rows = log.label >= 0  # the data module keeps the labelled steps
         if rows.sum() != steps.stop - steps.start:
