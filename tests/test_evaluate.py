@@ -39,8 +39,13 @@ def test_a_bad_fault_is_refused_before_anything_is_read(corruption, severity, me
 def test_every_swept_fault_is_checked_before_the_first_job(monkeypatch, capsys):
     from svae_lab.evaluate import check_swept_faults, main
 
-    check_swept_faults(["corruption=scan_delay,blocked_sector", "severity=0,1"])
-    check_swept_faults(["corruption=scan_delay", "severity=range(1,3)"])  # left to each job
+    check_swept_faults(["--multirun", "corruption=scan_delay,blocked_sector", "severity=0,1"])
+    check_swept_faults(["corruption=scan_delay", "severity=range(1,3)"])
+    check_swept_faults(["corruption=scan_delay", "severity=interval(0,1)"])  # left to each job
+    with pytest.raises(ValueError, match=r"scan_delay: severity is a whole number >= 0, got 0\.5"):
+        check_swept_faults(["corruption=scan_delay", "severity=range(0,1,0.5)"])
+    with pytest.raises(ValueError, match=r"blocked_sector: severity is a share in \[0, 1\], got 2"):
+        check_swept_faults(["corruption=choice(scan_delay,blocked_sector)", "severity=2"])
     monkeypatch.setattr(
         "sys.argv",
         ["evaluate", "--sweep", "quick", "corruption=blocked_sector,scan_delay", "severity=0.1,2"],

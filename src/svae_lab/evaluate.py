@@ -23,6 +23,8 @@ from pathlib import Path
 import hydra
 import numpy as np
 import torch
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.errors import HydraException
 from mlflow.entities import Param
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
@@ -193,18 +195,27 @@ def command_line(argv: list[str]) -> list[str]:
 
 
 def check_swept_faults(overrides: list[str]) -> None:
-    """Check every corruption × severity of the command line before Hydra starts a job, where
-    both are plain values or comma lists; Hydra's other sweep syntax (`range(…)`, `choice(…)`)
-    is left to each job's own check."""
-    lists = {}
-    for override in overrides:
-        key, sep, value = override.partition("=")
-        if sep and key in ("corruption", "severity"):
-            if any(mark in value for mark in "()[]{}*"):
-                return
-            lists[key] = value.split(",")
-    for corruption in lists.get("corruption", []):
-        for severity in lists.get("severity", []):
+    """Check every corruption × severity of the command line before Hydra starts a job: the
+    overrides are read by Hydra's own parser, so values, comma lists, `range(…)` and
+    `choice(…)` are all listed; what it cannot list (`interval(…)`) or parse is left to Hydra
+    and to each job's own check."""
+    try:
+        parsed = OverridesParser.create().parse_overrides(
+            [override for override in overrides if not override.startswith("-")]
+        )
+        swept = {
+            override.key_or_group: (
+                list(override.sweep_string_iterator())
+                if override.is_sweep_override()
+                else [str(override.value())]
+            )
+            for override in parsed
+            if override.key_or_group in ("corruption", "severity")
+        }
+    except HydraException:
+        return
+    for corruption in swept.get("corruption", []):
+        for severity in swept.get("severity", []):
             try:
                 number = float(severity)
             except ValueError:
