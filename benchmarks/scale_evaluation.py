@@ -58,7 +58,11 @@ def trained(
     work: Path, root: Path, batches: int, storage: str, env: dict[str, str]
 ) -> float | None:
     """Train the sweep's one svae run into `work` unless it is there; seconds, or None."""
-    if (work / "trained").is_file():
+    marker, made = work / "trained", f"{root.name} data.storage={storage} batches={batches}"
+    if marker.is_file():
+        kept = marker.read_text().strip()
+        if kept != made:
+            raise SystemExit(f"--work {work}: holds a run trained on {kept}, not {made}")
         return None
     command = [
         sys.executable, "-m", "svae_lab.train", "-m", "model=svae", "seed=0",
@@ -69,7 +73,7 @@ def trained(
         f"hydra.sweep.dir={work / 'multirun'}", "hydra.launcher.n_jobs=1",
     ]  # fmt: skip
     seconds, _, _ = run_measured(command, env)
-    (work / "trained").write_text(f"{seconds:.1f}\n")
+    marker.write_text(made + "\n")
     return seconds
 
 

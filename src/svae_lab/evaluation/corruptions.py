@@ -92,12 +92,13 @@ SEVERITY_UNITS = {
 }
 
 
+_SHARE = (lambda s: 0.0 <= s <= 1.0, "a share in [0, 1]")
 SEVERITY_RULES: dict[str, tuple[Callable[[float], bool], str]] = {
-    "beam_dropout": (lambda s: 0.0 <= s <= 1.0, "a share in [0, 1]"),
-    "blocked_sector": (lambda s: 0.0 <= s <= 1.0, "a share in [0, 1]"),
+    "beam_dropout": _SHARE,
+    "blocked_sector": _SHARE,
     "range_noise": (lambda s: s >= 0.0, "a std in m >= 0"),
     "encoder_bias": (np.isfinite, "a finite speed in m/s"),
-    "frozen_encoder": (lambda s: 0.0 <= s <= 1.0, "a share in [0, 1]"),
+    "frozen_encoder": _SHARE,
     "scan_delay": (lambda s: np.isfinite(s) and s >= 0 and s == int(s), "a whole number >= 0"),
 }
 """What each fault's severity may be, and how to say it."""

@@ -74,13 +74,16 @@ def main(argv: list[str] | None = None) -> Path:
         except RunLogError as error:  # a DIR it may not write into: as the importers say it
             sys.exit(f"svae_lab.simulate: {error}")
     info = read_info(root)
+    # --preview draws examples from every run, so it reads the whole dataset once; else the
+    # runs are read (and validated) one at a time.
+    dataset = read_dataset(root, robot) if args.preview else None
     counts = np.zeros(len(info.class_names), np.int64)
-    for run in read_runs(root, list(info.runs), robot):  # validated, one run in memory at a time
+    for run in dataset.runs if dataset else read_runs(root, list(info.runs), robot):
         counts += np.bincount(run.label[run.label >= 0], minlength=len(counts))
     per_class = ", ".join(f"{name} {n}" for name, n in zip(info.class_names, counts.tolist()))
     print(f"{root}: {len(info.runs)} runs, {sum(info.runs.values())} steps ({per_class})")
-    if args.preview:  # examples drawn from every run: the whole dataset in memory
-        print(f"preview: {write_preview(read_dataset(root, robot), robot, root / 'preview.png')}")
+    if dataset is not None:
+        print(f"preview: {write_preview(dataset, robot, root / 'preview.png')}")
     if args.bag is not None:
         run_id = args.run or next(iter(info.runs))
         if run_id not in info.runs:
