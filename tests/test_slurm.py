@@ -4,6 +4,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 
 import pytest
@@ -91,14 +92,22 @@ def test_a_sweep_on_slurm_gives_the_runs_of_a_local_sweep(
         p.name for p in (tmp_path / "slurm" / "multirun" / ".submitit").glob("[0-9]*_[0-9]*")
     )
     assert len(tasks) == 4 and len({task.split("_")[0] for task in tasks}) == 1, tasks
-    states = subprocess.run(
-        ["squeue", "-h", "-t", "all", "-o", "%i %T", "-j", tasks[0].split("_")[0]],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=30,
-    ).stdout.split("\n")
-    assert sorted(line.split()[1] for line in states if line.strip()) == ["COMPLETED"] * 4, states
+    # submitit reads a task's result as soon as the task has written it, which may be a moment
+    # before slurmd reports the task's end: wait (up to 30 s) until no task is still RUNNING.
+    deadline = time.monotonic() + 30
+    while True:
+        states = subprocess.run(
+            ["squeue", "-h", "-t", "all", "-o", "%i %T", "-j", tasks[0].split("_")[0]],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=30,
+        ).stdout.split("\n")
+        found = sorted(line.split()[1] for line in states if line.strip())
+        if "RUNNING" not in found or time.monotonic() > deadline:
+            break
+        time.sleep(0.5)
+    assert found == ["COMPLETED"] * 4, states
     # their progress lines reached the launching shell, and the summary closed the sweep
     assert on_slurm.stdout.count(": training, 1 epochs") == 4
     assert "[4/4] " in on_slurm.stdout and "sweep finished" in on_slurm.stdout
