@@ -6,10 +6,13 @@ For each method it builds the network its model config describes (`conf/model/<m
 sized for the robot), with seeded random weights: a dense network's time does not depend on
 the values of its weights, so no trained run is needed. It writes the method's bundle exactly as
 `python -m svae_lab.export` does and times, on one thread, `--scans` calls (after a warm-up) of
-- onnxruntime: `svae_lab.deploy.Detector.step` on the bundle: input checks, the ONNX graph
-  (preprocessing + network), argmax, the reset hold and debounce;
-- torch: the same graph as an eager PyTorch module under `torch.inference_mode`, with the same
-  input checks and decision state around it;
+- native: `svae_lab.deploy.Detector.step` on the bundle, its default: input checks, the ONNX
+  graph (preprocessing + network) run by the compiled one-scan loop (`deploy/one_scan.py`),
+  argmax, the reset hold and debounce (left out where the install built no loop);
+- onnxruntime: the same `Detector.step` with the graph run by ONNX Runtime
+  (`backend="onnxruntime"`);
+- torch eager: the same graph as an eager PyTorch module under `torch.inference_mode`, with the
+  same input checks and decision state around it;
 each call on the next scan of simulated runs (`conf/simulator/tiny.yaml`, no-return beams and
 all), with the system period as the time step. It prints p50, p99, p99.9 and the worst call in
 µs of wall-clock time, the same percentiles of the thread's CPU time per call (what the code
@@ -57,6 +60,7 @@ from svae_lab.deploy.decision import DecisionState
 from svae_lab.deploy.detector import check_scans
 from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.preprocessing import Preprocessing
+from svae_lab.deploy.row_program import native_available
 from svae_lab.deploy.spec import DetectorSpec, Source
 from svae_lab.deploy.writer import write_bundle
 from svae_lab.models.base import TaskSpec
@@ -272,19 +276,17 @@ def main() -> None:
         np.save(scans[1], speeds[:100])
         for method in args.methods.split(","):
             bundle, graph = seeded_bundle(method, args.robot, runs, Path(tmp) / method)
-            detector = Detector(bundle, threads=1)
-            eager = EagerDetector(graph, detector.spec)
-            for backend, step in [("onnxruntime", detector.step), ("torch eager", eager.step)]:
-                detector.clear()
-                eager.state.clear()
+            backends = ["native"] if native_available() else []
+            steppers = [(name, Detector(bundle, threads=1, backend=name).step)
+                        for name in [*backends, "onnxruntime"]]  # fmt: skip
+            steppers.append(("torch eager", EagerDetector(graph, Detector(bundle).spec).step))
+            batch = batch_throughput(Detector(bundle, threads=args.batch_threads), ranges, speeds)
+            for backend, step in steppers:
                 elapsed, on_cpu, collections = time_steps(
                     step, ranges, speeds, period_s, args.scans
                 )
                 rows.append([method, backend, *summary_us(elapsed), *summary_us(on_cpu)[:3]])
-                rows[-1].append(collections)
-            batch = Detector(bundle, threads=args.batch_threads)
-            rows[-2].append(batch_throughput(batch, ranges, speeds))
-            rows[-1].append(None)
+                rows[-1] += [collections, batch if backend == "onnxruntime" else None]
             footprints.append((method, footprint(bundle, scans, period_s)))
         imports = [
             import_ms("import svae_lab.deploy"),
@@ -306,10 +308,11 @@ def main() -> None:
           "(fresh interpreter, median of 5)")  # fmt: skip
     for method, figures in footprints:
         print(f"{method}: a Detector after 100 scans, peak RSS {figures}")
-    svae = [row for row in rows if row[:2] == ["svae", "onnxruntime"]]
+    default = "native" if native_available() else "onnxruntime"  # what Detector(bundle) runs
+    svae = [row for row in rows if row[:2] == ["svae", default]]
     if svae:
         verdict = "met" if svae[0][3] <= 50.0 else "NOT met"
-        print(f"target SVAE p99 <= 50 µs end to end (onnxruntime, wall clock): {verdict} "
+        print(f"target SVAE p99 <= 50 µs end to end ({default}, wall clock): {verdict} "
               f"({svae[0][3]:.1f} µs; on-CPU p99 {svae[0][7]:.1f} µs)")  # fmt: skip
         chance = max(gap.chance_in(svae[0][2]) for gap in gaps)
         print(f"a step of the SVAE's p50 ({svae[0][2]:.1f} µs) holds one of the host's gaps with "

@@ -5,11 +5,12 @@
 For each method, the seeded network of `benchmarks/latency.py` is written twice with
 `write_bundle`: as export writes it now (every Gemm's constant weight stored (N, K), transB=1:
 `deploy.folding.transpose_gemm_weights`) and as it was written before that pass (x_l's (H, L)
-Gemm stored (K, N)). Each bundle is stepped by `Detector.step` twice: in the Detector's session
-(weights unpacked, ONNX Runtime's M = 1 kernels) and in a session with ONNX Runtime's default
-prepacked weights, which the Detector used before. So "before" is the old layout, packed, and
-"after" the new layout, unpacked: what a bundle exported before and stepped by the old
-Detector costs, against one exported and stepped now.
+Gemm stored (K, N)). Each bundle is stepped by `Detector.step` under ONNX Runtime
+(`backend="onnxruntime"`; the native loop, the default, reads neither setting) twice: in the
+Detector's session (weights unpacked, ONNX Runtime's M = 1 kernels) and in a session with
+ONNX Runtime's default prepacked weights, which the Detector used before. So "before" is the
+old layout, packed, and "after" the new layout, unpacked: what a bundle exported before and
+stepped by the old Detector costs, against one exported and stepped now.
 
 The four are timed in one process over the same simulated scans, in blocks of `--blocks`
 rounds of 100 scans each whose order rotates, so that the machine's drift and other processes
@@ -65,7 +66,7 @@ def detectors(method: str, runs, tmp: Path) -> dict[str, Detector]:
     ]:
         options = PackedOptions if packed else ort.SessionOptions
         with mock.patch.object(svae_lab.deploy.detector.ort, "SessionOptions", options):
-            out[name] = Detector(tmp / f"{method}-{layout}", threads=1)
+            out[name] = Detector(tmp / f"{method}-{layout}", threads=1, backend="onnxruntime")
     return out
 
 

@@ -5,8 +5,9 @@
 It writes the method's bundle as `benchmarks/latency.py` does (seeded weights, the config's
 sizes) and times on one thread, each part `--calls` times per round over `--rounds` rounds
 taken in turn, the median of the rounds' medians in µs of wall-clock time:
-- `Detector.step` whole; the ONNX Runtime call alone (the bound run `step` makes); the step
-  with that call replaced by a no-op (the Python around it); the decision state alone;
+- `Detector.step` whole, with the graph run by the native one-scan loop (the default) and by
+  ONNX Runtime; each of those calls alone (the run `step` makes); the step with the call
+  replaced by a no-op (the Python around it); the decision state alone;
 - the bundle's graph cut after each of its operators (in the order ONNX Runtime runs them,
   outputs bound once, unused nodes left to ONNX Runtime to drop), so the rise from one cut to
   the next is roughly what that operator adds;
@@ -18,6 +19,7 @@ The parts do not add up to the whole step: alone, each runs on caches the others
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import tempfile
 import time
@@ -33,6 +35,8 @@ from threadpoolctl import threadpool_limits
 from svae_lab.deploy import Detector
 from svae_lab.deploy.decision import DecisionState
 from svae_lab.robot import load_robot
+
+BACKENDS = ("native", "onnxruntime")
 
 
 def bound_session(model: onnx.ModelProto, inputs: dict[str, np.ndarray]):
@@ -97,19 +101,20 @@ def main() -> None:
           f"load average before {os.getloadavg()[0]:.1f}")  # fmt: skip
     with tempfile.TemporaryDirectory(prefix="svae_lab-parts-") as tmp:
         bundle, _ = seeded_bundle(args.method, robot.name, runs, Path(tmp) / args.method)
-        detector = Detector(bundle)
-        state = DecisionState(detector.spec.decision, period_s=1 / robot.system_rate_hz)
-        bound, step_count = detector._run, [0]
+        detectors = {backend: Detector(bundle, backend=backend) for backend in BACKENDS}
+        state = DecisionState(detectors["native"].spec.decision, period_s=1 / robot.system_rate_hz)
+        step_count = [0]
         model = onnx.load(str(bundle / "model.onnx"))
 
-    def step() -> None:
+    def step(detector: Detector) -> None:
         k = step_count[0] = step_count[0] + 1
         j = k % len(ranges)
         detector.step(ranges[j], float(speeds[j, 0]), float(speeds[j, 1]), t=k * 0.025)
 
     def python_only() -> None:
-        detector._run = lambda: None
-        step()
+        detector = detectors["native"]
+        bound, detector._run = detector._run, lambda: None
+        step(detector)
         detector._run = bound
 
     def decision() -> None:
@@ -117,8 +122,10 @@ def main() -> None:
         state.step(1, step_count[0] * 0.025)
 
     inputs = {"ranges": ranges[:1].copy(), "wheel_speeds": speeds[:1].astype(np.float32)}
-    parts = {"Detector.step": step, "ONNX Runtime call": bound, "Python around it": python_only,
-             "decision state": decision}  # fmt: skip
+    parts = {f"Detector.step, {backend}": functools.partial(step, detector)
+             for backend, detector in detectors.items()}  # fmt: skip
+    parts |= {f"the {backend} call": detector._run for backend, detector in detectors.items()}
+    parts |= {"Python around it": python_only, "decision state": decision}
     # Constant nodes become initializers when the session loads: no cut ends on one.
     ops = [(k, node) for k, node in enumerate(model.graph.node, 1) if node.op_type != "Constant"]
     for k, node in ops:

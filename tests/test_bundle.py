@@ -14,8 +14,9 @@ from bundle_factory import make_toy_bundle, toy_graph
 from svae_lab.deploy import Detector
 from svae_lab.deploy.bundle import BundleError, file_sha256, read_spec
 from svae_lab.deploy.decision import DecisionSettings
-from svae_lab.deploy.detector import ScanError, bound_run
+from svae_lab.deploy.detector import ScanError
 from svae_lab.deploy.graph import DetectorGraph
+from svae_lab.deploy.one_scan import onnxruntime_runner
 from svae_lab.deploy.spec import METADATA_KEY, Source
 from svae_lab.deploy.writer import write_bundle
 from svae_lab.robot import load_robot
@@ -70,8 +71,10 @@ def test_every_form_of_a_scan_gives_the_same_answer(toy):
     """`step`'s shortcut for a float (H,) array agrees with the general input checks."""
     detector = Detector(toy["root"] / "toy")
     ranges = scan()
-    expected = detector.predict_proba(ranges[None], np.array([[0.3, 0.31]]))["probs"][0]
-    forms = [ranges, ranges.astype(np.float64), ranges.tolist(), ranges[None], ranges[::-1][::-1]]
+    expected = detector.step(ranges, 0.3, 0.31).probs
+    batch = detector.predict_proba(ranges[None], np.array([[0.3, 0.31]]))["probs"][0]
+    np.testing.assert_allclose(expected, batch, rtol=1e-5, atol=1e-7)  # native or ONNX Runtime
+    forms = [ranges.astype(np.float64), ranges.tolist(), ranges[None], ranges[::-1][::-1]]
     for form in forms:
         np.testing.assert_array_equal(detector.step(form, 0.3, 0.31).probs, expected)
     signed = ranges.copy()
@@ -85,24 +88,28 @@ def test_every_form_of_a_scan_gives_the_same_answer(toy):
             detector.step(signed, 0.3, 0.31)
 
 
-def test_step_runs_the_graph_without_the_python_wrapper(toy):
-    """`step` calls onnxruntime's pybind11 run method with a RunOptions made once (a few µs less
-    than the Python wrapper); where a session has no such method, the public call. Both fill the
-    bound buffers as `predict_proba` computes the scan."""
-    detector = Detector(toy["root"] / "toy")
+def test_the_onnxruntime_step_runs_the_graph_without_the_python_wrapper(toy):
+    """With backend="onnxruntime", `step` calls onnxruntime's pybind11 run method with a
+    RunOptions made once (a few µs less than the Python wrapper); where a session has no such
+    method, the public call. Both fill the bound buffers as `predict_proba` computes the scan."""
+    detector = Detector(toy["root"] / "toy", backend="onnxruntime")
+    assert detector.backend == "onnxruntime"
     assert detector._run.func.__self__ is detector.session._sess  # the pinned onnxruntime has it
 
     class PublicOnly:  # what an onnxruntime whose wrapper keeps no `_sess` would look like
         def __init__(self, session):
+            self.io_binding = session.io_binding
             self.run_with_iobinding = session.run_with_iobinding
 
     expected = detector.predict_proba(scan(3)[None], np.array([[0.2, 0.25]]))
-    for run in [detector._run, bound_run(PublicOnly(detector.session), detector._binding)]:
-        detector._probs[:] = np.nan
-        detector._scan[:], detector._speed_pair[:] = scan(3), [0.2, 0.25]
-        run()
-        np.testing.assert_array_equal(detector._probs, expected["probs"][0])
-        np.testing.assert_array_equal(detector._latent[0], expected["mu"][0])
+    public = onnxruntime_runner(detector.spec, PublicOnly(detector.session))
+    assert public.run.func.__self__ is detector.session
+    for runner in [detector.runner, public]:
+        runner.outputs["probs"][:] = np.nan
+        runner.inputs["ranges"][0], runner.inputs["wheel_speeds"][0] = scan(3), [0.2, 0.25]
+        runner.run()
+        np.testing.assert_array_equal(runner.outputs["probs"], expected["probs"])
+        np.testing.assert_array_equal(runner.outputs["mu"], expected["mu"])
 
 
 def test_wrong_scan_length(toy):

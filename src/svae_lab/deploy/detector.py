@@ -19,9 +19,7 @@ k-of-n debounce. Without `t`, steps are one system period (1 / robot.system_rate
 
 from __future__ import annotations
 
-import functools
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -31,6 +29,7 @@ import onnxruntime as ort
 
 from svae_lab.deploy.bundle import check_graph_file, compare_with_graph, read_spec
 from svae_lab.deploy.decision import DecisionState
+from svae_lab.deploy.one_scan import open_runner, output_names
 from svae_lab.deploy.spec import METADATA_KEY, SPEC_FILE, BundleError, DetectorSpec, tensor_shapes
 
 if TYPE_CHECKING:
@@ -113,22 +112,6 @@ def open_session(bundle: str | Path, threads: int = 1) -> tuple[DetectorSpec, or
     return spec, session
 
 
-def bound_run(session: ort.InferenceSession, binding: ort.IOBinding) -> Callable[[], None]:
-    """`session.run_with_iobinding(binding)` as a callable of no arguments, a few µs cheaper.
-
-    onnxruntime's Python `run_with_iobinding` checks in Python what a CPU session never needs
-    (WebGPU graph capture) and passes run_options=None to its pybind11 method, whose argument
-    conversion then looks up an attribute of NoneType: an AttributeError raised, its message
-    formatted and cleared on every call. The pybind11 method with one `RunOptions` made here runs
-    the same graph on the same buffers (a default RunOptions is what None stands for). Where an
-    onnxruntime keeps no such method, the public call.
-    """
-    inner, inner_binding = getattr(session, "_sess", None), getattr(binding, "_iobinding", None)
-    if inner is None or inner_binding is None or not hasattr(inner, "run_with_iobinding"):
-        return functools.partial(session.run_with_iobinding, binding)
-    return functools.partial(inner.run_with_iobinding, inner_binding, ort.RunOptions())
-
-
 def _check_io(path: Path, spec: DetectorSpec, session: ort.InferenceSession) -> None:
     declared = {"inputs": spec.model.inputs, "outputs": spec.model.outputs}
     actual = {
@@ -153,13 +136,20 @@ class Detector:
     Args:
         bundle: the bundle folder (`model.onnx` + `detector.json`).
         robot: if given (a name, path or `RobotConfig`), refuse a bundle made for another robot.
-        threads: ONNX Runtime intra-op threads (1 is fastest for one scan).
+        threads: ONNX Runtime intra-op threads (1 is fastest for one scan), for `predict_proba`
+            and for `step` where it runs ONNX Runtime.
+        backend: what `step` runs the graph with: "auto" (the default), "native" or
+            "onnxruntime" (`deploy.one_scan`); `predict_proba` always runs ONNX Runtime.
 
     Not thread-safe: one Detector holds one run's decision state and one set of I/O buffers.
     """
 
     def __init__(
-        self, bundle: str | Path, robot: str | Path | RobotConfig | None = None, threads: int = 1
+        self,
+        bundle: str | Path,
+        robot: str | Path | RobotConfig | None = None,
+        threads: int = 1,
+        backend: str = "auto",
     ) -> None:
         self.bundle = Path(bundle)
         self.spec, self.session = open_session(self.bundle, threads)
@@ -176,28 +166,18 @@ class Detector:
         self.state = DecisionState(
             self.spec.decision, period_s=1.0 / self.spec.robot.system_rate_hz
         )
-        self._outputs = ["probs", "mu", "log_var"] if self.spec.generative else ["probs"]
+        self._outputs = output_names(self.spec)
         self._where = f"scan for bundle {self.bundle}"
-        # One scan at a time through buffers bound once (ONNX Runtime I/O binding): no input or
-        # output allocation per call, a few µs less than `session.run` (benchmarks/latency.py).
-        self._ranges = np.zeros((1, self.n_beams), np.float32)
-        self._speeds = np.zeros((1, 2), np.float32)
-        self._results = {name: np.zeros((1, self.spec.model.outputs[name][1]), np.float32)
-                         for name in self._outputs}  # fmt: skip
-        self._binding = self.session.io_binding()
-        self._bound = []  # the OrtValues share the arrays' memory and must outlive the binding
-        for name, array in [("ranges", self._ranges), ("wheel_speeds", self._speeds)]:
-            self._bound.append(ort.OrtValue.ortvalue_from_numpy(array))
-            self._binding.bind_ortvalue_input(name, self._bound[-1])
-        for name, array in self._results.items():
-            self._bound.append(ort.OrtValue.ortvalue_from_numpy(array))
-            self._binding.bind_ortvalue_output(name, self._bound[-1])
-        self._run = bound_run(self.session, self._binding)
-        # Row views of the buffers, made once: `step` indexes nothing per scan.
-        self._scan, self._speed_pair = self._ranges[0], self._speeds[0]  # (H,), (2,)
+        self.runner = open_runner(backend, self.bundle / self.spec.model.file, self.spec,
+                                  self.session)  # fmt: skip
+        self.backend = self.runner.backend
+        self._run = self.runner.run
+        # Row views of the runner's buffers, made once: `step` indexes nothing per scan.
+        self._scan = self.runner.inputs["ranges"][0]  # (H,)
+        self._speed_pair = self.runner.inputs["wheel_speeds"][0]  # (2,)
         self._scan_bits = self._scan.view(np.uint32)  # (H,) the same memory
-        self._probs = self._results["probs"][0]  # (C,)
-        self._latent = [self._results[name][0] for name in self._outputs[1:]]  # [mu, log_var] or []
+        self._probs = self.runner.outputs["probs"][0]  # (C,)
+        self._latent = [self.runner.outputs[name][0] for name in self._outputs[1:]]  # [mu, log_var]
 
     def clear(self) -> None:
         """Forget the decision state: the next scan starts a new run."""
