@@ -66,25 +66,27 @@ def _varint(data: bytes, pos: int) -> tuple[int, int]:
         shift += 7
 
 
-def _fields(data: bytes):
-    """(field number, wire type, value) of one message: ints, or bytes for length-delimited."""
+def _fields(data: memoryview):
+    """(field number, wire type, value) of one message: ints, or memoryviews of `data` (no copy)
+    for length-delimited and fixed-size fields."""
     pos = 0
     while pos < len(data):
         key, pos = _varint(data, pos)
         number, wire = key >> 3, key & 7
         if wire == VARINT:
             value, pos = _varint(data, pos)
-        elif wire == LENGTH:
+            yield number, wire, value
+            continue
+        if wire == LENGTH:
             size, pos = _varint(data, pos)
-            value, pos = data[pos : pos + size], pos + size
-            if pos > len(data):
-                raise UnsupportedGraph(f"field {number}: truncated protobuf message")
         elif wire in (FIXED64, FIXED32):
             size = 8 if wire == FIXED64 else 4
-            value, pos = data[pos : pos + size], pos + size
         else:
             raise UnsupportedGraph(f"field {number}: protobuf wire type {wire} is not read")
-        yield number, wire, value
+        if pos + size > len(data):
+            raise UnsupportedGraph(f"field {number}: truncated protobuf message")
+        yield number, wire, data[pos : pos + size]
+        pos += size
 
 
 def _int64(value: int) -> int:
@@ -102,7 +104,7 @@ def _ints(wire: int, value) -> list[int]:
     return out
 
 
-def _tensor(data: bytes) -> tuple[str, np.ndarray]:
+def _tensor(data: memoryview) -> tuple[str, np.ndarray]:
     dims, dtype_code, name, raw, floats, int64s = [], None, "", None, [], []
     for number, wire, value in _fields(data):
         if number == TENSOR_DIMS:
@@ -110,7 +112,7 @@ def _tensor(data: bytes) -> tuple[str, np.ndarray]:
         elif number == TENSOR_TYPE:
             dtype_code = value
         elif number == TENSOR_NAME:
-            name = value.decode()
+            name = str(value, "utf-8")
         elif number == TENSOR_RAW:
             raw = value
         elif number == TENSOR_FLOATS:
@@ -131,14 +133,16 @@ def _tensor(data: bytes) -> tuple[str, np.ndarray]:
         array = np.asarray(int64s, dtype)
     if array.size != int(np.prod(dims, dtype=np.int64)):
         raise UnsupportedGraph(f"tensor '{name}': {array.size} values for dims {dims}")
-    return name, array.astype(dtype.newbyteorder("="), copy=True).reshape(dims)
+    if not dtype.isnative:
+        array = array.astype(dtype.newbyteorder("="))
+    return name, array.reshape(dims)  # read-only, and a view of the model's bytes where it can
 
 
-def _attribute(data: bytes) -> tuple[str, object]:
+def _attribute(data: memoryview) -> tuple[str, object]:
     name, value = "", None
     for number, wire, item in _fields(data):
         if number == ATTR_NAME:
-            name = item.decode()
+            name = str(item, "utf-8")
         elif number == ATTR_F:
             value = struct.unpack("<f", item)[0]
         elif number == ATTR_I:
@@ -154,30 +158,33 @@ def _attribute(data: bytes) -> tuple[str, object]:
     return name, value
 
 
-def _node(data: bytes) -> Node:
+def _node(data: memoryview) -> Node:
     node = Node(op_type="", domain="", inputs=[], outputs=[])
     for number, _, value in _fields(data):
         if number == NODE_INPUT:
-            node.inputs.append(value.decode())
+            node.inputs.append(str(value, "utf-8"))
         elif number == NODE_OUTPUT:
-            node.outputs.append(value.decode())
+            node.outputs.append(str(value, "utf-8"))
         elif number == NODE_OP_TYPE:
-            node.op_type = value.decode()
+            node.op_type = str(value, "utf-8")
         elif number == NODE_DOMAIN:
-            node.domain = value.decode()
+            node.domain = str(value, "utf-8")
         elif number == NODE_ATTRIBUTE:
             name, attribute = _attribute(value)
             node.attributes[name] = attribute
     return node
 
 
-def _value_name(data: bytes) -> str:
-    return next((v.decode() for n, _, v in _fields(data) if n == VALUE_INFO_NAME), "")
+def _value_name(data: memoryview) -> str:
+    return next((str(v, "utf-8") for n, _, v in _fields(data) if n == VALUE_INFO_NAME), "")
 
 
 def read_graph(model: bytes) -> Graph:
-    """The graph of a serialised ONNX ModelProto (raises UnsupportedGraph, see the module)."""
-    graph_bytes = [value for number, wire, value in _fields(model)
+    """The graph of a serialised ONNX ModelProto (raises UnsupportedGraph, see the module).
+
+    The initializers are read-only views of `model` where their bytes allow it: reading a
+    graph holds no second copy of its weights."""
+    graph_bytes = [value for number, wire, value in _fields(memoryview(model))
                    if number == MODEL_GRAPH and wire == LENGTH]  # fmt: skip
     if not graph_bytes:
         raise UnsupportedGraph("the model holds no graph")
