@@ -1,6 +1,7 @@
 """One-scan latency when scans come at the sensor's rate, not back to back.
 
     python benchmarks/latency_paced.py [--method svae] [--scans 400] [--rate-hz 40]
+                                       [--backend auto|native|onnxruntime]
 
 `benchmarks/latency.py` steps the Detector back to back, so its weights, code and data stay in
 the caches from one scan to the next: the best case. On the robot the detector node steps once a
@@ -59,6 +60,7 @@ def main() -> None:
     parser.add_argument("--method", default="svae")
     parser.add_argument("--scans", type=int, default=400, help="scans for each way of waiting")
     parser.add_argument("--rate-hz", type=float, default=None, help="default: system_rate_hz")
+    parser.add_argument("--backend", default="auto", help="the Detector's (deploy/one_scan.py)")
     args = parser.parse_args()
 
     robot = load_robot("terrasentia")
@@ -66,11 +68,12 @@ def main() -> None:
     runs, ranges, speeds = simulated_scans(robot)
     turns = max(1, args.scans // TURN)
     paced = (len(WAYS) - 1) * turns * TURN / rate_hz
-    print(f"CPU: {cpu_name()}; load average before {os.getloadavg()[0]:.1f}; {args.method}, "
-          f"{turns * TURN} scans each way at {rate_hz:g} Hz (about {paced:.0f} s)")  # fmt: skip
     with tempfile.TemporaryDirectory(prefix="svae_lab-paced-") as tmp:
         bundle, _ = seeded_bundle(args.method, robot.name, runs, Path(tmp) / args.method)
-        detector = Detector(bundle)
+        detector = Detector(bundle, backend=args.backend)
+    print(f"CPU: {cpu_name()}; load average before {os.getloadavg()[0]:.1f}; {args.method}, "
+          f"{turns * TURN} scans each way at {rate_hz:g} Hz (about {paced:.0f} s), "
+          f"backend {detector.backend}")  # fmt: skip
     wall, cpu = time.perf_counter_ns, time.thread_time_ns
     period_ns = int(1e9 / rate_hz)
     for k in range(500):  # warm-up
