@@ -109,13 +109,16 @@ def test_native_steps_give_onnxruntimes_outputs(bundles, method):
             np.testing.assert_allclose(mine.log_var, theirs.log_var, rtol=1e-5, atol=1e-6)
 
 
-def tiny_model(nodes, initializers, width=4, outputs=("y",)):
-    """A one-row graph over input x of `width` floats."""
+def tiny_model(nodes, initializers, width=4, outputs=("y",), integers=None):
+    """A one-row graph over input x of `width` floats; `integers` are int64 initializers."""
+    tensors = [numpy_helper.from_array(np.asarray(value, np.float32), name)
+               for name, value in initializers.items()]  # fmt: skip
+    tensors += [numpy_helper.from_array(np.asarray(value, np.int64), name)
+                for name, value in (integers or {}).items()]  # fmt: skip
     graph = helper.make_graph(
         nodes, "tiny", [helper.make_tensor_value_info("x", TensorProto.FLOAT, [None, width])],
         [helper.make_tensor_value_info(name, TensorProto.FLOAT, None) for name in outputs],
-        [numpy_helper.from_array(np.asarray(value, np.float32), name)
-         for name, value in initializers.items()],
+        tensors,
     )  # fmt: skip
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8  # what the pinned onnxruntime reads (onnx writes a newer one)
@@ -161,6 +164,29 @@ def test_every_operator_of_the_subset_against_onnxruntime():
 
 
 @needs_native
+def test_the_authors_flags_operators_against_onnxruntime():
+    """Slice, ReduceMin, GreaterOrEqual and Cast, as the `authors_flags` x_l reading exports them
+    (a flag per sector: every beam of it at 25 cm or more), with negative and clamped slice ends."""
+    sectors = [(0, 2), (2, -1), (-3, 99)]  # [start, end) of each, as Slice reads them
+    nodes, integers = [], {"axis": [1], "one": [1]}
+    for k, (start, end) in enumerate(sectors):
+        nodes += [
+            helper.make_node("Slice", ["x", f"s{k}", f"e{k}", "axis", "one"], [f"sl{k}"]),
+            helper.make_node("ReduceMin", [f"sl{k}"], [f"min{k}"], axes=[1], keepdims=1),
+            helper.make_node("GreaterOrEqual", [f"min{k}", "clearance"], [f"ge{k}"]),
+            helper.make_node("Cast", [f"ge{k}"], [f"flag{k}"], to=TensorProto.FLOAT),
+        ]
+        integers |= {f"s{k}": [start], f"e{k}": [end]}
+    flags = [f"flag{k}" for k in range(len(sectors))]
+    nodes.append(helper.make_node("Concat", [*flags, "x"], ["y"], axis=1))
+    model = tiny_model(nodes, {"clearance": 0.25}, integers=integers)
+    for x in [np.float32([0.3, 0.25, 0.1, 2.0]), np.float32([np.inf, 0.5, 0.26, -np.inf])]:
+        (mine,), (theirs,) = run_both(model, x)
+        np.testing.assert_array_equal(mine, theirs)
+    assert theirs[:3].tolist() == [1.0, 1.0, 0.0]
+
+
+@needs_native
 @pytest.mark.parametrize(
     "node, constants, message",
     [
@@ -173,6 +199,9 @@ def test_every_operator_of_the_subset_against_onnxruntime():
         (helper.make_node("Sub", ["one", "x"], ["y"]), {"one": [1.0]}, "not a computed row"),
         (helper.make_node("MatMul", ["x", "w"], ["y"]), {"w": np.ones((3, 2))},
          "input of 4, weight 3"),
+        (helper.make_node("Cast", ["x"], ["y"], to=TensorProto.INT64), {}, "element type 7"),
+        (helper.make_node("ReduceMin", ["x"], ["y"], axes=[1], keepdims=0), {}, "keepdims"),
+        (helper.make_node("Slice", ["x", "two", "one"], ["y"]), {}, "must be an integer"),
     ],
 )  # fmt: skip
 def test_what_the_loop_cannot_run_is_named(node, constants, message):

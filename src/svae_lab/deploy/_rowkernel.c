@@ -1,7 +1,8 @@
 /* One row through a bundle's graph: the loop of `svae_lab.deploy.row_program`.
  *
- * `row_program.compile_graph` turns the float32 operators an exported bundle uses (Clip, Gemm,
- * MatMul, Relu, Add, Sub, Mul, Div, Concat, Softmax) into a list of steps over numpy buffers
+ * `row_program.compile_graph` turns the operators an exported bundle uses (Clip, Gemm, MatMul,
+ * Relu, Add, Sub, Mul, Div, Concat, Softmax; Slice, ReduceMin, GreaterOrEqual and Cast for the
+ * authors' x_l flags) into a list of steps over float32 numpy buffers
  * it owns; `Program(steps, keep).run()` executes them for one scan. No allocation, no Python
  * object and no dispatch per operator: for one scan ONNX Runtime's own cost per run and per
  * operator is about half of the SVAE's call (benchmarks/LATENCY.md), and its M = 1 product
@@ -19,7 +20,7 @@
 
 /* Must match row_program.STEP_DTYPE. */
 enum { OP_CLIP = 1, OP_GEMV = 2, OP_RELU = 3, OP_ADD = 4, OP_SUB = 5, OP_MUL = 6, OP_DIV = 7,
-       OP_COPY = 8, OP_SOFTMAX = 9, OP_LAST = OP_SOFTMAX };
+       OP_COPY = 8, OP_SOFTMAX = 9, OP_MIN = 10, OP_GE = 11, OP_LAST = OP_GE };
 
 typedef struct {
     int32_t op;
@@ -126,6 +127,14 @@ static void run_steps(const Step *steps, Py_ssize_t count) {
         case OP_DIV: for (int i = 0; i < n; i++) out[i] = a[i] / b[i * stride]; break;
         case OP_COPY: memmove(out, a, sizeof(float) * (size_t)n); break;
         case OP_SOFTMAX: softmax(p); break;
+        case OP_MIN: { /* over the row, into out[0] */
+            float least = a[0];
+            for (int i = 1; i < n; i++)
+                if (a[i] < least) least = a[i];
+            out[0] = least;
+            break;
+        }
+        case OP_GE: for (int i = 0; i < n; i++) out[i] = a[i] >= b[i * stride] ? 1.f : 0.f; break;
         }
     }
 }
@@ -170,7 +179,8 @@ static PyObject *program_new(PyTypeObject *type, PyObject *args, PyObject *kwarg
     for (Py_ssize_t s = 0; s < self->count; s++) {
         const Step *p = self->steps + s;
         if (p->op < OP_CLIP || p->op > OP_LAST || p->n <= 0 || p->k < 0 || !p->a || !p->out ||
-            (p->op != OP_RELU && p->op != OP_COPY && p->op != OP_SOFTMAX && !p->b)) {
+            (p->op != OP_RELU && p->op != OP_COPY && p->op != OP_SOFTMAX && p->op != OP_MIN &&
+             !p->b)) {
             PyErr_Format(PyExc_ValueError, "step %zd: op %d, n %d, k %d is not a step", s, p->op,
                          p->n, p->k);
             Py_DECREF(self);

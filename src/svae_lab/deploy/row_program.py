@@ -5,8 +5,9 @@
 
 For one scan ONNX Runtime spends about half of the SVAE's call on its own cost per run and per
 operator, and its M = 1 product reads one weight row at a time (benchmarks/LATENCY.md). The
-graphs `svae_lab.export` writes use ten float32 operators on (1, n) rows; this turns them into
-steps of the C loop in `_rowkernel.c`, over buffers allocated once, so that a scan costs the
+graphs `svae_lab.export` writes use fourteen operators on (1, n) rows (`HANDLERS`; the booleans
+of the authors' x_l flags are held as 0.0 / 1.0 until their Cast); this turns them into steps
+of the C loop in `_rowkernel.c`, over float32 buffers allocated once, so that a scan costs the
 products and nothing more. The arithmetic is the graph's, summed in another order: outputs
 agree with ONNX Runtime's to float32 rounding (about 1e-7), which `Detector` checks on every
 bundle it opens. A graph with anything else raises `UnsupportedGraph`, and `Detector` then runs
@@ -41,7 +42,8 @@ STEP_DTYPE = np.dtype(
     ]  # fmt: skip
 )
 OPCODES = {"Clip": 1, "Gemm": 2, "MatMul": 2, "Relu": 3, "Add": 4, "Sub": 5, "Mul": 6, "Div": 7,
-           "Concat": 8, "Softmax": 9}  # fmt: skip
+           "Concat": 8, "Softmax": 9, "ReduceMin": 10, "GreaterOrEqual": 11}  # fmt: skip
+COPY = "Concat"  # Concat's step copies a row: so do Slice and Cast
 ALIGN = 16  # floats: every buffer starts on a 64-byte line
 
 
@@ -69,6 +71,7 @@ class _Compiler:
         self.widths: dict[str, int] = {}
         self.rows: list[dict] = []  # steps, with the tensors they read and write by name
         self.keep: list[np.ndarray] = []  # constants in the layout the steps read
+        self.booleans: set[str] = set()  # rows of 0.0 / 1.0 that stand for a comparison's bools
         self.consumers: dict[str, int] = {}
         for node in graph.nodes:
             for name in node.inputs:
@@ -99,7 +102,15 @@ class _Compiler:
     def row(self, node: Node, name: str) -> int:
         if name not in self.widths:
             raise UnsupportedGraph(f"{node.op_type}: input '{name}' is not a computed row")
+        if name in self.booleans and node.op_type != "Cast":
+            raise UnsupportedGraph(f"{node.op_type}: input '{name}' is boolean")
         return self.widths[name]
+
+    def integers(self, node: Node, name: str) -> list[int]:
+        value = self.constants.get(name)
+        if value is None or value.dtype.kind != "i":
+            raise UnsupportedGraph(f"{node.op_type}: input '{name}' must be an integer constant")
+        return value.reshape(-1).tolist()
 
     def hold(self, array: np.ndarray) -> np.ndarray:
         self.keep.append(np.ascontiguousarray(array, np.float32))
@@ -117,8 +128,8 @@ class _Compiler:
                 raise UnsupportedGraph(f"operator {node.op_type}")
             getattr(self, HANDLERS[node.op_type])(node)
         for name in self.graph.outputs:
-            if name not in self.widths:
-                raise UnsupportedGraph(f"graph output '{name}' is not a computed row")
+            if name not in self.widths or name in self.booleans:
+                raise UnsupportedGraph(f"graph output '{name}' is not a computed float row")
 
     def _constant(self, node: Node) -> None:
         value = node.attributes.get("value")
@@ -210,7 +221,41 @@ class _Compiler:
             offset += width
         self.widths[node.outputs[0]] = offset
         for source, width, start in pieces:
-            self.step("Concat", width, (node.outputs[0], start), source)
+            self.step(COPY, width, (node.outputs[0], start), source)
+
+    def _slice(self, node: Node) -> None:
+        n = self.row(node, node.inputs[0])
+        starts, ends = (self.integers(node, name) for name in node.inputs[1:3])
+        axes = self.integers(node, node.inputs[3]) if len(node.inputs) > 3 else [0]
+        steps = self.integers(node, node.inputs[4]) if len(node.inputs) > 4 else [1]
+        if not (len(starts) == len(ends) == 1 and axes in ([1], [-1]) and steps == [1]):
+            raise UnsupportedGraph("Slice: one range along the row, step 1")
+        start, end = (min(max(i + n if i < 0 else i, 0), n) for i in (starts[0], ends[0]))
+        if end <= start:
+            raise UnsupportedGraph(f"Slice: empty range [{starts[0]}, {ends[0]}) of a row of {n}")
+        self.widths[node.outputs[0]] = end - start
+        self.step(COPY, end - start, node.outputs[0], (node.inputs[0], start))
+
+    def _reducemin(self, node: Node) -> None:
+        n = self.row(node, node.inputs[0])
+        axes = node.attributes.get("axes")  # opset < 18; an input from opset 18
+        if len(node.inputs) > 1:
+            axes = self.integers(node, node.inputs[1])
+        if axes not in ([1], [-1]) or node.attributes.get("keepdims", 1) != 1:
+            raise UnsupportedGraph(f"ReduceMin over axes {axes}: only along the row, keepdims")
+        self.widths[node.outputs[0]] = 1
+        self.step("ReduceMin", n, node.outputs[0], node.inputs[0])
+
+    def _greaterorequal(self, node: Node) -> None:
+        self._elementwise(node)
+        self.booleans.add(node.outputs[0])
+
+    def _cast(self, node: Node) -> None:
+        if node.attributes.get("to") != 1:  # TensorProto.FLOAT
+            raise UnsupportedGraph(f"Cast to element type {node.attributes.get('to')}")
+        n = self.row(node, node.inputs[0])  # a float row, or a comparison's 0.0 / 1.0
+        self.widths[node.outputs[0]] = n
+        self.step(COPY, n, node.outputs[0], node.inputs[0])
 
     def _softmax(self, node: Node) -> None:
         if node.attributes.get("axis", -1) not in (1, -1):
@@ -222,7 +267,9 @@ class _Compiler:
 
 HANDLERS = {"Constant": "_constant", "Clip": "_clip", "Gemm": "_gemm", "MatMul": "_matmul",
             "Relu": "_relu", "Add": "_elementwise", "Sub": "_elementwise", "Mul": "_elementwise",
-            "Div": "_elementwise", "Concat": "_concat", "Softmax": "_softmax"}  # fmt: skip
+            "Div": "_elementwise", "Concat": "_concat", "Softmax": "_softmax", "Slice": "_slice",
+            "ReduceMin": "_reducemin", "GreaterOrEqual": "_greaterorequal",
+            "Cast": "_cast"}  # fmt: skip
 
 
 def compile_graph(graph: Graph, input_widths: dict[str, int]) -> RowProgram:
