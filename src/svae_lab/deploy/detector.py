@@ -15,6 +15,10 @@ always raise `ScanError`.
 The decision is `deploy.decision.DecisionState` with the bundle's settings: a `reset`, or a gap in
 `t` larger than `decision.max_gap_s`, holds the previous decision (paper appendix B); optionally a
 k-of-n debounce. Without `t`, steps are one system period (1 / robot.system_rate_hz) apart.
+
+`step` runs the graph on the native one-scan loop where this install built it and the graph
+allows (`deploy/one_scan.py`: checked against ONNX Runtime when the bundle opens), else on ONNX
+Runtime; `detector.backend` says which. `predict_proba` runs whole batches on ONNX Runtime.
 """
 
 from __future__ import annotations

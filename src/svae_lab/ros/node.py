@@ -219,7 +219,8 @@ def main() -> None:
     # A large buffer, so that queue_size=1 drops old scans instead of reading them late.
     rospy.Subscriber(ros.scan_topic, LaserScan, on_scan, queue_size=1, buff_size=2**24)
     rospy.loginfo(
-        f"bundle {bundle} ({detector.spec.method}, robot {robot.name}): scans on "
+        f"bundle {bundle} ({detector.spec.method}, robot {robot.name}, one scan on "
+        f"{detector.backend}): scans on "
         f"{ros.scan_topic}, wheels on {ros.wheel_topic} ({wheel_type}), resets on "
         f"{ros.reset_topic}; publishing {', '.join(outputs.values())}"
     )
