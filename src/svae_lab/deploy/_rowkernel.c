@@ -8,6 +8,9 @@
  * operator is about half of the SVAE's call (benchmarks/LATENCY.md), and its M = 1 product
  * reads one weight row at a time where this one reads four against the same input.
  *
+ * `run()` keeps the GIL: a scan takes microseconds (svae_uni's about a millisecond), and a
+ * thread that took the GIL meanwhile could keep the scan waiting up to Python's switch interval.
+ *
  * The steps hold raw addresses. They are only ever built by row_program.py from arrays that
  * `keep` holds alive for the program's lifetime, and whose sizes it checked.
  */
