@@ -1,13 +1,16 @@
 """Per-scan latency of the ROS detector node, for one or more bundles, on a real roscore.
 
     python benchmarks/ros_latency.py BUNDLE [BUNDLE ...] [--run-index 0] [--rate 1.0]
+                                     [--backends auto]
 
 Simulates one run of the default simulator for the bundles' robot, writes it as a ROS 1 bag and,
 for each bundle, plays it to the node (`svae_lab.ros.demo`: roscore on a free loopback port,
 roslaunch, rosbag play/record), checks the node's answers against `svae_lab.predict` and prints
 the latency the node measured per scan (scan callback start → class, probabilities and decision
-published): p50, p99, max. Needs ROS 1 and `make ros-bridge`. Name the CPU beside the figures;
-the latency of one scan is sensitive to other load on the machine.
+published): p50, p99, max, for each of `--backends` (comma-separated values of the node's
+`~backend`; `native,onnxruntime` compares them on the same bag, one after the other). Needs ROS
+1 and `make ros-bridge`. Name the CPU beside the figures; the latency of one scan is sensitive
+to other load on the machine.
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("bundles", nargs="+", type=Path)
     parser.add_argument("--run-index", type=int, default=0, help="which simulated run to play")
     parser.add_argument("--rate", type=float, default=1.0, help="rosbag play's rate")
+    parser.add_argument("--backends", default="auto", help="the node's ~backend, comma-separated")
     args = parser.parse_args(argv)
     if reason := ros_unavailable():
         print(f"error: {reason}", file=sys.stderr)
@@ -60,15 +64,17 @@ def main(argv: list[str] | None = None) -> int:
         f"Hz), played at rate {args.rate:g}; CPU: {cpu_name()}"
     )
     print(
-        f"{'bundle':<28} {'method':<10} {'answered':>9} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8}"
+        f"{'bundle':<28} {'method':<10} {'backend':<12} {'answered':>9} {'p50 ms':>8} "
+        f"{'p99 ms':>8} {'max ms':>8}"
     )
     failed = False
-    for bundle in args.bundles:
-        result = run_demo(bundle, bag, work / bundle.name, args.rate)
+    for bundle, backend in [(b, k) for b in args.bundles for k in args.backends.split(",")]:
+        result = run_demo(bundle, bag, work / f"{bundle.name}-{backend}", args.rate, None, backend)
         p50, p99, worst = np.percentile(result.latency_ms, [50, 99, 100])
         method = read_spec(bundle).method
         answered = f"{len(result.latency_ms)}/{run.n_steps}"
-        print(f"{bundle.name:<28} {method:<10} {answered:>9} {p50:8.2f} {p99:8.2f} {worst:8.2f}")
+        print(f"{bundle.name:<28} {method:<10} {backend:<12} {answered:>9} {p50:8.2f} "
+              f"{p99:8.2f} {worst:8.2f}")  # fmt: skip
         for problem in result.mismatches():
             failed = True
             print(f"  MISMATCH with predict: {problem}")

@@ -11,8 +11,9 @@ Parameters (private, `~name`; every one but `bundle` has a default):
   (`std_msgs/Float32MultiArray`, one per class in the bundle's order), `decision_topic`
   (`std_msgs/Int8`, the held decision): default `/svae_lab/class`, `/svae_lab/probabilities`,
   `/svae_lab/decision`.
-- `threads` (ONNX Runtime, 1), `latency_log` (a CSV of each scan's stamp and latency; empty:
-  none), `log_every` (a latency summary every this many scans, 100).
+- `backend` (what runs each scan's graph: `auto`, the default, `native` or `onnxruntime`;
+  `deploy/one_scan.py`), `threads` (ONNX Runtime's, 1), `latency_log` (a CSV of each scan's
+  stamp and latency; empty: none), `log_every` (a latency summary every this many scans, 100).
 The scan subscriber has `queue_size=1` (a late scan is dropped, never queued behind), the wheel
 and reset subscribers keep a few messages. Scans are scored at the robot's system rate (those
 between two steps are skipped, as the importer skips them), each with what `stream.ScanStream`
@@ -133,9 +134,13 @@ def main() -> None:
         rospy.logfatal("parameter ~bundle is not set: give the bundle folder (_bundle:=PATH)")
         sys.exit(2)
     try:
-        detector = Detector(Path(bundle), threads=int(rospy.get_param("~threads", 1)))
+        detector = Detector(
+            Path(bundle),
+            threads=int(rospy.get_param("~threads", 1)),
+            backend=str(rospy.get_param("~backend", "auto")),
+        )
         robot = robot_from_parameters(rospy, detector)
-    except (BundleError, ConfigError) as error:
+    except (BundleError, ConfigError, ValueError) as error:  # ValueError: an unknown ~backend
         rospy.logfatal(str(error))
         sys.exit(2)
     ros = robot.ros
