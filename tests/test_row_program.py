@@ -202,6 +202,7 @@ def test_the_authors_flags_operators_against_onnxruntime():
         (helper.make_node("Cast", ["x"], ["y"], to=TensorProto.INT64), {}, "element type 7"),
         (helper.make_node("ReduceMin", ["x"], ["y"], axes=[1], keepdims=0), {}, "keepdims"),
         (helper.make_node("Slice", ["x", "two", "one"], ["y"]), {}, "must be an integer"),
+        (helper.make_node("Slice", ["x"], ["y"], starts=[0], ends=[2]), {}, "Slice \\['y'\\]"),
     ],
 )  # fmt: skip
 def test_what_the_loop_cannot_run_is_named(node, constants, message):

@@ -85,7 +85,13 @@ class StepCompiler:
                 raise UnsupportedGraph(f"operator {node.domain}.{node.op_type}")
             if node.op_type not in HANDLERS:
                 raise UnsupportedGraph(f"operator {node.op_type}")
-            getattr(self, HANDLERS[node.op_type])(node)
+            try:
+                getattr(self, HANDLERS[node.op_type])(node)
+            except (IndexError, KeyError, TypeError, ValueError) as error:
+                if isinstance(error, UnsupportedGraph):
+                    raise
+                # a node of another opset's form (attributes for inputs, inputs missing)
+                raise UnsupportedGraph(f"{node.op_type} {node.outputs}: {error!r}") from None
         for name in self.graph.outputs:
             if name not in self.widths or name in self.booleans:
                 raise UnsupportedGraph(f"graph output '{name}' is not a computed float row")
