@@ -5,8 +5,8 @@
 
 Both are buffers filled in place and a call of no arguments, made once per Detector:
 - `native` (`row_program.py`): the graph's operators compiled for one row and run by the C
-  loop of `_rowkernel.c`; about half of ONNX Runtime's time per SVAE scan
-  (benchmarks/latency.py). It is opened only after it gave ONNX Runtime's outputs, within
+  loop of `_rowkernel.c`; for the SVAE about half of ONNX Runtime's call and 0.6 of its whole
+  step (benchmarks/latency_parts.py). It is opened only after it gave ONNX Runtime's outputs, within
   `AGREEMENT`, on `N_PROBES` seeded scans; a bundle where it does not is refused.
 - `onnxruntime`: the session's run on I/O buffers bound once.
 `auto` takes `native` where this install built it and the graph uses only what it runs (every
