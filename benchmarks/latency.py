@@ -56,6 +56,7 @@ import torch
 from svae_lab.builders import build_model
 from svae_lab.data.features import FeatureStats, run_features
 from svae_lab.deploy import Detector
+from svae_lab.deploy.bundle import read_spec
 from svae_lab.deploy.decision import DecisionState
 from svae_lab.deploy.detector import check_scans
 from svae_lab.deploy.graph import DetectorGraph
@@ -279,7 +280,7 @@ def main() -> None:
             backends = ["native"] if native_available() else []
             steppers = [(name, Detector(bundle, threads=1, backend=name).step)
                         for name in [*backends, "onnxruntime"]]  # fmt: skip
-            steppers.append(("torch eager", EagerDetector(graph, Detector(bundle).spec).step))
+            steppers.append(("torch eager", EagerDetector(graph, read_spec(bundle)).step))
             batch = batch_throughput(Detector(bundle, threads=args.batch_threads), ranges, speeds)
             for backend, step in steppers:
                 elapsed, on_cpu, collections = time_steps(

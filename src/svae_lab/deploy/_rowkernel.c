@@ -5,7 +5,7 @@
  * authors' x_l flags) into a list of steps over float32 numpy buffers
  * it owns; `Program(steps, keep).run()` executes them for one scan. No allocation, no Python
  * object and no dispatch per operator: for one scan ONNX Runtime's own cost per run and per
- * operator is about half of the SVAE's call (benchmarks/LATENCY.md), and its M = 1 product
+ * operator is about a quarter of the SVAE's call (benchmarks/LATENCY.md), and its M = 1 product
  * reads one weight row at a time where this one reads four against the same input.
  *
  * `run()` keeps the GIL: a scan takes microseconds (svae_uni's about a millisecond), and a
@@ -200,18 +200,9 @@ static PyObject *program_run(Program *self, PyObject *Py_UNUSED(ignored)) {
     Py_RETURN_NONE;
 }
 
-static PyObject *program_len(Program *self, void *Py_UNUSED(closure)) {
-    return PyLong_FromSsize_t(self->count);
-}
-
 static PyMethodDef program_methods[] = {
     {"run", (PyCFunction)program_run, METH_NOARGS, "Run the steps once (one scan)."},
     {NULL, NULL, 0, NULL},
-};
-
-static PyGetSetDef program_getset[] = {
-    {"n_steps", (getter)program_len, NULL, "How many steps run per scan.", NULL},
-    {NULL, NULL, NULL, NULL, NULL},
 };
 
 static PyTypeObject ProgramType = {
@@ -223,7 +214,6 @@ static PyTypeObject ProgramType = {
     .tp_new = program_new,
     .tp_dealloc = (destructor)program_dealloc,
     .tp_methods = program_methods,
-    .tp_getset = program_getset,
 };
 
 static struct PyModuleDef module = {

@@ -1,6 +1,6 @@
 """What runs a bundle's graph for one scan: the compiled row program, or ONNX Runtime.
 
-    runner = open_runner("auto", bundle_path, spec, session)
+    runner = open_runner("auto", graph_path, spec, session)
     runner.inputs["ranges"][0] = scan;  runner.run();  runner.outputs["probs"][0]    # (C,)
 
 Both are buffers filled in place and a call of no arguments, made once per Detector:
@@ -42,7 +42,7 @@ class ScanRunner:
     inputs: dict[str, np.ndarray]
     outputs: dict[str, np.ndarray]
     run: Callable[[], None]
-    keep: object = None  # what the buffers' memory must outlive
+    keep: object = None  # ONNX Runtime's OrtValues, which the bound buffers must outlive
 
 
 def output_names(spec: DetectorSpec) -> list[str]:
@@ -52,13 +52,16 @@ def output_names(spec: DetectorSpec) -> list[str]:
 def open_runner(
     backend: str, path: Path, spec: DetectorSpec, session: ort.InferenceSession
 ) -> ScanRunner:
-    """The runner `backend` names for the bundle's graph at `path` (see the module docstring)."""
+    """The runner `backend` names for the bundle's graph at `path`, which `session` loaded
+    (see the module docstring)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     if backend == "onnxruntime":
         return onnxruntime_runner(spec, session)
+    # Read again, and hashed again, rather than read once for both: ONNX Runtime parses its own
+    # copy, and holding the bytes while it did raised a svae_uni Detector's peak by 20 MiB.
     model = path.read_bytes()
-    if hashlib.sha256(model).hexdigest() != spec.model.sha256:  # what the session checked
+    if hashlib.sha256(model).hexdigest() != spec.model.sha256:  # what open_session checked
         raise BundleError(f"{path}: changed while the bundle was being opened")
     try:
         graph = read_graph(model)
@@ -67,7 +70,7 @@ def open_runner(
         if backend == "native":
             raise BundleError(f"{path}: the native one-scan loop cannot run it: {why}") from None
         return onnxruntime_runner(spec, session)
-    runner = ScanRunner("native", program.inputs, program.outputs, program.run, program)
+    runner = ScanRunner("native", program.inputs, program.outputs, program.run)
     _check_against(runner, path, spec, session)
     return runner
 

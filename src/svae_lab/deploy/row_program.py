@@ -3,8 +3,8 @@
     program = compile_graph(read_graph(model_bytes), {"ranges": 1080, "wheel_speeds": 2})
     program.inputs["ranges"][:] = scan;  program.run();  program.outputs["probs"]   # (1, C)
 
-For one scan ONNX Runtime spends about half of the SVAE's call on its own cost per run and per
-operator, and its M = 1 product reads one weight row at a time (benchmarks/LATENCY.md). The
+For one scan ONNX Runtime spends about a quarter of the SVAE's call on its own cost per run
+and per operator, and its M = 1 product reads one weight row at a time (benchmarks/LATENCY.md). The
 graphs `svae_lab.export` writes use fourteen operators on (1, n) rows (`row_steps.HANDLERS`;
 the booleans of the authors' x_l flags are held as 0.0 / 1.0 until their Cast). This turns
 them into steps of the C loop in `_rowkernel.c` (`row_steps.py`), lays their rows out in one
@@ -51,8 +51,7 @@ class RowProgram:
 
     inputs: dict[str, np.ndarray]
     outputs: dict[str, np.ndarray]
-    run: Callable[[], None]
-    n_steps: int
+    run: Callable[[], None]  # keeps the C program, and so the buffers and constants, alive
 
 
 def compile_graph(graph: Graph, input_widths: dict[str, int]) -> RowProgram:
@@ -89,5 +88,4 @@ def compile_graph(graph: Graph, input_widths: dict[str, int]) -> RowProgram:
         inputs={name: view(name) for name in input_widths},
         outputs={name: view(name) for name in graph.outputs},
         run=program.run,
-        n_steps=program.n_steps,
     )

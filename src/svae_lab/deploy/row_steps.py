@@ -16,9 +16,10 @@ import numpy as np
 
 from svae_lab.deploy.onnx_reader import Graph, Node, UnsupportedGraph
 
-OPCODES = {"Clip": 1, "Gemm": 2, "MatMul": 2, "Relu": 3, "Add": 4, "Sub": 5, "Mul": 6, "Div": 7,
-           "Concat": 8, "Softmax": 9, "ReduceMin": 10, "GreaterOrEqual": 11}  # fmt: skip
-COPY = "Concat"  # Concat's step copies a row: so do Slice and Cast
+# The C loop's operations (OP_* of _rowkernel.c). A product is a Gemm's or a MatMul's; Concat,
+# Slice and Cast are copies of a row.
+OPCODES = {"Clip": 1, "Gemm": 2, "Relu": 3, "Add": 4, "Sub": 5, "Mul": 6, "Div": 7, "Copy": 8,
+           "Softmax": 9, "ReduceMin": 10, "GreaterOrEqual": 11}  # fmt: skip
 
 
 class StepCompiler:
@@ -186,7 +187,7 @@ class StepCompiler:
             offset += width
         self.widths[node.outputs[0]] = offset
         for source, width, start in pieces:
-            self.step(COPY, width, (node.outputs[0], start), source)
+            self.step("Copy", width, (node.outputs[0], start), source)
 
     def _slice(self, node: Node) -> None:
         n = self.row(node, node.inputs[0])
@@ -199,7 +200,7 @@ class StepCompiler:
         if end <= start:
             raise UnsupportedGraph(f"Slice: empty range [{starts[0]}, {ends[0]}) of a row of {n}")
         self.widths[node.outputs[0]] = end - start
-        self.step(COPY, end - start, node.outputs[0], (node.inputs[0], start))
+        self.step("Copy", end - start, node.outputs[0], (node.inputs[0], start))
 
     def _reducemin(self, node: Node) -> None:
         n = self.row(node, node.inputs[0])
@@ -220,7 +221,7 @@ class StepCompiler:
             raise UnsupportedGraph(f"Cast to element type {node.attributes.get('to')}")
         n = self.row(node, node.inputs[0])  # a float row, or a comparison's 0.0 / 1.0
         self.widths[node.outputs[0]] = n
-        self.step(COPY, n, node.outputs[0], node.inputs[0])
+        self.step("Copy", n, node.outputs[0], node.inputs[0])
 
     def _softmax(self, node: Node) -> None:
         if node.attributes.get("axis", -1) not in (1, -1):
