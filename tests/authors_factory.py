@@ -14,16 +14,23 @@ def write_authors_run(
     t0: float = 100.0,
     gap_at: int | None = None,
     lidar_header: str | None = None,
+    ranges_mm=None,
 ) -> tuple[Path, Path]:
-    """One run in the authors' layout: LiDAR at 40 Hz in mm, system lines at 5 Hz."""
+    """One run in the authors' layout: LiDAR at 40 Hz in mm, system lines at 5 Hz.
+
+    `ranges_mm` ((n_system, 1081) integers) gives the ranges of the 8 LiDAR lines of each system
+    period; by default they count up from 1000 mm, with r_5 = 0 (no return)."""
     (root / "lidar").mkdir(parents=True, exist_ok=True)
     (root / "system").mkdir(parents=True, exist_ok=True)
     n_system = len(authors_labels)
     lidar_lines = [lidar_header] if lidar_header else []
     for j in range(8 * n_system):
         t = t0 + j / 40 + (30.0 if gap_at is not None and j >= 8 * gap_at else 0.0)
-        ranges = [1000 + j + k for k in range(N_RANGES)]
-        ranges[5] = 0  # no return
+        if ranges_mm is None:
+            ranges = [1000 + j + k for k in range(N_RANGES)]
+            ranges[5] = 0  # no return
+        else:
+            ranges = ranges_mm[j // 8].tolist()
         lidar_lines.append(",".join([f"{t:.3f}"] + [str(r) for r in ranges]))
     lidar = root / "lidar" / f"{name}.csv"
     lidar.write_text("\n".join(lidar_lines) + "\n")

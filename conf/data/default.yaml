@@ -22,6 +22,12 @@ sector_noise: 0.4         # copies: sector features × (1 + 0.4 ε)
 #   mean (default): the paper's text, eq. 6: [v_left, v_right, mean clipped distance per sector]
 #   authors_flags:  the authors' code: [25 cm clearance flag per sector, v_left, v_right]
 sector_features: mean
+# x_l standardised with training-set statistics (saved with the model); false: as read, as in the
+# authors' code (their flags 0/1 and wheel speeds in m/s enter the classifier unscaled)
+standardize_x_l: true
+# Which steps a class with keep < 1 keeps: random (drawn with split_seed) | stride (every k-th in
+# order, k = 1 / keep: the authors' `count % 7 == 0`)
+undersampling: random
 # Where the scans live while training (DESIGN.md §3; README "Data"): the batches are the same.
 #   memory: every run read into float32 arrays (fastest while they fit)
 #   mmap:   an Arrow IPC cache of the run logs, written once beside them (cache/), memory-mapped;

@@ -175,16 +175,17 @@ class RunLogger(MLFlowLogger):
 
 def build_trainer(
     cfg: DictConfig, method: str, model: FailureIdentifier, logger: Any, root_dir: Path
-) -> tuple[L.Trainer, BestWeights]:
-    """The Trainer of `cfg.trainer` with the selection of `cfg.select_metric`."""
+) -> tuple[L.Trainer, BestWeights | None]:
+    """The Trainer of `cfg.trainer` with the selection of `cfg.select_metric`; without one
+    (`select_metric: null`, the paper's protocol) no selection: the last epoch is tested."""
     quiet_lightning()
     trainer_args = OmegaConf.to_container(cfg.trainer, resolve=True)
     trainer_args.pop("max_epochs")
-    best = BestWeights(cfg.select_metric)
+    best = BestWeights(cfg.select_metric) if cfg.select_metric is not None else None
     trainer = L.Trainer(
         max_epochs=planned_epochs(cfg, method, model),
         logger=logger,
-        callbacks=[best, *progress_callbacks(trainer_args)],
+        callbacks=[*([best] if best else []), *progress_callbacks(trainer_args)],
         enable_checkpointing=False,
         default_root_dir=root_dir,
         **trainer_args,

@@ -56,19 +56,25 @@ def config_problems(cfg: DictConfig) -> Iterator[str]:
         yield f"seed: {cfg.seed!r} is not an integer"
     if cfg.get("threads") is not None and not (_is_int(cfg.threads) and cfg.threads > 0):
         yield f"threads: {cfg.threads!r}, expected a positive integer or null"
-    if cfg.select_metric not in SELECTABLE_METRICS:
+    if cfg.select_metric is not None and cfg.select_metric not in SELECTABLE_METRICS:
         yield (
             f"select_metric: {cfg.select_metric!r} is not a validation metric to maximise; "
-            f"expected one of {', '.join(SELECTABLE_METRICS)}"
+            f"expected one of {', '.join(SELECTABLE_METRICS)}, or null to test the last epoch"
         )
     for key in ("batch_size", "eval_batch_size"):
         value = cfg.data[key]
         if not (_is_int(value) and value > 0):
             yield f"data.{key}: {value!r}, expected a positive integer"
-    for key in ("test_fraction", "val_fraction"):
-        value = cfg.data[key]
-        if not (_is_number(value) and 0 < value < 1):
-            yield f"data.{key}: {value!r}, expected a fraction strictly between 0 and 1"
+    test_fraction, val_fraction = cfg.data.test_fraction, cfg.data.val_fraction
+    if not (_is_number(test_fraction) and 0 < test_fraction < 1):
+        yield f"data.test_fraction: {test_fraction!r}, expected a fraction strictly between 0 and 1"
+    if not (_is_number(val_fraction) and 0 <= val_fraction < 1):
+        yield f"data.val_fraction: {val_fraction!r}, expected a fraction in [0, 1)"
+    if cfg.select_metric is not None and val_fraction == 0:
+        yield (
+            f"select_metric: {cfg.select_metric!r} selects on validation runs, but "
+            f"data.val_fraction is 0; set select_metric=null (test the last epoch) or a fraction"
+        )
     max_epochs = cfg.trainer.get("max_epochs")
     if max_epochs is not None and not (_is_int(max_epochs) and max_epochs > 0):
         yield f"trainer.max_epochs: {max_epochs!r}, expected a positive integer"

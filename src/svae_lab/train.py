@@ -5,8 +5,9 @@
     python -m svae_lab.train robot=orchard_scout data.path=logs/my_runs  # another robot's logs
 
 `train(cfg)` is a plain function returning the test metrics (tests call it); the Hydra main only
-wraps it and returns the selection metric for sweepers. The weights of the epoch with the best
-`select_metric` on the validation runs are tested once, at the end.
+wraps it and returns the selection metric for sweepers. The weights of the last epoch are tested
+once, at the end (the paper's protocol); with `select_metric=val/avg_acc` those of the epoch with
+the best value on the validation runs instead.
 """
 
 from __future__ import annotations
@@ -76,7 +77,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
         trainer, best = build_trainer(cfg, method, model, logger, Path(tmp))
         report(f"training, {trainer.max_epochs} epochs")
         trainer.fit(model, datamodule=datamodule)
-        best_score = best.restore(model)
+        best_score = best.restore(model) if best else None  # else the last epoch's weights
         (tested,) = trainer.test(model, datamodule=datamodule, verbose=False)
         metrics = {key: float(value) for key, value in tested.items()}
         metrics |= run_test_scores(  # events, anomaly AP, calibration (README)
@@ -85,7 +86,9 @@ def train(cfg: DictConfig) -> dict[str, float]:
             Path(tmp) / "scores" if cfg.tracking.log_artifacts else None,
             calibrate=cfg.model.get("calibrate", "none"),
         )  # fmt: skip
-        metrics[f"best/{cfg.select_metric}"] = best_score
+        if best:
+            metrics[f"best/{cfg.select_metric}"] = best_score
+            metrics["best/epoch"] = best.best_epoch
         metrics["time/train_s"] = time.perf_counter() - started
         run.log_metrics(metrics, step=trainer.global_step)
         run.log_config()
@@ -144,7 +147,7 @@ def compose_config(overrides: Sequence[str] = (), return_hydra_config: bool = Fa
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="train")
 def main(cfg: DictConfig) -> float:
     metrics = train(cfg)
-    return metrics[f"best/{cfg.select_metric}"]
+    return metrics.get(f"best/{cfg.select_metric}")  # None without selection
 
 
 if __name__ == "__main__":

@@ -20,6 +20,8 @@ import numpy as np
 
 from svae_lab.config_error import ConfigError
 
+UNDERSAMPLING_MODES = ("random", "stride")
+
 
 @dataclass
 class ClassBalance:
@@ -62,15 +64,25 @@ def balance_rules(
 
 
 def balance_plan(
-    y: np.ndarray, rules: Sequence[ClassBalance], seed: int
+    y: np.ndarray, rules: Sequence[ClassBalance], seed: int, undersampling: str = "random"
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Rows of (N,) labels `y` kept as originals, and the rows to copy with noise."""
+    """Rows of (N,) labels `y` kept as originals, and the rows to copy with noise.
+
+    A class with keep < 1 keeps `round(keep × n)` of its rows drawn at random with `seed`
+    (`undersampling="random"`), or every k-th of its rows in order, k = round(1 / keep), from
+    the first (`"stride"`: the authors' `count % 7 == 0` over the normal steps of their files).
+    """
+    if undersampling not in UNDERSAMPLING_MODES:
+        raise ValueError(f"undersampling: one of {UNDERSAMPLING_MODES}, got {undersampling!r}")
     rng = np.random.default_rng(seed)
     kept, copies = [], []
     for label, rule in enumerate(rules):
         rows = np.flatnonzero(y == label)
-        n_keep = max(1, round(rule.keep * len(rows))) if len(rows) else 0
-        rows = np.sort(rng.choice(rows, size=n_keep, replace=False))
+        if undersampling == "stride" and rule.keep < 1:
+            rows = rows[:: max(1, round(1 / rule.keep))]
+        else:
+            n_keep = max(1, round(rule.keep * len(rows))) if len(rows) else 0
+            rows = np.sort(rng.choice(rows, size=n_keep, replace=False))
         kept.append(rows)
         copies.extend([rows] * (rule.copies - 1))
     empty = np.zeros(0, np.int64)

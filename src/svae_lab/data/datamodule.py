@@ -32,6 +32,7 @@ from hydra.core.config_store import ConfigStore
 
 from svae_lab.config import ConfigError
 from svae_lab.data.balance import (
+    UNDERSAMPLING_MODES,
     ClassBalance,
     CopyNoise,
     balance_plan,
@@ -74,6 +75,10 @@ class DataSettings:
     range_noise: float = 0.1
     sector_noise: float = 0.4
     sector_features: str = "mean"
+    # x_l standardised with training-set statistics (the paper's eq. 6 mixes speeds in m/s with
+    # [0, 1] distances); false feeds it as read, as the authors' code does
+    standardize_x_l: bool = True
+    undersampling: str = "random"  # which steps a class with keep < 1 keeps (`balance_plan`)
     storage: str = "auto"  # memory, mmap or auto (module docstring); the module's storage_used
     mmap_threshold_gb: float = 1.0
 
@@ -90,6 +95,11 @@ class DataSettings:
                 f"got {self.augmentation!r}"
             )
         check_sector_features(self.sector_features)
+        if self.undersampling not in UNDERSAMPLING_MODES:
+            raise ConfigError(
+                f"data.undersampling: must be one of {list(UNDERSAMPLING_MODES)}, "
+                f"got {self.undersampling!r}"
+            )
         if self.batch_size <= 0:
             raise ConfigError(f"data.batch_size: must be a positive integer, got {self.batch_size}")
 
@@ -178,9 +188,11 @@ class FieldDataModule(L.LightningDataModule):
         self.val_split = gather(self.run_split.val)
         self.test_split = gather(self.run_split.test)
         self.dataset = Dataset(self.path, info, runs=[])  # see docstring
-        self.stats = FeatureStats.fit(self.train_split.x_l)
+        x_l = self.train_split.x_l
+        fit = FeatureStats.fit if settings.standardize_x_l else FeatureStats.identity
+        self.stats = fit(x_l)
         self._balanced_originals, self._copy_rows = balance_plan(
-            self.train_split.y, self.class_balance, settings.split_seed
+            self.train_split.y, self.class_balance, settings.split_seed, settings.undersampling
         )
         if settings.augmentation != "fresh":  # drawn once; "fresh" draws them each epoch instead
             self._fixed_copies = self._copies(np.random.default_rng(self.seed))

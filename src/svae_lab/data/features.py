@@ -12,7 +12,8 @@
     and truncated to an integer, so a flag is 1 only when nothing in the sector is within 25 cm
     (no return, +inf, counts as clear).
   Its standardisation uses training-set statistics only (`FeatureStats`), which are saved with
-  every model.
+  every model; `data.standardize_x_l=false` keeps it as read (identity statistics), as the
+  authors' code does.
 """
 
 from __future__ import annotations
@@ -133,6 +134,11 @@ class FeatureStats:
         # A constant feature (e.g. a sector that never sees anything) must not divide by zero.
         std = np.where(std < 1e-6, 1.0, std)
         return cls(mean=x_l.mean(axis=0).tolist(), std=std.tolist())
+
+    @classmethod
+    def identity(cls, x_l: np.ndarray) -> FeatureStats:
+        """Statistics that leave (N, L) x_l as it is (`data.standardize_x_l=false`)."""
+        return cls(mean=[0.0] * x_l.shape[1], std=[1.0] * x_l.shape[1])
 
     def apply(self, x_l: np.ndarray) -> np.ndarray:
         mean = np.asarray(self.mean, dtype=np.float32)

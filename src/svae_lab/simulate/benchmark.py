@@ -42,12 +42,19 @@ def default_cache_dir() -> Path:
     return Path(os.environ.get(CACHE_ENV) or PROJECT_DIR / ".cache" / "datasets")
 
 
+NOT_SIMULATED = ("ros", "clip_m", "sectors_deg", "balance")
+"""Robot config keys that the simulator does not read (the preview's clip only draws)."""
+
+
 def benchmark_key(robot: RobotConfig, sim: SimulatorConfig) -> str:
     """A short hash of everything that decides the generated data."""
     payload = json.dumps(
         {
-            # The robot's ROS topic names do not change what is simulated.
-            "robot": {key: value for key, value in asdict(robot).items() if key != "ros"},
+            # Neither the robot's ROS topics nor its preprocessing and training settings change
+            # what is simulated: a protocol that clips at another distance reads the same data.
+            "robot": {
+                key: value for key, value in asdict(robot).items() if key not in NOT_SIMULATED
+            },
             "simulator": asdict(sim),
             "version": SIMULATOR_VERSION,
         },
