@@ -267,6 +267,30 @@ def test_table1_beside_the_paper_has_its_figures_and_the_differences(paper_repor
     assert "Beside the paper's Table 1" in (paper_report / "report.md").read_text()
 
 
+def test_table1_worst_seed_shows_each_rows_lowest_value(paper_report):
+    rows = _read_csv(paper_report / "tables" / "table1_worst_seed.csv")
+    assert list(rows) == ["mlp", "svae"]
+    # svae's two seeds: untraversable 60 ± 20/√2, so 50 and 70; its worst is 50
+    assert float(rows["svae"]["untraversable obstacle mean"]) == pytest.approx(50.0)
+    assert float(rows["svae"]["kappa mean"]) == pytest.approx(0.80)
+    assert float(rows["mlp"]["untraversable obstacle mean"]) == pytest.approx(10.0)
+    assert rows["svae"]["untraversable obstacle std"] == ""  # a minimum, not a spread
+    assert "Worst seed of each row" in (paper_report / "report.md").read_text()
+
+
+def test_findings_are_checked_on_the_sweep_beside_the_paper(paper_report):
+    text = (paper_report / "report.md").read_text()
+    section = text[text.index("### Findings of the paper on this sweep") :]
+    # mlp (60.5) against svae (75.25): svae best, mlp lowest; no svae_uni, vae_mlp or pca_mlr
+    assert "| SVAE has the best average accuracy | ✓ svae 75.2, next mlp 60.5 |" in section
+    assert "| MLP has the lowest average accuracy | ✓ mlp 60.5, next svae 75.2 |" in section
+    assert (
+        "| normal ≥ 96 % for every method | ✗ lowest mlp 92.0 | ✓ lowest pca_mlr 97.9 |" in section
+    )
+    assert "multi-modal beats uni-modal" not in section  # no svae_uni in this sweep
+    assert "5 of 6 findings hold on this sweep." in section
+
+
 def test_cost_table_has_time_per_run_and_recon_error_where_there_is_one(paper_report):
     rows = _read_csv(paper_report / "tables" / "cost.csv")
     seeds = {"mlp": [10.0, 20.0, 30.0], "svae": [10.0, 20.0]}

@@ -17,7 +17,7 @@ from svae_lab.report.tables import confusion_table, to_markdown, write_table
 from svae_lab.robot import OBSTACLE_EVENTS
 
 
-def _confusions(
+def seed_confusions(
     group: Group, artifacts: figures.Artifacts, class_names: list[str]
 ) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """(S, C, C) percent (columns actual), (S, C, C) counts (rows actual), runs without one."""
@@ -50,7 +50,7 @@ def add_appendix_a(
         "",
         "In % of the actual class: columns actual, rows predicted.",
     )
-    confusions = {group.label: _confusions(group, artifacts, class_names) for group in groups}
+    confusions = {group.label: seed_confusions(group, artifacts, class_names) for group in groups}
     for group in groups:
         percent, _, lacking = confusions[group.label]
         doc.add(f"### {group.label} (n = {len(percent)})")

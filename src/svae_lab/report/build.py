@@ -22,6 +22,7 @@ from svae_lab import tracking
 from svae_lab.report import figures
 from svae_lab.report.appendix_a import add_appendix_a
 from svae_lab.report.evaluation import add_event_sections
+from svae_lab.report.findings import add_findings
 from svae_lab.report.header import STD_NOTE, header_lines, report_name
 from svae_lab.report.markdown import Markdown
 from svae_lab.report.paper import beside_paper
@@ -33,7 +34,13 @@ from svae_lab.report.runs import (
     sweep_class_names,
     sweep_obstacle_classes,
 )
-from svae_lab.report.tables import cost_table, results_table, to_markdown, write_table
+from svae_lab.report.tables import (
+    cost_table,
+    results_table,
+    to_markdown,
+    worst_seed_table,
+    write_table,
+)
 
 
 def _figures(
@@ -162,6 +169,11 @@ def write_report(
     if group_by == "method" and (paper := beside_paper(table, class_names)) is not None:
         doc.add("### Beside the paper's Table 1 (field data)", "", to_markdown(paper))
         doc.files(write_table(paper, report_dir / "tables", "table1_beside_paper"))
+    worst = worst_seed_table(groups, class_names, corner=group_by)
+    doc.add(f"### {worst.title}", "", to_markdown(worst))
+    doc.files(write_table(worst, report_dir / "tables", "table1_worst_seed"))
+    if group_by == "method":
+        add_findings(doc, client, groups, table, class_names)
     doc.add("Seeds per row:", "", *(f"- {group.status_line()}" for group in groups))
     cost = cost_table(groups, ddof, corner=group_by)
     doc.add("## Training time and reconstruction error", "", to_markdown(cost))

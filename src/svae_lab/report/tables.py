@@ -76,6 +76,28 @@ def results_table(
     )
 
 
+def worst_seed_table(groups: list[Group], class_names: list[str], corner: str = "method") -> Table:
+    """Table 1's columns at each row's worst seed (lowest accuracy or kappa), with that seed,
+    so that a collapsed seed shows without opening MLflow."""
+    keys = [f"test/acc/{name}" for name in class_names] + ["test/avg_acc", "test/kappa"]
+    scale = np.array([100.0] * (len(class_names) + 1) + [1.0])
+    worst = []
+    for group in groups:
+        values = np.array([[run.metrics[key] for key in keys] for run in group.counted])
+        values = values.reshape(len(group.counted), len(keys)) * scale
+        worst.append(np.nanmin(values, axis=0) if len(values) else np.full(len(keys), np.nan))
+    return Table(
+        title="Worst seed of each row: the lowest accuracy per class, average (%) and kappa",
+        corner=corner,
+        columns=[*(name.replace("_", " ") for name in class_names), "average", "kappa"],
+        rows=[group.label for group in groups],
+        mean=np.array(worst),
+        std=np.full((len(groups), len(keys)), np.nan),
+        digits=[1] * (len(class_names) + 1) + [3],
+        n=[len(group.counted) for group in groups],
+    )
+
+
 COST_METRICS = {
     "time/train_s": "training wall time per run (s)",
     "test/recon_mae_m": "recon MAE (m)",
