@@ -18,7 +18,8 @@ The scan subscriber has `queue_size=1` (a late scan is dropped, never queued beh
 and reset subscribers keep a few messages. Scans are scored at the robot's system rate (those
 between two steps are skipped, as the importer skips them), each with what `stream.ScanStream`
 says.
-A scan's latency is from its callback's start to its three outputs published.
+A scan's latency is from its callback's start to its three outputs published. What the node
+does with each message is `ros.core.NodeCore`'s, shared with the ROS 2 node (`svae_lab.ros2`).
 """
 
 from __future__ import annotations
@@ -27,17 +28,14 @@ import gc
 import os
 import sys
 import time
-from dataclasses import asdict
 from pathlib import Path
 
-import numpy as np
-
 from svae_lab.config import ConfigError
-from svae_lab.data.ros_messages import BagError, normalise_type, read_field
+from svae_lab.data.ros_messages import BagError, normalise_type
 from svae_lab.deploy.bundle import BundleError
-from svae_lab.deploy.detector import Detector, ScanError
-from svae_lab.robot import RobotConfig, load_robot
-from svae_lab.ros.stream import NoWheelSpeed, ScanStream
+from svae_lab.deploy.detector import Detector
+from svae_lab.robot import RobotConfig
+from svae_lab.ros.core import ROBOT_KEYS, LatencyLog, NodeCore, ScanMessage, robot_with_overrides
 
 NODE_NAME = "svae_lab_detector"
 OUTPUT_TOPICS = {
@@ -45,16 +43,6 @@ OUTPUT_TOPICS = {
     "probabilities_topic": "/svae_lab/probabilities",
     "decision_topic": "/svae_lab/decision",
 }
-ROBOT_KEYS = (
-    "scan_topic",
-    "wheel_topic",
-    "wheel_type",
-    "wheel_left_field",
-    "wheel_right_field",
-    "wheel_units",
-    "reset_topic",
-    "reset_gap_s",
-)
 
 
 def import_rospy():
@@ -71,51 +59,12 @@ def import_rospy():
 
 def robot_from_parameters(rospy, detector: Detector) -> RobotConfig:
     """The robot config, with the `ros.*` keys the parameter server overrides."""
-    robot = load_robot(rospy.get_param("~robot", detector.spec.robot.name))
-    detector.spec.check_robot(robot, where="parameter ~robot")
     overrides = {
         key: rospy.get_param(f"~{key}") for key in ROBOT_KEYS if rospy.has_param(f"~{key}")
     }
-    if overrides:
-        config = asdict(robot)
-        config["ros"].update(overrides)
-        robot = load_robot(config)
-    return robot
-
-
-class LatencyLog:
-    """Per-scan latency: a CSV line each (optional) and a summary every `every` scans."""
-
-    def __init__(self, rospy, path: str, every: int) -> None:
-        self.rospy, self.every = rospy, max(1, every)
-        self.file = open(path, "w", buffering=1) if path else None  # kept open: a line per scan
-        if self.file:
-            self.file.write("stamp_ns,latency_ms\n")
-        self.window: list[float] = []
-        self.count = 0
-
-    def add(self, stamp_ns: int, seconds: float) -> None:
-        self.count += 1
-        if self.file:
-            self.file.write(f"{stamp_ns},{seconds * 1e3:.4f}\n")
-        self.window.append(seconds)
-        if len(self.window) >= self.every:
-            self.summary()
-
-    def summary(self) -> None:
-        if not self.window:
-            return
-        p50, p99 = np.percentile(np.array(self.window) * 1e3, [50, 99])
-        self.rospy.loginfo(
-            f"{self.count} scans; latency of the last {len(self.window)}: "
-            f"p50 {p50:.2f} ms, p99 {p99:.2f} ms, max {max(self.window) * 1e3:.2f} ms"
-        )
-        self.window = []
-
-    def close(self) -> None:
-        self.summary()
-        if self.file:
-            self.file.close()
+    return robot_with_overrides(
+        detector, rospy.get_param("~robot", None), overrides, "parameter ~robot"
+    )
 
 
 def main() -> None:
@@ -144,7 +93,7 @@ def main() -> None:
         rospy.logfatal(str(error))
         sys.exit(2)
     ros = robot.ros
-    stream = ScanStream(detector, robot)
+    core = NodeCore(detector, robot, warn=rospy.logwarn, error=rospy.logerr)
     wheel_type = normalise_type(ros.wheel_type).replace("/msg/", "/")
     wheel_class = get_message_class(wheel_type)
     if wheel_class is None:
@@ -162,57 +111,36 @@ def main() -> None:
         dim=[MultiArrayDimension(label="class", size=n_classes, stride=n_classes)], data_offset=0
     )
     latency = LatencyLog(
-        rospy, rospy.get_param("~latency_log", ""), int(rospy.get_param("~log_every", 100))
+        rospy.loginfo, rospy.get_param("~latency_log", ""), int(rospy.get_param("~log_every", 100))
     )
-    counts = {"scan": 0, "wheel": 0}
     stop_reason: list[str] = []
 
     def on_wheel(message) -> None:
-        index = counts["wheel"]
-        counts["wheel"] += 1
         stamp = message.header.stamp.to_nsec() if hasattr(message, "header") else None
-        try:
-            left = read_field(message, ros.wheel_left_field, f"{ros.wheel_topic} message {index}")
-            right = read_field(message, ros.wheel_right_field, f"{ros.wheel_topic} message {index}")
-        except BagError as error:
-            rospy.logerr_throttle(10, str(error))
-            return
-        stream.on_wheel(stamp, float(left), float(right))
+        core.on_wheel(message, stamp)
 
     def on_reset(_message) -> None:
-        stream.on_reset()
+        core.on_reset()
 
     def on_scan(message) -> None:
         start = time.perf_counter()
-        index = counts["scan"]
-        counts["scan"] += 1
-        where = f"{ros.scan_topic} message {index}"
+        stamp = message.header.stamp.to_nsec()
+        scan = ScanMessage(
+            stamp, message.ranges, message.angle_min, message.angle_increment,
+            message.range_min, message.range_max,
+        )  # fmt: skip
         try:
-            result = stream.on_scan(
-                message.header.stamp.to_nsec(),
-                message.ranges,
-                message.angle_min,
-                message.angle_increment,
-                message.range_min,
-                message.range_max,
-                where,
-            )
+            answer = core.on_scan(scan)
         except BagError as error:  # the scanner is not the bundle's: nothing can be scored
             stop_reason.append(str(error))
             rospy.signal_shutdown(str(error))
             return
-        except (NoWheelSpeed, ScanError) as error:
-            rospy.logwarn_throttle(5, f"{where}: not scored: {error}")
+        if answer is None:
             return
-        if result is None:
-            return  # between two system steps
-        out = result.output
-        publish_class.publish(Int8(data=out.raw_class))
-        publish_probs.publish(
-            Float32MultiArray(layout=layout, data=out.probs.astype(np.float32).tolist())
-        )
-        publish_decision.publish(Int8(data=out.decision))
-        latency.add(message.header.stamp.to_nsec(), time.perf_counter() - start)
+        publish_class.publish(Int8(data=answer.raw_class))
+        publish_probs.publish(Float32MultiArray(layout=layout, data=answer.probs.tolist()))
+        publish_decision.publish(Int8(data=answer.decision))
+        latency.add(stamp, time.perf_counter() - start)
 
     # What is loaded by now (torch, ONNX Runtime, the bundle: ~190 000 objects) goes to the
     # permanent generation, so a full collection during a scan walks only what scans make

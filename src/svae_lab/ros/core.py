@@ -1,0 +1,180 @@
+"""What the detector node does per message, once for both transports (ROS 1 and ROS 2).
+
+    core = NodeCore(detector, robot, warn=print, error=print)
+    core.on_wheel(message, stamp_ns)          # a `ros.wheel_type` message (stamp None: no header)
+    core.on_reset()                           # a message on `ros.reset_topic`
+    answer = core.on_scan(ScanMessage(...))   # None: between two system steps, or not scored
+    answer.raw_class, answer.probs, answer.decision
+
+The transports (`svae_lab.ros.node` on rospy, `svae_lab.ros2.node` on Cyclone DDS) only
+subscribe, turn their messages into these calls and publish the `Answer`. A scan that cannot be
+scored yet (no wheel speed) or at all (a NaN the bundle refuses) is logged, at most once per
+`WARN_EVERY_S`, and skipped; a scan of another scanner's geometry raises `BagError`, which stops
+the node, since no later scan can be scored either.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from svae_lab.data.ros_messages import BagError, read_field
+from svae_lab.deploy.detector import Detector, ScanError
+from svae_lab.robot import RobotConfig, load_robot
+from svae_lab.ros.stream import NoWheelSpeed, ScanStream
+
+ROBOT_KEYS = (
+    "scan_topic",
+    "wheel_topic",
+    "wheel_type",
+    "wheel_left_field",
+    "wheel_right_field",
+    "wheel_units",
+    "reset_topic",
+    "reset_gap_s",
+)
+"""The robot config's `ros.*` keys a node parameter of the same name overrides."""
+THROTTLE_S = {"warn": 5.0, "error": 10.0}  # bad messages at 40 Hz must not flood the log
+
+
+@dataclass(frozen=True)
+class ScanMessage:
+    """The fields of a `sensor_msgs/LaserScan` the detector reads, whatever the transport."""
+
+    stamp_ns: int
+    ranges: Any  # (n,) a sequence or array of float32, REP 117
+    angle_min: float
+    angle_increment: float
+    range_min: float
+    range_max: float
+
+
+@dataclass(frozen=True)
+class Answer:
+    """The node's three outputs for one system step."""
+
+    raw_class: int  # the most probable class
+    probs: np.ndarray  # (C,) float32, in the bundle's class order
+    decision: int  # the held (and debounced) decision
+
+
+def robot_with_overrides(
+    detector: Detector, robot: str | None, overrides: dict[str, Any], where: str
+) -> RobotConfig:
+    """The robot config `robot` (None: the bundle's), with `ros.*` keys replaced by `overrides`
+    (ROBOT_KEYS only); `where` names the parameter in errors."""
+    config = load_robot(robot or detector.spec.robot.name)
+    detector.spec.check_robot(config, where=where)
+    if not overrides:
+        return config
+    unknown = sorted(set(overrides) - set(ROBOT_KEYS))
+    if unknown:
+        raise ValueError(f"{where}: no such robot key {unknown}; the node overrides {ROBOT_KEYS}")
+    merged = asdict(config)
+    merged["ros"].update(overrides)
+    return load_robot(merged)
+
+
+class NodeCore:
+    """The node's state and per-message steps, over `ros.stream.ScanStream`."""
+
+    def __init__(
+        self,
+        detector: Detector,
+        robot: RobotConfig,
+        warn: Callable[[str], None],
+        error: Callable[[str], None],
+    ) -> None:
+        self.detector, self.robot = detector, robot
+        self.stream = ScanStream(detector, robot)
+        self.n_scans = self.n_wheels = 0
+        self._log = {"warn": warn, "error": error}
+        self._logged_at = {"warn": -np.inf, "error": -np.inf}
+
+    def on_wheel(self, message: Any, stamp_ns: int | None) -> None:
+        """Keep the speeds at `ros.wheel_left_field` / `wheel_right_field` of `message`."""
+        ros, index = self.robot.ros, self.n_wheels
+        self.n_wheels += 1
+        where = f"{ros.wheel_topic} message {index}"
+        try:
+            left = read_field(message, ros.wheel_left_field, where)
+            right = read_field(message, ros.wheel_right_field, where)
+        except BagError as error:
+            self._throttled("error", str(error))
+            return
+        self.stream.on_wheel(stamp_ns, float(left), float(right))
+
+    def on_reset(self) -> None:
+        self.stream.on_reset()
+
+    def on_scan(self, message: ScanMessage) -> Answer | None:
+        """Score one scan message at the system rate; raises BagError for a foreign scanner.
+
+        Each scan message is taken here as one full revolution of the scanner: a scanner that
+        publishes a revolution in several messages needs them joined before `stream.on_scan`.
+        """
+        index = self.n_scans
+        self.n_scans += 1
+        where = f"{self.robot.ros.scan_topic} message {index}"
+        try:
+            result = self.stream.on_scan(
+                message.stamp_ns,
+                message.ranges,
+                message.angle_min,
+                message.angle_increment,
+                message.range_min,
+                message.range_max,
+                where,
+            )
+        except (NoWheelSpeed, ScanError) as error:
+            self._throttled("warn", f"{where}: not scored: {error}")
+            return None
+        if result is None:
+            return None  # between two system steps
+        out = result.output
+        return Answer(out.raw_class, out.probs.astype(np.float32), out.decision)
+
+    def _throttled(self, kind: str, message: str) -> None:
+        now = time.monotonic()
+        if now - self._logged_at[kind] >= THROTTLE_S[kind]:
+            self._logged_at[kind] = now
+            self._log[kind](message)
+
+
+class LatencyLog:
+    """Per-scan latency: a CSV line each (optional) and a summary every `every` scans."""
+
+    def __init__(self, info: Callable[[str], None], path: str, every: int) -> None:
+        self.info, self.every = info, max(1, every)
+        self.file = open(path, "w", buffering=1) if path else None  # kept open: a line per scan
+        if self.file:
+            self.file.write("stamp_ns,latency_ms\n")
+        self.window: list[float] = []
+        self.count = 0
+
+    def add(self, stamp_ns: int, seconds: float) -> None:
+        self.count += 1
+        if self.file:
+            self.file.write(f"{stamp_ns},{seconds * 1e3:.4f}\n")
+        self.window.append(seconds)
+        if len(self.window) >= self.every:
+            self.summary()
+
+    def summary(self) -> None:
+        if not self.window:
+            return
+        p50, p99 = np.percentile(np.array(self.window) * 1e3, [50, 99])
+        self.info(
+            f"{self.count} scans; latency of the last {len(self.window)}: "
+            f"p50 {p50:.2f} ms, p99 {p99:.2f} ms, max {max(self.window) * 1e3:.2f} ms"
+        )
+        self.window = []
+
+    def close(self) -> None:
+        self.summary()
+        if self.file:
+            self.file.close()
