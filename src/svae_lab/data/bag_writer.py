@@ -1,6 +1,8 @@
-"""A run log → a ROS 1 bag with the robot's topics, for tests and demos without a robot.
+"""A run log → a ROS 1 bag (or a ROS 2 bag folder) with the robot's topics, for tests and demos
+without a robot.
 
     python -m svae_lab.simulate simulator=tiny --bag OUT.bag [--run run_0003]
+    write_bag(run, robot, "run_ros2", ros_version=2)      # sqlite3, ROS 2 Jazzy's message types
 
 The bag holds what a robot would record, so that `svae_lab.data.bags.read_bag` gives the run
 back exactly (t to the nanosecond, ranges, wheel speeds, labels, resets):
@@ -18,6 +20,7 @@ Times start at `BAG_START_NS` (2020-01-01T00:00:00Z), not at 0, which ROS reads 
 from __future__ import annotations
 
 import re
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -39,22 +42,30 @@ ARRAY_TYPES = ("std_msgs/msg/Float32MultiArray", "std_msgs/msg/Float64MultiArray
 WHEEL_TYPES = ("sensor_msgs/msg/JointState", *ARRAY_TYPES)
 
 
-def write_bag(run: RunLog, robot: RobotConfig, path: str | Path) -> Path:
-    """Write `run` as a ROS 1 bag at `path` (replaced if it exists)."""
+def write_bag(run: RunLog, robot: RobotConfig, path: str | Path, ros_version: int = 1) -> Path:
+    """Write `run` as a ROS 1 bag file or, with `ros_version=2`, a ROS 2 bag folder at `path`
+    (replaced if it exists)."""
     from rosbags.typesys import Stores, get_typestore
 
+    if ros_version not in (1, 2):
+        raise ValueError(f"ros_version: expected 1 or 2, got {ros_version!r}")
     ros, lidar = robot.ros, robot.lidar
     wheel_type = normalise_type(ros.wheel_type)
     fields = _wheel_fields(robot, wheel_type)
-    store = get_typestore(Stores.ROS1_NOETIC)
+    store = get_typestore(Stores.ROS1_NOETIC if ros_version == 1 else Stores.ROS2_JAZZY)
     types = store.types
     Time, Header = types["builtin_interfaces/msg/Time"], types["std_msgs/msg/Header"]
 
     def header(seq: int, ns: int) -> object:
-        return Header(seq=seq, stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id=FRAME_ID)
+        stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+        if ros_version == 2:  # ROS 2's Header has no seq
+            return Header(stamp=stamp, frame_id=FRAME_ID)
+        return Header(seq=seq, stamp=stamp, frame_id=FRAME_ID)
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    if path.is_dir():
+        shutil.rmtree(path)
     path.unlink(missing_ok=True)
     stamps = BAG_START_NS + np.round(np.asarray(run.t, dtype=np.float64) * 1e9).astype(np.int64)
     scan_ns = round(1e9 / lidar.rate_hz)
@@ -101,20 +112,26 @@ def write_bag(run: RunLog, robot: RobotConfig, path: str | Path) -> Path:
             intensities=np.zeros(0, dtype=np.float32),
         )
         messages.append((ns + scan_ns, ros.scan_topic, SCAN_TYPE, scan))
-    return write_messages(path, messages, store)
+    return write_messages(path, messages, store, ros_version)
 
 
-def write_messages(path: Path, messages: list[tuple], store) -> Path:
-    """Write `(log_ns, topic, msgtype, message)` tuples as a ROS 1 bag at `path`, in log-time
-    order (a stable sort: messages of equal log time keep their order in `messages`)."""
-    from rosbags.rosbag1 import Writer
+def write_messages(path: Path, messages: list[tuple], store, ros_version: int = 1) -> Path:
+    """Write `(log_ns, topic, msgtype, message)` tuples as a ROS 1 bag (or a ROS 2 bag) at
+    `path`, in log-time order (a stable sort: messages of equal log time keep their order)."""
+    if ros_version == 1:
+        from rosbags.rosbag1 import Writer
 
-    with Writer(path) as writer:
+        writer, serialize = Writer(path), store.serialize_ros1
+    else:
+        from rosbags.rosbag2 import Writer
+
+        writer, serialize = Writer(path, version=9), store.serialize_cdr
+    with writer:
         connections = {}
         for log_ns, topic, msgtype, message in sorted(messages, key=lambda item: item[0]):
             if topic not in connections:
                 connections[topic] = writer.add_connection(topic, msgtype, typestore=store)
-            writer.write(connections[topic], log_ns, store.serialize_ros1(message, msgtype))
+            writer.write(connections[topic], log_ns, serialize(message, msgtype))
     return path
 
 

@@ -158,18 +158,26 @@ def run_demo(
     """Play `bag` to the node and run `svae_lab.predict` on the same bag imported as a run
     (`on_running`: see `play_to_node`; `backend`: the node's `~backend`)."""
     robot = load_robot(read_spec(bundle).robot.name)
+    run, predicted = predicted_on_bag(bundle, bag, robot, work)
+    received, latency = play_to_node(bundle, bag, robot, work / "ros", rate, on_running, backend)
+    return DemoResult(run, received, predicted, latency, work / "ros")
+
+
+def predicted_on_bag(
+    bundle: Path, bag: Path, robot: RobotConfig, work: Path
+) -> tuple[RunLog, dict[str, np.ndarray]]:
+    """`bag` imported as a run (`svae_lab.data.bags`) and `svae_lab.predict`'s "class",
+    "decision" and "probs" of each of its steps, with the files under `work`."""
     run = read_bag(bag, robot).run
     shutil.rmtree(work / "imported", ignore_errors=True)  # the demo's own, from an earlier call
     data = write_dataset(work / "imported", DatasetInfo.for_robot(robot), [run])
     predict(bundle, data, work / "predicted.parquet", threads=1, progress=False)
     table = pq.read_table(work / "predicted.parquet")
-    predicted = {
+    return run, {
         "class": table.column("class").to_numpy(),
         "decision": table.column("decision").to_numpy(),
         "probs": np.stack(table.column("probs").to_numpy(zero_copy_only=False)),
     }
-    received, latency = play_to_node(bundle, bag, robot, work / "ros", rate, on_running, backend)
-    return DemoResult(run, received, predicted, latency, work / "ros")
 
 
 def simulated_test_bag(robot: RobotConfig, simulator: str, work: Path) -> Path:
