@@ -172,18 +172,20 @@ def run_demo(bundle: Path, run: RunLog, work: Path, domain: int | None = None) -
     return Ros2DemoResult(steps, received, predicted, latency_ms, work / "dds")
 
 
+def steps_of(run: RunLog, keep: slice) -> RunLog:
+    """The steps `keep` of `run`, as a run of their own."""
+    return replace(
+        run, t=run.t[keep], ranges=run.ranges[keep], v_left=run.v_left[keep],
+        v_right=run.v_right[keep], label=run.label[keep], reset=run.reset[keep],
+    )  # fmt: skip
+
+
 def simulated_test_run(robot: RobotConfig, simulator: str, n_steps: int = 0) -> RunLog:
     """The first test run of a simulated benchmark (its first `n_steps`; 0: all)."""
     runs = read_dataset(ensure_benchmark(robot, load_simulator(simulator)), robot).runs
     run_id = split_runs(runs, robot.n_classes).test[0]
     run = next(r for r in runs if r.run_id == run_id)
-    if not n_steps:
-        return run
-    keep = slice(0, n_steps)
-    return replace(
-        run, t=run.t[keep], ranges=run.ranges[keep], v_left=run.v_left[keep],
-        v_right=run.v_right[keep], label=run.label[keep], reset=run.reset[keep],
-    )  # fmt: skip
+    return steps_of(run, slice(0, n_steps or None))
 
 
 def main(argv: list[str] | None = None) -> int:
