@@ -6,16 +6,17 @@ STAMP := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
 .DEFAULT_GOAL := help
-.PHONY: help install system-packages ros-bridge ros-demo test test-fast lint format simulate reproduce reproduce-quick robustness ui benchmark clean slurm-up slurm-down server server-down
+.PHONY: help install system-packages ros-bridge ros-demo ros2-demo test test-fast lint format simulate reproduce reproduce-quick robustness ui benchmark clean slurm-up slurm-down server server-down
 UI_PORT ?= 5000
 SERVER_PORT ?= 5001
 BUNDLE ?=
 SWEEP ?= quick
 ROS_DEMO_DIR ?= outputs/ros-demo
+ROS2_DEMO_DIR ?= outputs/ros2-demo
 ROS_DEMO_SIMULATOR ?= $(if $(BUNDLE),default,tiny)
 
 help: ## List the targets and what they do
-	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  %-18s %s\n", $$1, $$2}'
+	@grep -E '^[a-zA-Z0-9_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  %-18s %s\n", $$1, $$2}'
 
 # setup.py and the C file: `pip install -e .` compiles svae_lab.deploy._rowkernel (optional).
 $(STAMP): pyproject.toml constraints.txt setup.py src/svae_lab/deploy/_rowkernel.c
@@ -76,6 +77,9 @@ ui: $(STAMP) ## The MLflow UI over the project's store, on 127.0.0.1 only (UI_PO
 
 ros-demo: $(STAMP) system-packages ros-bridge ## A simulated test run's bag played to the ROS detector node on a real roscore, checked against predict (BUNDLE=DIR, else a quick SVAE is trained)
 	$(BIN)/python -m svae_lab.ros.demo $(if $(BUNDLE),$(BUNDLE),--train) --simulator $(ROS_DEMO_SIMULATOR) --work $(ROS_DEMO_DIR)
+
+ros2-demo: $(STAMP) ## A simulated test run as a ROS 2 bag, played at the scanner's rate over Cyclone DDS (loopback) to the ROS 2 node, checked against predict (BUNDLE=DIR, else a quick SVAE is trained)
+	$(BIN)/python -m svae_lab.ros2.demo $(if $(BUNDLE),$(BUNDLE),--train) --simulator $(ROS_DEMO_SIMULATOR) --work $(ROS2_DEMO_DIR)
 
 slurm-up: ## Start a single-node SLURM cluster on this machine (root; state in .slurm/); prints SLURM_CONF
 	bash scripts/slurm-local.sh up
