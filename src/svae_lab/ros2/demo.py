@@ -12,8 +12,8 @@ player (`python -m svae_lab.ros2.player`), a separate process, which plays the s
 speeds and resets in real time once the node subscribes. Every process it starts is stopped by
 its PID, also on failure. It compares the answers with `svae_lab.predict` on the bag imported as
 a run (every step answered, classes and held decisions identical, probabilities to 1e-5) and
-prints the end-to-end latency of each step: its scan written by the player → its decision
-received here, both on CLOCK_MONOTONIC.
+prints the end-to-end latency over the steps (p50, p99, max): a step's scan written by the
+player → its decision received here, both on CLOCK_MONOTONIC.
 """
 
 from __future__ import annotations
@@ -106,7 +106,7 @@ def play_to_node(
 
     def check_running(what: str) -> None:
         for name, process in processes:
-            if process.returncode is None and process.poll() not in (None, 0):
+            if process.poll() not in (None, 0):
                 raise DemoError(f"{name} exited ({process.returncode}) while {what}")
 
     try:
