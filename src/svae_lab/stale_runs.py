@@ -14,6 +14,9 @@ from mlflow.tracking import MlflowClient
 from svae_lab.provenance import process_gone
 from svae_lab.tracking import retry
 
+KILLED_TAG = "svae_lab.killed"
+"""The tag that says why a run was closed as KILLED."""
+
 
 def stale_runs(client: MlflowClient, experiment_id: str) -> list:
     """RUNNING runs of the experiment whose process is gone (killed, or its machine rebooted)."""
@@ -30,7 +33,7 @@ def stale_runs(client: MlflowClient, experiment_id: str) -> list:
 def mark_killed(client: MlflowClient, runs: list, reason: str) -> None:
     """Close `runs` as KILLED, saying why in their `svae_lab.killed` tag."""
     for run in runs:
-        retry(lambda r=run: client.set_tag(r.info.run_id, "svae_lab.killed", reason))
+        retry(lambda r=run: client.set_tag(r.info.run_id, KILLED_TAG, reason))
         retry(lambda r=run: client.set_terminated(r.info.run_id, "KILLED"))
 
 

@@ -7,13 +7,17 @@ counts the jobs of the sweep and writes all of it into the sweep directory
 (`mlflow_sweep.json`), where each job finds its parent. With `sweep_key` set (the reproduce
 profiles set it) a restarted sweep reuses the parent run of that key, so with `skip_finished`
 the runs that already finished are recognised and not redone. When the sweep ends the callback
-prints a summary per method and closes the parent run.
+prints a summary per method and closes the parent run. A sweep stopped by SIGINT (Ctrl-C) or
+SIGTERM ends its parent KILLED, with `svae_lab.killed` saying which signal (`_StopOnSignal`);
+a restart that reuses the parent and finishes drops that tag.
 """
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
+import signal
 import sys
 import time
 from collections.abc import Iterator
@@ -35,11 +39,12 @@ from svae_lab.models.base import TaskSpec
 from svae_lab.models.components import dense_weights
 from svae_lab.provenance import git_commit, process_tags
 from svae_lab.robot import load_robot
-from svae_lab.stale_runs import close_stale_runs
+from svae_lab.stale_runs import KILLED_TAG, close_stale_runs, mark_killed
 from svae_lab.sweep_progress import children, summary
 from svae_lab.tracking import get_experiment_id, retry
 
 SWEEP_FILE = "mlflow_sweep.json"
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def sweep_record(sweep_dir: str | Path) -> dict[str, Any] | None:
@@ -159,11 +164,57 @@ def bookkeeping(what: str) -> Iterator[None]:
         raise SystemExit(1) from error
 
 
+class _StopOnSignal:
+    """Ends the sweep's parent run KILLED when SIGINT or SIGTERM stops the launching process.
+
+    Hydra calls no callback when a sweep is interrupted, and SIGTERM's default action ends the
+    process without any Python cleanup, so the parent stayed RUNNING. The handler only records
+    the signal and stops the sweep (KeyboardInterrupt, or SystemExit for SIGTERM, which the jobs
+    running in this process record as FAILED); the store is written at exit, not inside the
+    handler, where the interrupted code may hold the store's lock.
+    """
+
+    def __init__(self, tracking_uri: str, run_id: str) -> None:
+        self.tracking_uri, self.run_id = tracking_uri, run_id
+        self.signal_name: str | None = None
+        self.previous = {number: signal.getsignal(number) for number in STOP_SIGNALS}
+        for number in STOP_SIGNALS:
+            signal.signal(number, self._stop)
+        atexit.register(self._record)
+
+    def _stop(self, number: int, frame: Any) -> None:
+        self.signal_name = signal.Signals(number).name
+        self.restore()  # a second Ctrl-C stops at once, as without svae_lab
+        print(f"[svae_lab] {self.signal_name}: stopping the sweep", file=sys.stderr, flush=True)
+        if number == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise SystemExit(128 + number)
+
+    def restore(self) -> None:
+        for number, handler in self.previous.items():
+            signal.signal(number, handler)
+
+    def _record(self) -> None:
+        if self.signal_name is None:
+            return
+        client = tracking.open_client(self.tracking_uri)
+        run = client.get_run(self.run_id)
+        if run.info.status == "RUNNING":
+            mark_killed(client, [run], f"the sweep was stopped by {self.signal_name}")
+
+    def finished(self) -> None:
+        """The sweep ended by itself: nothing to record at exit."""
+        self.restore()
+        atexit.unregister(self._record)
+
+
 class SweepCallback(Callback):
     """Hydra callback: the MLflow parent run of a multirun, progress and the closing summary.
 
     A failure of either step ends the command with status 1 and a message (`bookkeeping`).
     """
+
+    _on_signal: _StopOnSignal | None = None
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         with bookkeeping("record its start in MLflow"):
@@ -220,6 +271,7 @@ class SweepCallback(Callback):
         }
         sweep_dir.mkdir(parents=True, exist_ok=True)
         (sweep_dir / SWEEP_FILE).write_text(json.dumps(record))
+        self._on_signal = _StopOnSignal(client.tracking_uri, parent.info.run_id)
         print(
             f"[svae_lab] sweep {record['sweep_id']}: {sum(record['jobs'].values())} runs, "
             f"MLflow parent run {record['run_id']}",
@@ -227,10 +279,14 @@ class SweepCallback(Callback):
         )
 
     def _end(self, config: DictConfig) -> None:
+        if self._on_signal is not None:
+            self._on_signal.finished()
         record = sweep_record(config.hydra.sweep.dir)
         if record is None:
             return
         client = tracking.open_client(record["tracking_uri"])
+        if KILLED_TAG in client.get_run(record["run_id"]).data.tags:  # from a stopped earlier try
+            retry(lambda: client.delete_tag(record["run_id"], KILLED_TAG))
         runs = children(client, record)
         finished = [run for run in runs if run.info.status == "FINISHED"]
         now = int(time.time() * 1000)
