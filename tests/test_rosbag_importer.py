@@ -7,9 +7,11 @@ from svae_lab.data.bag_writer import write_bag
 from svae_lab.data.importers.__main__ import main
 from svae_lab.data.importers.rosbag import import_bags
 from svae_lab.data.runlog import RunLogError, read_dataset
+from svae_lab.paths import CONF_DIR
 from svae_lab.robot import load_robot
 
 ROBOT = load_robot("terrasentia")
+ROBOT_FILE = CONF_DIR / "robot" / "terrasentia.yaml"
 FIELDS = ("t", "ranges", "v_left", "v_right", "label", "reset")
 
 
@@ -71,3 +73,45 @@ def test_labels_csv(bags, tmp_path):
     with pytest.raises(RunLogError, match=r"line 2, column run: 'run_9999' is none of the bags"):
         import_bags(paths[:1], tmp_path / "e", ROBOT, labels)
     assert not (tmp_path / "e").exists()
+
+
+def test_geometry_errors_cite_the_robot_config_file_given(bags, tmp_path, capsys):
+    _, paths = bags
+    config = tmp_path / "my_robot.yaml"
+    text = (ROBOT_FILE.read_text()).replace("n_beams: 1080", "n_beams: 1000")
+    config.write_text(text)
+    assert main(["rosbag", str(paths[0]), str(tmp_path / "d"), "--robot", str(config)]) == 1
+    error = capsys.readouterr().err
+    assert f"robot 'terrasentia' ({config})" in error
+    assert "conf/robot/terrasentia.yaml" not in error
+
+
+@pytest.mark.parametrize("kind", ["empty file", "folder"])
+def test_the_reindex_hint_only_for_a_bag_file_with_contents(kind, tmp_path, capsys):
+    bag = tmp_path / "run.bag"
+    if kind == "empty file":
+        bag.write_bytes(b"")
+    else:
+        bag.mkdir()
+    assert main(["rosbag", str(bag), str(tmp_path / "d")]) == 1
+    error = capsys.readouterr().err
+    assert f"{bag}: not a readable ROS bag" in error
+    assert "`rosbag reindex`" not in error
+
+
+def test_a_bag_cut_short_gets_the_reindex_hint(bags, tmp_path, capsys):
+    _, paths = bags
+    broken = tmp_path / "broken.bag"
+    broken.write_bytes(paths[0].read_bytes()[:5000])
+    assert main(["rosbag", str(broken), str(tmp_path / "d")]) == 1
+    assert "rosbag reindex" in capsys.readouterr().err
+
+
+def test_a_failed_import_leaves_no_parent_folders_it_made(bags, tmp_path, capsys):
+    _, paths = bags
+    broken = tmp_path / "broken.bag"
+    broken.write_bytes(paths[0].read_bytes()[:5000])
+    (tmp_path / "kept").mkdir()
+    dest = tmp_path / "kept" / "new" / "deeper" / "dataset"
+    assert main(["rosbag", str(paths[1]), str(broken), str(dest)]) == 1
+    assert list((tmp_path / "kept").iterdir()) == []

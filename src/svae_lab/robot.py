@@ -263,6 +263,14 @@ def _check_ros(ros: RosConfig) -> None:
             _fail(f"ros.{key}", f"must be > 0, got {getattr(ros, key)}")
 
 
+def robot_config_file(source: Any) -> str | None:
+    """The file `load_robot(source)` reads: the path given, or `conf/robot/<name>.yaml` for a
+    name (as error messages cite it); None for a dict, a node or a `RobotConfig`."""
+    if not isinstance(source, str | Path):
+        return None
+    return str(source) if Path(source).suffix else f"conf/robot/{source}.yaml"
+
+
 def load_robot(source: str | Path | dict[str, Any] | DictConfig | RobotConfig) -> RobotConfig:
     """A validated `RobotConfig` from a name (`conf/robot/<name>.yaml`), a path, a dict, a node."""
     return load_config(RobotConfig, source, "robot")

@@ -74,10 +74,14 @@ class BagRun:
 
 
 def read_bag(
-    path: str | Path, robot: RobotConfig, run_id: str | None = None, progress: bool = False
+    path: str | Path,
+    robot: RobotConfig,
+    run_id: str | None = None,
+    progress: bool = False,
+    robot_file: str | None = None,
 ) -> BagRun:
     """Read one bag (a ROS 1 `.bag` file or a ROS 2 bag folder) as one run (`progress`: a bar
-    over its messages)."""
+    over its messages; `robot_file`: the robot config's file, for the messages)."""
     from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.rosbag1 import ReaderError as Ros1Error
     from rosbags.rosbag2 import ReaderError as Ros2Error
@@ -89,11 +93,9 @@ def read_bag(
         reader = AnyReader([path], default_typestore=get_typestore(Stores.LATEST))
         reader.open()
     except (AnyReaderError, FileNotFoundError, OSError) as error:
-        hint = (
-            "; a recording cut short is repaired by `rosbag reindex`"
-            if path.suffix == ".bag"
-            else ""
-        )
+        # Only a ROS 1 file with contents can be a recording cut short (an index never written).
+        cut_short = path.suffix == ".bag" and path.is_file() and path.stat().st_size > 0
+        hint = "; a recording cut short is repaired by `rosbag reindex`" if cut_short else ""
         raise BagError(f"{path}: not a readable ROS bag ({error}){hint}") from None
     try:
         topics = reader.topics
@@ -109,7 +111,7 @@ def read_bag(
             if topic is not None and topic in topics:
                 _check_topic(path, topics, topic, msgtype, key)
                 wanted.add(topic)
-        streams = _read_streams(path, reader, robot, wanted, progress)
+        streams = _read_streams(path, reader, robot, wanted, progress, robot_file)
     except (AnyReaderError, Ros1Error, Ros2Error) as error:
         raise BagError(f"{path}: damaged, reading stopped ({error})") from None
     finally:
@@ -131,7 +133,12 @@ def _check_topic(path: Path, topics: dict, topic: str, msgtype: str, key: str) -
 
 
 def _read_streams(
-    path: Path, reader: Any, robot: RobotConfig, wanted: set[str], progress: bool
+    path: Path,
+    reader: Any,
+    robot: RobotConfig,
+    wanted: set[str],
+    progress: bool,
+    robot_file: str | None,
 ) -> dict:
     ros = robot.ros
     streams = {topic: _Stream() for topic in wanted}
@@ -168,7 +175,12 @@ def _read_streams(
             previous_scan_ns = time_ns
             context = where(path, topic, index, "ranges")
             beams = check_scan_geometry(
-                len(message.ranges), message.angle_min, message.angle_increment, robot, context
+                len(message.ranges),
+                message.angle_min,
+                message.angle_increment,
+                robot,
+                context,
+                robot_file,
             )
             if stream.time_ns and time_ns - stream.time_ns[-1] < period_ns:
                 continue  # between two system steps

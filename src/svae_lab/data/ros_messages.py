@@ -65,11 +65,18 @@ def stamp_ns(message: Any) -> int:
 
 
 def check_scan_geometry(
-    n_ranges: int, angle_min: float, angle_increment: float, robot: RobotConfig, context: str
+    n_ranges: int,
+    angle_min: float,
+    angle_increment: float,
+    robot: RobotConfig,
+    context: str,
+    config_file: str | None = None,
 ) -> slice:
     """The beams of a scan that are the robot's beams, or a `BagError` saying what differs and
-    which robot-config key to set."""
-    lidar, config = robot.lidar, f"robot '{robot.name}' (conf/robot/{robot.name}.yaml)"
+    which key of the robot config (`config_file`, the file it was read from; default the
+    `conf/robot/<name>.yaml` its name is) to set."""
+    config_file = config_file or f"conf/robot/{robot.name}.yaml"
+    lidar, config = robot.lidar, f"robot '{robot.name}' ({config_file})"
     first = robot.ros.scan_first_beam
     if first is None and n_ranges != lidar.n_beams:
         hint = (

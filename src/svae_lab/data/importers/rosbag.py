@@ -23,7 +23,7 @@ import numpy as np
 from svae_lab.data.bags import BagError, read_bag
 from svae_lab.data.importers.writer import DatasetWriter
 from svae_lab.data.runlog import UNLABELLED, DatasetInfo, RunLog
-from svae_lab.robot import RobotConfig, load_robot
+from svae_lab.robot import RobotConfig, load_robot, robot_config_file
 
 NAME = "rosbag"
 HELP = "ROS 1 .bag files or ROS 2 bag folders (sqlite3, mcap), one run each (robot's ros.* keys)"
@@ -40,8 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> Path:
-    robot = load_robot(args.robot)
-    return import_bags(args.bags, args.destination, robot, args.labels, args.overwrite)
+    return import_bags(args.bags, args.destination, args.robot, args.labels, args.overwrite)
 
 
 def import_bags(
@@ -52,6 +51,7 @@ def import_bags(
     overwrite: bool = False,
 ) -> Path:
     """Read `bags` (one run each) into a run-log dataset at `destination`."""
+    robot_file = robot_config_file(robot)
     robot = load_robot(robot)
     bags = [Path(bag) for bag in bags]
     names = [bag.name.removesuffix(".bag") for bag in bags]
@@ -66,7 +66,7 @@ def import_bags(
     topic = robot.ros.scan_topic
     with DatasetWriter(destination, info, overwrite=overwrite) as writer:
         for bag in bags:
-            read = read_bag(bag, robot, progress=True)
+            read = read_bag(bag, robot, progress=True, robot_file=robot_file)
             if spans is not None:
                 read.run.label = label_steps(read.run, spans.get(read.run.run_id, []))
             source["bags"][read.run.run_id] = {"file": bag.name, "start_stamp_ns": read.start_ns}

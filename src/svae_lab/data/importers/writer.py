@@ -4,15 +4,16 @@ renamed into place.
     with DatasetWriter(destination, info, overwrite=False) as writer:
         writer.add(run, locate)        # validated with the reader's checks, then written
 
-Nothing is written at `destination` until every run has been added and checked: the runs go to
-a hidden sibling folder (`.<name>.partial-<random>`), and only a complete dataset is renamed into
-place (`swap.move_into_place`). A failure (bad data, a full disk, Ctrl-C) removes the sibling and
-leaves `destination` as it was. `destination` must be missing or empty; with `overwrite=True` an
-existing run-log dataset (a folder with a `dataset.json`) is replaced, and nothing else ever is.
-A process killed with SIGKILL can leave hidden siblings behind, never a half-written
-`destination`; each names its owner (host, boot and process), and the next writer (or reader) of
-the same destination removes those whose owner is gone, finishing or undoing a swap that was
-cut between its two renames (`swap.recover_interrupted`).
+Nothing is written at `destination` until every run has been added and checked: the runs go to a
+hidden sibling folder (`.<name>.partial-<random>`), and only a complete dataset is renamed into
+place (`swap.move_into_place`). A failure (bad data, a full disk, Ctrl-C) removes the sibling (and
+the parent folders the writer made) and leaves `destination` as it was. `destination` must be
+missing or empty; with `overwrite=True` an existing run-log dataset (a folder with a
+`dataset.json`) is replaced, and nothing else ever is. A process killed with SIGKILL can leave
+hidden siblings behind, never a half-written `destination`; each names its owner (host, boot and
+process), and the next writer (or reader) of the same destination removes those whose owner is
+gone, finishing or undoing a swap that was cut between its two renames
+(`swap.recover_interrupted`).
 """
 
 from __future__ import annotations
@@ -80,9 +81,12 @@ class DatasetWriter:
         self._runs: dict[str, int] = {}
         self._lock = threading.Lock()
         self._partial: Path | None = None
+        self._made: list[Path] = []  # parent folders this writer created, deepest first
 
     def __enter__(self) -> DatasetWriter:
-        self.destination.parent.mkdir(parents=True, exist_ok=True)
+        parent = self.destination.parent
+        self._made = [folder for folder in (parent, *parent.parents) if not folder.exists()]
+        parent.mkdir(parents=True, exist_ok=True)
         self._partial = new_sibling(self.destination, "partial")
         (self._partial / CONTENT / "runs").mkdir(parents=True)
         return self
@@ -117,11 +121,24 @@ class DatasetWriter:
         traceback: TracebackType | None,
     ) -> None:
         assert self._partial is not None
+        committed = False
         try:
             if kind is None:
                 self._commit(self._partial)
+                committed = True
         finally:
             shutil.rmtree(self._partial, ignore_errors=True)
+            if not committed:
+                self._remove_made_folders()
+
+    def _remove_made_folders(self) -> None:
+        """A failed write leaves no trace: the parent folders it made go again, if still empty
+        (another process may have put something there meanwhile)."""
+        for folder in self._made:
+            try:
+                folder.rmdir()
+            except OSError:
+                return
 
     def _commit(self, partial: Path) -> None:
         if not self._runs:
