@@ -103,8 +103,8 @@ def _build(kind: Any, value: Any, key: str, default: Any) -> Any:
     if origin in (typing.Union, types.UnionType):
         if value is None and type(None) in args:
             return None
-        kind = next(arg for arg in args if arg is not type(None))
-        origin, args = typing.get_origin(kind), typing.get_args(kind)
+        # an Optional section (`encoders: EncoderConfig | None`) is built as its type
+        return _build(next(arg for arg in args if arg is not type(None)), value, key, default)
     if value is None and kind is not Any:
         raise _KeyProblem(key, f"field '{key}' is not Optional")
     if origin is dict or kind is dict:

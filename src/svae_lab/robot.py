@@ -76,10 +76,15 @@ class RosConfig:
     """
 
     scan_topic: str = "/scan"
+    # "single": one LaserScan per revolution; "assemble": a revolution comes as consecutive
+    # fragments, joined by `svae_lab.data.scan_fragments.ScanAssembler`.
+    scan_fragments: str = "single"
     # None: a scan must have exactly lidar.n_beams beams; k: use beams k … k + n_beams - 1 of a
     # longer scan (the authors keep the first 1080 of the Hokuyo's 1081).
     scan_first_beam: int | None = None
-    wheel_topic: str = "/wheel_states"
+    # null: a LiDAR-only robot (no wheel speeds; x_l is the sector features alone, and the
+    # wheel_* keys and `encoders` are unused).
+    wheel_topic: str | None = "/wheel_states"
     wheel_type: str = "sensor_msgs/msg/JointState"
     wheel_left_field: str = "velocity[0]"
     wheel_right_field: str = "velocity[1]"
@@ -97,7 +102,7 @@ class RosConfig:
 class RobotConfig:
     name: str = "terrasentia"
     lidar: LidarConfig = field(default_factory=LidarConfig)
-    encoders: EncoderConfig = field(default_factory=EncoderConfig)
+    encoders: EncoderConfig | None = field(default_factory=EncoderConfig)  # null: none
     body: BodyConfig = field(default_factory=BodyConfig)
     system_rate_hz: float = 5.0  # labelled steps per second
     clip_m: float = 1.8  # ranges are clipped here and divided by it
@@ -134,9 +139,14 @@ class RobotConfig:
         return len(self.class_names)
 
     @property
+    def has_wheel_speeds(self) -> bool:
+        """False for a LiDAR-only robot (`ros.wheel_topic: null`)."""
+        return self.ros.wheel_topic is not None
+
+    @property
     def n_low_dim(self) -> int:
-        """Size of x_l: the two wheel speeds and one mean per sector."""
-        return 2 + len(self.sectors_deg)
+        """Size of x_l: the two wheel speeds (where the robot has them) and one per sector."""
+        return 2 * self.has_wheel_speeds + len(self.sectors_deg)
 
     @property
     def beam_angles_rad(self) -> np.ndarray:
@@ -190,9 +200,12 @@ def _check_robot(robot: RobotConfig) -> None:
         _fail("lidar.range_noise_m", f"must be >= 0, got {lidar.range_noise_m}")
     if not 0.0 <= lidar.dropout_prob < 1.0:
         _fail("lidar.dropout_prob", f"must be in [0, 1), got {lidar.dropout_prob}")
-    if robot.encoders.counts_per_rev <= 0:
+    if robot.encoders is None:
+        if robot.has_wheel_speeds and robot.ros.wheel_units == "rad/s":
+            _fail("encoders", "is null, but ros.wheel_units: rad/s needs encoders.wheel_radius_m")
+    elif robot.encoders.counts_per_rev <= 0:
         _fail("encoders.counts_per_rev", f"must be > 0, got {robot.encoders.counts_per_rev}")
-    if robot.encoders.wheel_radius_m <= 0:
+    elif robot.encoders.wheel_radius_m <= 0:
         _fail("encoders.wheel_radius_m", f"must be > 0, got {robot.encoders.wheel_radius_m}")
     for key in ("width_m", "length_m", "cruise_speed_mps", "max_speed_mps"):
         if getattr(robot.body, key) <= 0:
@@ -245,6 +258,11 @@ def _check_ros(ros: RosConfig) -> None:
         topic = getattr(ros, key)
         if topic is not None and not topic.startswith("/"):
             _fail(f"ros.{key}", f"must be an absolute topic name starting with '/', got {topic!r}")
+    if ros.scan_fragments not in ("single", "assemble"):
+        _fail(
+            "ros.scan_fragments",
+            f"must be 'single' or 'assemble', got {ros.scan_fragments!r}",
+        )
     if ros.scan_first_beam is not None and ros.scan_first_beam < 0:
         _fail("ros.scan_first_beam", f"must be >= 0 or null, got {ros.scan_first_beam}")
     if ros.wheel_type.count("/") not in (1, 2):

@@ -17,7 +17,12 @@ fields come from the robot config's `ros.*` keys (`svae_lab.robot.RosConfig`):
   `ros.wheel_alignment`: `latest` (default, the last message stamped at or before the scan, which
   is what the ROS node sees online), `nearest`, or `interpolate` (linear between the messages on
   either side). A message's time is its `header.stamp`, or the bag's log time for types without
-  a header. A step with no wheel message within `ros.wheel_max_age_s` is an error.
+  a header. A step with no wheel message within `ros.wheel_max_age_s` is an error. A LiDAR-only
+  robot (`ros.wheel_topic: null`) reads no wheel speeds: its runs hold NaN there (`schema`).
+- Fragmented scans (`ros.scan_fragments: assemble`): consecutive `LaserScan` fragments are
+  joined into one scan per revolution (`svae_lab.data.scan_fragments.ScanAssembler`) before
+  anything else; a scan's message index is its first fragment's, and the incomplete revolutions
+  dropped are counted (`BagRun.dropped_revolutions`, dataset.json's `source`).
 - Labels: `std_msgs/String` class names on `ros.label_topic`, each holding from its log time until
   the next ("unlabelled" for -1), or a CSV of time spans (`read_label_spans`). Without either the
   steps are unlabelled (-1).
@@ -51,6 +56,7 @@ from svae_lab.data.ros_messages import (
 )
 from svae_lab.data.run_checks import first_row
 from svae_lab.data.runlog import UNLABELLED, RunLog
+from svae_lab.data.scan_fragments import AssembledScan, ScanAssembler
 from svae_lab.robot import RobotConfig
 
 
@@ -71,6 +77,7 @@ class BagRun:
     run: RunLog
     start_ns: int  # the absolute header.stamp of the first step
     scan_index: np.ndarray  # (T,) each step's message index on the scan topic
+    dropped_revolutions: int = 0  # incomplete revolutions left out (`ros.scan_fragments`)
 
 
 def read_bag(
@@ -100,10 +107,11 @@ def read_bag(
     try:
         topics = reader.topics
         _check_topic(path, topics, ros.scan_topic, SCAN_TYPE, "ros.scan_topic")
-        _check_topic(
-            path, topics, ros.wheel_topic, normalise_type(ros.wheel_type), "ros.wheel_topic"
-        )
-        wanted = {ros.scan_topic, ros.wheel_topic}
+        wanted = {ros.scan_topic}
+        if robot.has_wheel_speeds:
+            wheel_type = normalise_type(ros.wheel_type)
+            _check_topic(path, topics, ros.wheel_topic, wheel_type, "ros.wheel_topic")
+            wanted.add(ros.wheel_topic)
         for topic, msgtype, key in (
             (ros.label_topic, LABEL_TYPE, "ros.label_topic"),
             (ros.reset_topic, RESET_TYPE, "ros.reset_topic"),
@@ -111,12 +119,28 @@ def read_bag(
             if topic is not None and topic in topics:
                 _check_topic(path, topics, topic, msgtype, key)
                 wanted.add(topic)
-        streams = _read_streams(path, reader, robot, wanted, progress, robot_file)
+        streams, dropped = _read_streams(path, reader, robot, wanted, progress, robot_file)
     except (AnyReaderError, Ros1Error, Ros2Error) as error:
         raise BagError(f"{path}: damaged, reading stopped ({error})") from None
     finally:
         reader.close()
-    return _assemble(path, robot, streams, run_id or path.name.removesuffix(".bag"))
+    read = _assemble(path, robot, streams, run_id or path.name.removesuffix(".bag"))
+    read.dropped_revolutions = dropped
+    return read
+
+
+def _whole_scans(
+    fragments: ScanAssembler | None, message: Any, index: int, at: str
+) -> list[AssembledScan]:
+    """The whole scans one LaserScan message gives: itself, or the revolutions it completes
+    (each with the message index of its first fragment as its origin)."""
+    fields = (message.angle_min, message.angle_increment, message.ranges)
+    limits = (message.range_min, message.range_max)
+    if fragments is None:
+        n_ranges = len(message.ranges)
+        limits = tuple(np.full(n_ranges, limit, dtype=np.float32) for limit in limits)
+        return [AssembledScan(stamp_ns(message), *fields, *limits, origin=index)]
+    return fragments.push(stamp_ns(message), *fields, *limits, where=at, origin=index)
 
 
 def _check_topic(path: Path, topics: dict, topic: str, msgtype: str, key: str) -> None:
@@ -139,12 +163,14 @@ def _read_streams(
     wanted: set[str],
     progress: bool,
     robot_file: str | None,
-) -> dict:
+) -> tuple[dict, int]:
     ros = robot.ros
     streams = {topic: _Stream() for topic in wanted}
     counts = dict.fromkeys(wanted, 0)
     period_ns = step_spacing_ns(robot)
-    wheel_scale = robot.encoders.wheel_radius_m if ros.wheel_units == "rad/s" else 1.0
+    in_rad_s = robot.has_wheel_speeds and ros.wheel_units == "rad/s"
+    wheel_scale = robot.encoders.wheel_radius_m if in_rad_s else 1.0
+    fragments = ScanAssembler(robot) if ros.scan_fragments == "assemble" else None
     previous_scan_ns: int | None = None
     connections = [c for c in reader.connections if c.topic in wanted]
     messages = tqdm(
@@ -173,19 +199,23 @@ def _read_streams(
                     f"after the previous scan's {previous_scan_ns} ns"
                 )
             previous_scan_ns = time_ns
-            context = where(path, topic, index, "ranges")
-            beams = check_scan_geometry(
-                len(message.ranges),
-                message.angle_min,
-                message.angle_increment,
-                robot,
-                context,
-                robot_file,
-            )
-            if stream.time_ns and time_ns - stream.time_ns[-1] < period_ns:
-                continue  # between two system steps
-            ranges = scan_ranges(message.ranges[beams], message.range_min, message.range_max)
-            value: Any = ranges
+            for scan in _whole_scans(
+                fragments, message, index, where(path, topic, index, "ranges")
+            ):
+                at = where(path, topic, scan.origin, "ranges")
+                beams = check_scan_geometry(
+                    len(scan.ranges), scan.angle_min, scan.angle_increment, robot, at, robot_file
+                )
+                if stream.time_ns and scan.stamp_ns - stream.time_ns[-1] < period_ns:
+                    continue  # between two system steps
+                ranges = scan_ranges(
+                    scan.ranges[beams], scan.range_min[beams], scan.range_max[beams]
+                )
+                stream.log_ns.append(log_ns)
+                stream.time_ns.append(scan.stamp_ns)
+                stream.index.append(scan.origin)
+                stream.values.append(ranges)
+            continue
         elif topic == ros.wheel_topic:
             time_ns = stamp_ns(message) if hasattr(message, "header") else log_ns
             speeds = []
@@ -209,7 +239,7 @@ def _read_streams(
         stream.time_ns.append(time_ns)
         stream.index.append(index)
         stream.values.append(value)
-    return streams
+    return streams, 0 if fragments is None else fragments.dropped
 
 
 def _label(name: str, robot: RobotConfig, context: str) -> int:
@@ -225,15 +255,20 @@ def _label(name: str, robot: RobotConfig, context: str) -> int:
 
 def _assemble(path: Path, robot: RobotConfig, streams: dict, run_id: str) -> BagRun:
     ros = robot.ros
-    scans, wheels = streams[ros.scan_topic], streams[ros.wheel_topic]
+    scans = streams[ros.scan_topic]
     if not scans.time_ns:
-        raise BagError(f"{path}: topic {ros.scan_topic} has no messages")
-    if not wheels.time_ns:
-        raise BagError(f"{path}: topic {ros.wheel_topic} has no messages")
+        whole = " that make a whole revolution" if ros.scan_fragments == "assemble" else ""
+        raise BagError(f"{path}: topic {ros.scan_topic} has no messages{whole}")
     scan_ns = np.array(scans.time_ns, dtype=np.int64)
     scan_log = np.array(scans.log_ns, dtype=np.int64)
     start = int(scan_ns[0])
-    speeds = _align_wheels(path, robot, scan_ns, scans.index, wheels)
+    if robot.has_wheel_speeds:
+        wheels = streams[ros.wheel_topic]
+        if not wheels.time_ns:
+            raise BagError(f"{path}: topic {ros.wheel_topic} has no messages")
+        speeds = _align_wheels(path, robot, scan_ns, scans.index, wheels)
+    else:  # a LiDAR-only robot: no speed is made up (`schema`)
+        speeds = np.full((len(scan_ns), 2), np.nan)
     label = np.full(len(scan_ns), UNLABELLED, dtype=np.int8)
     if ros.label_topic in streams and streams[ros.label_topic].log_ns:
         labels = streams[ros.label_topic]

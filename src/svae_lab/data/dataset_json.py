@@ -36,6 +36,7 @@ _INFO_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
     "range_units": ((str,), "'m' or 'mm'"),
     "format_version": ((int,), "an integer"),
     "source": ((dict,), "an object"),
+    "wheel_speeds": ((bool,), "true or false"),
 }
 
 
@@ -57,7 +58,7 @@ def read_info(root: str | Path) -> DatasetInfo:
         raise RunLogError(f"{path}: unknown field(s) {sorted(unknown)}")
     for key, value in raw.items():
         types, expected = _INFO_TYPES[key]
-        if isinstance(value, bool) or not isinstance(value, types):
+        if (isinstance(value, bool) and bool not in types) or not isinstance(value, types):
             raise RunLogError(f"{path}: field '{key}' is {value!r}, expected {expected}")
     info = DatasetInfo(**raw)
     if info.format_version != FORMAT_VERSION:
@@ -109,6 +110,7 @@ def check_robot_matches(info: DatasetInfo, robot: RobotConfig, where: str) -> No
         "angle_increment_deg": robot.lidar.angle_increment_deg,
         "class_names": list(robot.class_names),
         "system_rate_hz": float(robot.system_rate_hz),
+        "wheel_speeds": robot.has_wheel_speeds,
     }
     if (mismatch := first_mismatch(info, expected)) is not None:
         key, actual = mismatch

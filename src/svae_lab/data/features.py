@@ -11,6 +11,8 @@
     it over the sector's beams (half-open, [lo, hi): TerraSentia's 420:480 … 600:660), averaged
     and truncated to an integer, so a flag is 1 only when nothing in the sector is within 25 cm
     (no return, +inf, counts as clear).
+  A LiDAR-only robot (`ros.wheel_topic: null`) has no wheel speeds: its x_l is the sector
+  features alone, (T, S), in either reading.
   Its standardisation uses training-set statistics only (`FeatureStats`), which are saved with
   every model.
 """
@@ -42,10 +44,11 @@ SECTORS = slice(len(SPEEDS), None)
 def x_l_names(robot: RobotConfig, sector_features: str = "mean") -> list[str]:
     """The names of the L columns of x_l in order: `v_left`, `v_right`, `sector_mean[lo,hi]deg`…
     (`authors_flags`: `clear_25cm[lo,hi)deg`…, then the speeds)."""
+    speeds = list(SPEEDS) if robot.has_wheel_speeds else []
     if sector_features == "authors_flags":
-        return [*(f"clear_25cm[{lo:g},{hi:g})deg" for lo, hi in robot.sectors_deg), *SPEEDS]
+        return [*(f"clear_25cm[{lo:g},{hi:g})deg" for lo, hi in robot.sectors_deg), *speeds]
     sectors = [f"sector_mean[{lo:g},{hi:g}]deg" for lo, hi in robot.sectors_deg]
-    return [*SPEEDS, *sectors]
+    return [*speeds, *sectors]
 
 
 def scan_features(ranges: np.ndarray, robot: RobotConfig) -> np.ndarray:
@@ -79,7 +82,8 @@ def authors_clearance_flags(ranges: np.ndarray, robot: RobotConfig) -> np.ndarra
 def sector_columns(robot: RobotConfig, sector_features: str = "mean") -> slice:
     """Where the sector features sit in x_l (the augmentation's noise applies to them)."""
     n_sectors = len(robot.sectors_deg)
-    return slice(0, n_sectors) if sector_features == "authors_flags" else slice(2, 2 + n_sectors)
+    first = 0 if sector_features == "authors_flags" else 2 * robot.has_wheel_speeds
+    return slice(first, first + n_sectors)
 
 
 def robot_sector_beams(robot: RobotConfig, sector_features: str = "mean") -> list[tuple[int, int]]:
@@ -102,9 +106,12 @@ def check_sector_features(sector_features: str) -> None:
 def low_dim_features(
     run: RunLog, x_h: np.ndarray, robot: RobotConfig, sector_features: str = "mean"
 ) -> np.ndarray:
-    """(T, 2 + S) float32 x_l (not yet standardised), in the reading `sector_features`."""
+    """(T, 2 + S) float32 x_l (not yet standardised), in the reading `sector_features`; (T, S)
+    for a robot without wheel speeds."""
     check_sector_features(sector_features)
     speeds = np.stack([run.v_left, run.v_right], axis=1)
+    if not robot.has_wheel_speeds:
+        speeds = speeds[:, :0]  # (T, 0)
     if sector_features == "authors_flags":
         parts = [authors_clearance_flags(run.ranges, robot), speeds]
     else:

@@ -124,11 +124,13 @@ def scan_ranges(
     ranges: np.ndarray, range_min: float, range_max: float, keep_nan: bool = False
 ) -> np.ndarray:
     """REP 117 LaserScan ranges → run-log ranges (metres, +inf for no return; NaN too, unless
-    `keep_nan`, which leaves NaN to the detector bundle's own policy)."""
+    `keep_nan`, which leaves NaN to the detector bundle's own policy). `range_min` and
+    `range_max` are numbers, or one per beam (a scan joined from fragments)."""
     ranges = np.asarray(ranges, dtype=np.float32)
     out = ranges.copy()
     out[ranges > range_max] = np.inf
     if not keep_nan:
         out[np.isnan(ranges)] = np.inf
-    out[ranges < range_min] = np.float32(range_min)  # -inf or below range_min: too close
+    too_close = ranges < range_min  # -inf or below range_min
+    out[too_close] = np.broadcast_to(np.float32(range_min), ranges.shape)[too_close]
     return out

@@ -29,8 +29,9 @@ class RunProblem:
     message: str
 
 
-def find_problem(run: RunLog, n_classes: int) -> RunProblem | None:
-    """The first problem of a run, or None: the checks every reader and writer applies."""
+def find_problem(run: RunLog, n_classes: int, wheel_speeds: bool = True) -> RunProblem | None:
+    """The first problem of a run, or None: the checks every reader and writer applies
+    (`wheel_speeds` false: the dataset has none, and its speed columns must be NaN throughout)."""
     nan_rows = np.isnan(run.ranges).any(axis=1)
     if (row := first_row(nan_rows)) is not None:
         beam = int(np.flatnonzero(np.isnan(run.ranges[row]))[0])
@@ -39,9 +40,17 @@ def find_problem(run: RunLog, n_classes: int) -> RunProblem | None:
     if (row := first_row(negative)) is not None:
         beam = int(np.flatnonzero(run.ranges[row] < 0)[0])
         return RunProblem(row, "ranges", f"negative range {run.ranges[row, beam]:g} at beam {beam}")
-    for name in ("t", "v_left", "v_right"):
+    for name in ("t", "v_left", "v_right") if wheel_speeds else ("t",):
         if (row := first_row(~np.isfinite(getattr(run, name)))) is not None:
             return RunProblem(row, name, "not a finite number")
+    for name in () if wheel_speeds else ("v_left", "v_right"):
+        if (row := first_row(~np.isnan(getattr(run, name)))) is not None:
+            return RunProblem(
+                row,
+                name,
+                f"{getattr(run, name)[row]:g}, expected NaN (the dataset has no wheel "
+                "speeds: dataset.json wheel_speeds is false)",
+            )
     if (row := first_row(np.diff(run.t) <= 0)) is not None:
         return RunProblem(
             row + 1,

@@ -205,7 +205,7 @@ def read_run_table(path: Path, run_id: str, info: DatasetInfo) -> tuple[RunLog, 
         label=_labels(path, table),
         reset=_resets(path, table),
     )
-    if (problem := find_problem(run, len(info.class_names))) is not None:
+    if (problem := find_problem(run, len(info.class_names), info.wheel_speeds)) is not None:
         raise RunLogError(f"{path}: row {problem.row}, field '{problem.field}': {problem.message}")
     run.label = run.label.astype(np.int8)
     return run, table

@@ -8,6 +8,10 @@ A dataset is a directory::
     dataset.json            robot, beam geometry, range units, class names, format version, runs
     runs/<run_id>.parquet   one row per time step: t, ranges, v_left, v_right, label, reset
 
+A dataset of a LiDAR-only robot (`ros.wheel_topic: null`) says `"wheel_speeds": false` in
+`dataset.json`; its runs keep the v_left and v_right columns, NaN on every row (the format stays
+one format, and a reader checks that no speed was made up).
+
 Reading and writing it is `svae_lab.data.runlog`; the checks of a run's values are in
 `svae_lab.data.run_checks`, those of `dataset.json` in `svae_lab.data.dataset_json`.
 """
@@ -43,8 +47,8 @@ class RunLog:
     run_id: str
     t: np.ndarray  # (T,) float64, seconds, strictly increasing
     ranges: np.ndarray  # (T, H) float32, metres
-    v_left: np.ndarray  # (T,) float32, m/s
-    v_right: np.ndarray  # (T,) float32, m/s
+    v_left: np.ndarray  # (T,) float32, m/s; NaN throughout for a robot without wheel speeds
+    v_right: np.ndarray  # (T,) float32, m/s; likewise
     label: np.ndarray  # (T,) int8, class index or -1 (unlabelled)
     reset: np.ndarray  # (T,) bool, the operator repositioned the robot before this step
 
@@ -67,6 +71,7 @@ class DatasetInfo:
     range_units: str = "m"
     format_version: int = FORMAT_VERSION
     source: dict[str, Any] = field(default_factory=dict)  # where the data came from
+    wheel_speeds: bool = True  # false: a LiDAR-only robot, v_left and v_right NaN throughout
 
     @classmethod
     def for_robot(cls, robot: RobotConfig, source: dict[str, Any] | None = None) -> DatasetInfo:
@@ -78,6 +83,7 @@ class DatasetInfo:
             class_names=list(robot.class_names),
             system_rate_hz=robot.system_rate_hz,
             source=dict(source or {}),
+            wheel_speeds=robot.has_wheel_speeds,
         )
 
 

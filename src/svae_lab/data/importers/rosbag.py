@@ -70,6 +70,8 @@ def import_bags(
             if spans is not None:
                 read.run.label = label_steps(read.run, spans.get(read.run.run_id, []))
             source["bags"][read.run.run_id] = {"file": bag.name, "start_stamp_ns": read.start_ns}
+            if robot.ros.scan_fragments == "assemble":
+                source["bags"][read.run.run_id]["dropped_revolutions"] = read.dropped_revolutions
 
             def locate(problem, bag=bag, index=read.scan_index) -> str:
                 return f"{bag}: topic {topic}, message {index[problem.row]} (step {problem.row})"

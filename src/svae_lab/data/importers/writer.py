@@ -102,7 +102,7 @@ class DatasetWriter:
             )
         if run.n_steps == 0:
             raise RunLogError(f"run {run.run_id!r}: no time steps")
-        problem = find_problem(run, len(self.info.class_names))
+        problem = find_problem(run, len(self.info.class_names), self.info.wheel_speeds)
         if problem is not None:
             where = locate(problem) if locate else f"run {run.run_id!r}: row {problem.row}"
             raise RunLogError(f"{where}, field '{problem.field}': {problem.message}")
