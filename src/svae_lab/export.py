@@ -122,6 +122,13 @@ def export_run(
             temperature = read_temperature(local)  # 1.0 unless model.calibrate=temperature
         except (ValueError, ConfigError, TypeError, OSError) as error:
             raise ExportError(f"run {run_id}: {error}") from None
+    if not robot.has_wheel_speeds:
+        raise ExportError(
+            f"run {run_id}: robot '{robot.name}' is LiDAR-only (ros.wheel_topic: null), but a "
+            "detector bundle's graph takes two inputs, ranges and wheel_speeds, and this "
+            "svae_lab builds no bundle without wheel_speeds; the trained network is in the "
+            "run's artefacts (model/network.pt)"
+        )
     settings = DecisionSettings(
         **{"max_gap_s": GAP_PERIODS / robot.system_rate_hz, **(decision or {})}
     )
