@@ -65,11 +65,18 @@ def stamp_ns(message: Any) -> int:
 
 
 def check_scan_geometry(
-    n_ranges: int, angle_min: float, angle_increment: float, robot: RobotConfig, context: str
+    n_ranges: int,
+    angle_min: float,
+    angle_increment: float,
+    robot: RobotConfig,
+    context: str,
+    config_file: str | None = None,
 ) -> slice:
     """The beams of a scan that are the robot's beams, or a `BagError` saying what differs and
-    which robot-config key to set."""
-    lidar, config = robot.lidar, f"robot '{robot.name}' (conf/robot/{robot.name}.yaml)"
+    which key of the robot config (`config_file`, the file it was read from; default the
+    `conf/robot/<name>.yaml` its name is) to set."""
+    config_file = config_file or f"conf/robot/{robot.name}.yaml"
+    lidar, config = robot.lidar, f"robot '{robot.name}' ({config_file})"
     first = robot.ros.scan_first_beam
     if first is None and n_ranges != lidar.n_beams:
         hint = (
@@ -117,11 +124,13 @@ def scan_ranges(
     ranges: np.ndarray, range_min: float, range_max: float, keep_nan: bool = False
 ) -> np.ndarray:
     """REP 117 LaserScan ranges → run-log ranges (metres, +inf for no return; NaN too, unless
-    `keep_nan`, which leaves NaN to the detector bundle's own policy)."""
+    `keep_nan`, which leaves NaN to the detector bundle's own policy). `range_min` and
+    `range_max` are numbers, or one per beam (a scan joined from fragments)."""
     ranges = np.asarray(ranges, dtype=np.float32)
     out = ranges.copy()
     out[ranges > range_max] = np.inf
     if not keep_nan:
         out[np.isnan(ranges)] = np.inf
-    out[ranges < range_min] = np.float32(range_min)  # -inf or below range_min: too close
+    too_close = ranges < range_min  # -inf or below range_min
+    out[too_close] = np.broadcast_to(np.float32(range_min), ranges.shape)[too_close]
     return out
