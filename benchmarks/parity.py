@@ -201,7 +201,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--protocols", default="reference,paper", help="of " + ", ".join(PROTOCOLS))
     parser.add_argument("--ablation", action="store_true", help="add the one-difference rows")
     parser.add_argument("--jobs", type=int, default=2, help="parallel training processes")
-    parser.add_argument("--markdown", type=Path, help="also write the tables to this file")
+    parser.add_argument("--markdown", type=Path, help="also write the tables into this page")
+    parser.add_argument(
+        "--section", default="main", help="the page's marked section to replace (parity:SECTION)"
+    )
     args = parser.parse_args(argv)
     protocols = {name: PROTOCOLS[name] for name in args.protocols.split(",") if name}
     if args.ablation:
@@ -228,8 +231,21 @@ def main(argv: list[str] | None = None) -> None:
     text = stamp + "\n\n" + table(rows, class_names, seeds) + "\n"
     print(text)
     if args.markdown:
-        args.markdown.parent.mkdir(parents=True, exist_ok=True)
-        args.markdown.write_text(text)
+        write_between_markers(args.markdown, args.section, text)
+
+
+def write_between_markers(path: Path, section: str, text: str) -> None:
+    """Put `text` between `<!-- parity:SECTION begin -->` and `… end -->` in `path` (the page's
+    prose stays as written); a page without those markers gets them appended."""
+    begin, end = f"<!-- parity:{section} begin -->", f"<!-- parity:{section} end -->"
+    page = path.read_text() if path.exists() else ""
+    block = f"{begin}\n{text}{end}"
+    if begin in page and end in page:
+        page = page[: page.index(begin)] + block + page[page.index(end) + len(end) :]
+    else:
+        page = page + ("\n" if page else "") + block + "\n"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(page)
 
 
 if __name__ == "__main__":
