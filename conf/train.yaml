@@ -27,8 +27,12 @@ epochs_by_method: {}
 sweep_key: null
 skip_finished: false
 profile: null             # a note shown first in the sweep's report (e.g. what a quick profile cuts)
-# The validation metric whose best epoch is kept and tested (and returned to sweepers).
-select_metric: val/avg_acc
+# Model selection. null (default): the last epoch is tested, as in the paper (a training and a
+# test set, no validation, §4.2) and the authors' code; selecting the best epoch on a small
+# validation split picked early epochs whose untraversable recall had collapsed (docs/results/
+# parity.md). val/avg_acc or val/kappa: the epoch with the best value on the validation runs
+# (needs data.val_fraction > 0), returned to sweepers.
+select_metric: null
 
 # Scores beyond the paper (svae_lab/evaluation, README "Evaluation beyond the paper").
 evaluation:

@@ -10,7 +10,9 @@ simulator: default        # conf/simulate/<name>.yaml, used when path is null
 cache_dir: null           # null: $SVAE_LAB_CACHE or .cache/datasets in the project
 split_seed: 0             # run split and under-sampling; fixed so that seeds vary only weights
 test_fraction: 0.2        # share of steps in the test runs (every class present)
-val_fraction: 0.1         # share of steps in validation runs, for model selection
+# Share of steps in validation runs (curves, select_metric, model.calibrate=temperature); 0, as
+# in the paper's 80 / 20 split: every run that is not a test run trains, and no validation runs
+val_fraction: 0.0
 batch_size: 64
 eval_batch_size: 1024
 # Per class name {keep, copies}; null uses the robot config's `balance` (paper §4.2).
@@ -25,9 +27,10 @@ sector_features: mean
 # x_l standardised with training-set statistics (saved with the model); false: as read, as in the
 # authors' code (their flags 0/1 and wheel speeds in m/s enter the classifier unscaled)
 standardize_x_l: true
-# Which steps a class with keep < 1 keeps: random (drawn with split_seed) | stride (every k-th in
-# order, k = 1 / keep: the authors' `count % 7 == 0`)
-undersampling: random
+# Which steps a class with keep < 1 keeps: stride (default; every k-th in order, k = 1 / keep:
+# the authors' `count % 7 == 0`; the paper says only "under-sampling") | random (drawn with
+# split_seed)
+undersampling: stride
 # Where the scans live while training (DESIGN.md §3; README "Data"): the batches are the same.
 #   memory: every run read into float32 arrays (fastest while they fit)
 #   mmap:   an Arrow IPC cache of the run logs, written once beside them (cache/), memory-mapped;

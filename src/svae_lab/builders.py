@@ -182,6 +182,8 @@ def build_trainer(
     trainer_args = OmegaConf.to_container(cfg.trainer, resolve=True)
     trainer_args.pop("max_epochs")
     best = BestWeights(cfg.select_metric) if cfg.select_metric is not None else None
+    if not cfg.data.val_fraction and trainer_args.get("limit_val_batches") is None:
+        trainer_args["limit_val_batches"] = 0  # no validation runs: no validation loop
     trainer = L.Trainer(
         max_epochs=planned_epochs(cfg, method, model),
         logger=logger,
