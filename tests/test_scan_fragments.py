@@ -6,64 +6,22 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from svae_lab.data.bag_writer import BAG_START_NS, FRAME_ID, write_messages
+from psenscan_factory import (
+    REVOLUTION_NS,
+    fragments,
+    revolution_ranges,
+    robot_dict,
+    write_psenscan_bag,
+)
+from svae_lab.data.bag_writer import BAG_START_NS
 from svae_lab.data.features import x_l_names
 from svae_lab.data.importers.rosbag import import_bags
-from svae_lab.data.ros_messages import LABEL_TYPE, SCAN_TYPE, BagError
+from svae_lab.data.ros_messages import BagError
 from svae_lab.data.runlog import read_dataset
 from svae_lab.data.scan_fragments import ScanAssembler
 from svae_lab.robot import load_robot
 
 ROBOT = load_robot("psenscan_rover")
-STARTS_DEG = (-137.5, -87.5, -37.5, 12.5, 62.5, 112.5)  # the PSENscan's fragments
-SIZES = (500, 500, 500, 500, 500, 250)
-REVOLUTION_NS = 30_000_000
-TIME_INCREMENT_S = 8.3e-6
-
-
-def revolution_ranges(r: int) -> np.ndarray:
-    """(2750,) ranges of revolution `r`: distinct per beam and per revolution."""
-    return (0.5 + 0.001 * np.arange(sum(SIZES)) + 0.01 * (r % 50)).astype(np.float32)
-
-
-def fragments(n_revolutions: int, skip: frozenset = frozenset()):
-    """(stamp_ns, angle_min, increment, ranges) of each fragment, less the (revolution, k)
-    in `skip`."""
-    increment = float(np.float32(np.deg2rad(0.1)))
-    for r in range(n_revolutions):
-        ranges, first = revolution_ranges(r), 0
-        for k, (start, size) in enumerate(zip(STARTS_DEG, SIZES)):
-            stamp = BAG_START_NS + r * REVOLUTION_NS + round(first * TIME_INCREMENT_S * 1e9)
-            if (r, k) not in skip:
-                angle = float(np.float32(np.deg2rad(start)))
-                yield stamp, angle, increment, ranges[first : first + size]
-            first += size
-
-
-def write_psenscan_bag(path, n_revolutions, labels=(), skip=frozenset(), gap_after=None):
-    """A bag as a PSENscan driver records it: fragments on /laser_1/scan, labels; no wheels."""
-    from rosbags.typesys import Stores, get_typestore
-
-    store = get_typestore(Stores.ROS1_NOETIC)
-    types = store.types
-    messages = []
-    for seq, (stamp, angle, increment, ranges) in enumerate(fragments(n_revolutions, skip)):
-        if gap_after is not None and stamp >= BAG_START_NS + gap_after * REVOLUTION_NS:
-            stamp += 10 * REVOLUTION_NS
-        time = types["builtin_interfaces/msg/Time"](sec=stamp // 10**9, nanosec=stamp % 10**9)
-        header = types["std_msgs/msg/Header"](seq=seq, stamp=time, frame_id=FRAME_ID)
-        scan = types[SCAN_TYPE](
-            header=header, angle_min=angle,
-            angle_max=angle + (len(ranges) - 1) * increment, angle_increment=increment,
-            time_increment=TIME_INCREMENT_S, scan_time=0.03, range_min=0.1, range_max=5.5,
-            ranges=ranges, intensities=np.zeros(0, dtype=np.float32),
-        )  # fmt: skip
-        messages.append((stamp + len(ranges) * 8300, ROBOT.ros.scan_topic, SCAN_TYPE, scan))
-    for at_s, name in labels:
-        message = types[LABEL_TYPE](data=name)
-        messages.append((BAG_START_NS + round(at_s * 1e9), ROBOT.ros.label_topic, LABEL_TYPE,
-                         message))  # fmt: skip
-    return write_messages(path, messages, store)
 
 
 def assemble(stream):
@@ -103,6 +61,20 @@ def test_a_missing_fragment_is_an_error_naming_the_beams():
         assemble(stream)
 
 
+def test_after_an_error_assembly_resumes_at_the_next_revolution_start():
+    stream = [f for i, f in enumerate(fragments(3)) if i != 2]  # revolution 0 loses its third
+    assembler, scans = ScanAssembler(ROBOT), []
+    for i, (stamp, angle, increment, ranges) in enumerate(stream):
+        try:
+            scans += assembler.push(stamp, angle, increment, ranges, 0.1, 5.5, f"fragment {i}")
+        except BagError as error:
+            assert i == 2 and "500 beams missing" in str(error)
+    np.testing.assert_array_equal(
+        [s.stamp_ns for s in scans], BAG_START_NS + np.array([1, 2]) * REVOLUTION_NS
+    )
+    assert assembler.dropped == 0  # the abandoned revolution was the error's, not a drop
+
+
 def test_an_overlapping_fragment_is_an_error():
     stream = list(fragments(1))
     stamp, angle, increment, ranges = stream[2]
@@ -112,7 +84,7 @@ def test_an_overlapping_fragment_is_an_error():
 
 
 def test_a_lidar_only_bag_of_fragments_imports_without_wheel_speeds(tmp_path):
-    bag = write_psenscan_bag(tmp_path / "run_a.bag", 40, [(0.0, "normal")], {(0, 0)})
+    bag = write_psenscan_bag(tmp_path / "run_a.bag", ROBOT, 40, [(0.0, "normal")], {(0, 0)})
     dataset = read_dataset(import_bags([bag], tmp_path / "d", "psenscan_rover"), ROBOT)
     (run,) = dataset.runs
     assert dataset.info.wheel_speeds is False
@@ -125,21 +97,11 @@ def test_a_lidar_only_bag_of_fragments_imports_without_wheel_speeds(tmp_path):
 
 
 def test_a_wheeled_robot_still_needs_its_wheel_topic(tmp_path):
-    bag = write_psenscan_bag(tmp_path / "run_a.bag", 8)
+    bag = write_psenscan_bag(tmp_path / "run_a.bag", ROBOT, 8)
     ros = {"scan_topic": "/laser_1/scan", "scan_fragments": "assemble", "wheel_units": "m/s"}
-    wheeled = load_robot({**_as_dict("psenscan_rover"), "ros": ros})
+    wheeled = load_robot({**robot_dict("psenscan_rover"), "ros": ros})
     with pytest.raises(BagError, match="no topic /wheel_states"):
         import_bags([bag], tmp_path / "d", wheeled)
-
-
-def _as_dict(name):
-    import yaml
-
-    from svae_lab.paths import CONF_DIR
-
-    data = yaml.safe_load((CONF_DIR / "robot" / f"{name}.yaml").read_text())
-    data.pop("defaults")
-    return data
 
 
 @pytest.mark.slow
@@ -154,7 +116,7 @@ def test_a_lidar_only_robot_trains_svae_uni_for_an_epoch_on_assembled_scans(tmp_
     bags = []
     for k in range(8):  # every class in every run, in turn, 0.42 s (two steps) each
         labels = [(0.42 * i, classes[(i + k) % len(classes)]) for i in range(8)]
-        bags.append(write_psenscan_bag(tmp_path / f"run_{k}.bag", 112, labels))
+        bags.append(write_psenscan_bag(tmp_path / f"run_{k}.bag", ROBOT, 112, labels))
     dataset = import_bags(bags, tmp_path / "dataset", "psenscan_rover")
     uri = new_store(tmp_path / "mlflow.db")
     cfg = compose_config(

@@ -21,7 +21,8 @@ importer (`svae_lab.data.bags`) and the ROS node push the same messages and get 
   revolution, `1 / lidar.rate_hz`) or by a new revolution start.
 - Errors (`BagError`, naming `where`): a fragment that overlaps the beams before it, one that
   leaves beams out without a gap in time (a fragment lost by the driver), a change of increment,
-  and beams beyond the field of view.
+  and beams beyond the field of view. The revolution is then abandoned (not counted in
+  `dropped`: the error reported it), and `push` goes on at the next revolution start.
 """
 
 from __future__ import annotations
@@ -103,14 +104,20 @@ class ScanAssembler:
                 self.dropped += 1  # the tail of a revolution whose start was not recorded
             self._in_orphans = True
             return []
-        else:
-            self._check_follows(angle_min, angle_increment, where)
-        if self._count + len(ranges) > self.n_beams:
-            raise BagError(
-                f"{where}: the fragment's {len(ranges)} beams end beyond the field of view "
-                f"({self.n_beams} beams from {np.rad2deg(self.angle_min):.6g}°, "
-                f"{self._count} so far)"
-            )
+        try:
+            if not starts:
+                self._check_follows(angle_min, angle_increment, where)
+            if self._count + len(ranges) > self.n_beams:
+                raise BagError(
+                    f"{where}: the fragment's {len(ranges)} beams end beyond the field of view "
+                    f"({self.n_beams} beams from {np.rad2deg(self.angle_min):.6g}°, "
+                    f"{self._count} so far)"
+                )
+        except BagError:
+            # A caller that goes on (the ROS node) resumes at the next revolution start.
+            self._reset()
+            self._in_orphans = True
+            raise
         self._parts.append((ranges, float(range_min), float(range_max)))
         self._count += len(ranges)
         if self._count < self.n_beams:
