@@ -9,8 +9,14 @@
 The transports (`svae_lab.ros.node` on rospy, `svae_lab.ros2.node` on Cyclone DDS) only
 subscribe, turn their messages into these calls and publish the `Answer`. A scan that cannot be
 scored yet (no wheel speed) or at all (a NaN the bundle refuses) is logged, at most once per
-`WARN_EVERY_S`, and skipped; a scan of another scanner's geometry raises `BagError`, which stops
+`THROTTLE_S`, and skipped; a scan of another scanner's geometry raises `BagError`, which stops
 the node, since no later scan can be scored either.
+
+With `ros.scan_fragments: assemble` each scan message is a fragment, joined into revolutions by
+the importer's `ScanAssembler`, so the node scores the scans the importer makes of the same
+messages. The revolutions it drops (begun before the node, or cut by a gap) are counted in
+`dropped_revolutions` and reported in a throttled warning; an overlapping or missing fragment is
+a throttled error, its revolution is abandoned and assembly resumes at the next revolution start.
 """
 
 from __future__ import annotations
@@ -23,12 +29,14 @@ from typing import Any
 import numpy as np
 
 from svae_lab.data.ros_messages import BagError, read_field
+from svae_lab.data.scan_fragments import ScanAssembler
 from svae_lab.deploy.detector import Detector, ScanError
 from svae_lab.robot import RobotConfig, load_robot
 from svae_lab.ros.stream import NoWheelSpeed, ScanStream
 
 ROBOT_KEYS = (
     "scan_topic",
+    "scan_fragments",
     "wheel_topic",
     "wheel_type",
     "wheel_left_field",
@@ -39,6 +47,9 @@ ROBOT_KEYS = (
 )
 """The robot config's `ros.*` keys a node parameter of the same name overrides."""
 THROTTLE_S = {"warn": 5.0, "error": 10.0}  # bad messages at 40 Hz must not flood the log
+FRAGMENT_QUEUE = 16
+"""Scan messages a transport queues when they are fragments: a fragment dropped from the queue
+loses its whole revolution, while one message per revolution is best dropped when late."""
 
 
 @dataclass(frozen=True)
@@ -91,9 +102,22 @@ class NodeCore:
     ) -> None:
         self.detector, self.robot = detector, robot
         self.stream = ScanStream(detector, robot)
+        assemble = robot.ros.scan_fragments == "assemble"
+        self.assembler = ScanAssembler(robot) if assemble else None
         self.n_scans = self.n_wheels = 0
         self._log = {"warn": warn, "error": error}
-        self._logged_at = {"warn": -np.inf, "error": -np.inf}
+        self._logged_at: dict[tuple[str, str], float] = {}
+        self._dropped_reported = 0
+
+    @property
+    def scan_queue(self) -> int:
+        """How many scan messages the transport should queue (1: always the newest)."""
+        return 1 if self.assembler is None else FRAGMENT_QUEUE
+
+    @property
+    def dropped_revolutions(self) -> int:
+        """Incomplete revolutions left out so far (`ros.scan_fragments: assemble`)."""
+        return 0 if self.assembler is None else self.assembler.dropped
 
     def on_wheel(self, message: Any, stamp_ns: int | None) -> None:
         """Keep the speeds at `ros.wheel_left_field` / `wheel_right_field` of `message`."""
@@ -114,21 +138,51 @@ class NodeCore:
     def on_scan(self, message: ScanMessage) -> Answer | None:
         """Score one scan message at the system rate; raises BagError for a foreign scanner.
 
-        Each scan message is taken here as one full revolution of the scanner: a scanner that
-        publishes a revolution in several messages needs them joined before `stream.on_scan`.
+        With `ros.scan_fragments: assemble` the message is a fragment, and the answer is that of
+        the revolution it completes, if any (module docstring).
         """
         index = self.n_scans
         self.n_scans += 1
-        where = f"{self.robot.ros.scan_topic} message {index}"
+        topic = self.robot.ros.scan_topic
+        where = f"{topic} message {index}"
+        if self.assembler is None:
+            return self._score(
+                message.stamp_ns, message.ranges, message.angle_min, message.angle_increment,
+                message.range_min, message.range_max, where,
+            )  # fmt: skip
+        try:
+            revolutions = self.assembler.push(
+                message.stamp_ns, message.angle_min, message.angle_increment, message.ranges,
+                message.range_min, message.range_max, where, origin=index,
+            )  # fmt: skip
+        except BagError as error:
+            self._throttled(
+                "error", f"{error}; assembly resumes at the next revolution start", "fragments"
+            )
+            return None
+        self._report_dropped()
+        answer = None
+        for scan in revolutions:  # none or one
+            answer = self._score(
+                scan.stamp_ns, scan.ranges, scan.angle_min, scan.angle_increment,
+                scan.range_min, scan.range_max, f"{topic} message {scan.origin}",
+            )  # fmt: skip
+        return answer
+
+    def _score(
+        self,
+        stamp_ns: int,
+        ranges: Any,
+        angle_min: float,
+        angle_increment: float,
+        range_min: float | np.ndarray,
+        range_max: float | np.ndarray,
+        where: str,
+    ) -> Answer | None:
+        """One whole scan through the stream: its answer, or None between steps or unscored."""
         try:
             result = self.stream.on_scan(
-                message.stamp_ns,
-                message.ranges,
-                message.angle_min,
-                message.angle_increment,
-                message.range_min,
-                message.range_max,
-                where,
+                stamp_ns, ranges, angle_min, angle_increment, range_min, range_max, where
             )
         except (NoWheelSpeed, ScanError) as error:
             self._throttled("warn", f"{where}: not scored: {error}")
@@ -138,11 +192,26 @@ class NodeCore:
         out = result.output
         return Answer(out.raw_class, out.probs.astype(np.float32), out.decision)
 
-    def _throttled(self, kind: str, message: str) -> None:
+    def _report_dropped(self) -> None:
+        dropped = self.assembler.dropped
+        if dropped == self._dropped_reported:
+            return
+        message = (
+            f"{self.robot.ros.scan_topic}: {dropped} incomplete revolution(s) dropped so far "
+            "(fragments before a revolution start, or a revolution cut by a gap or a new start)"
+        )
+        if self._throttled("warn", message, about="dropped"):
+            self._dropped_reported = dropped
+
+    def _throttled(self, kind: str, message: str, about: str = "") -> bool:
+        """Log `message` unless one of the same `kind` and `about` was logged less than
+        `THROTTLE_S[kind]` ago; True if logged."""
         now = time.monotonic()
-        if now - self._logged_at[kind] >= THROTTLE_S[kind]:
-            self._logged_at[kind] = now
-            self._log[kind](message)
+        if now - self._logged_at.get((kind, about), -np.inf) < THROTTLE_S[kind]:
+            return False
+        self._logged_at[kind, about] = now
+        self._log[kind](message)
+        return True
 
 
 class LatencyLog:

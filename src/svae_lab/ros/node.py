@@ -5,8 +5,9 @@
 
 Parameters (private, `~name`; every one but `bundle` has a default):
 - `bundle`: the bundle folder; `robot`: the robot config (default: the bundle's robot), whose
-  `ros.*` keys give the defaults of `scan_topic`, `wheel_topic`, `wheel_type`,
-  `wheel_left_field`, `wheel_right_field`, `wheel_units`, `reset_topic` and `reset_gap_s`.
+  `ros.*` keys give the defaults of `scan_topic`, `scan_fragments`, `wheel_topic`,
+  `wheel_type`, `wheel_left_field`, `wheel_right_field`, `wheel_units`, `reset_topic` and
+  `reset_gap_s`.
 - `class_topic` (`std_msgs/Int8`, the most probable class), `probabilities_topic`
   (`std_msgs/Float32MultiArray`, one per class in the bundle's order), `decision_topic`
   (`std_msgs/Int8`, the held decision): default `/svae_lab/class`, `/svae_lab/probabilities`,
@@ -14,10 +15,11 @@ Parameters (private, `~name`; every one but `bundle` has a default):
 - `backend` (what runs each scan's graph: `auto`, the default, `native` or `onnxruntime`;
   `deploy/one_scan.py`), `threads` (ONNX Runtime's, 1), `latency_log` (a CSV of each scan's
   stamp and latency; empty: none), `log_every` (a latency summary every this many scans, 100).
-The scan subscriber has `queue_size=1` (a late scan is dropped, never queued behind), the wheel
-and reset subscribers keep a few messages. Scans are scored at the robot's system rate (those
-between two steps are skipped, as the importer skips them), each with what `stream.ScanStream`
-says.
+The scan subscriber has `queue_size=1` (a late scan is dropped, never queued behind; with
+`scan_fragments: assemble`, `core.FRAGMENT_QUEUE`, since a dropped fragment loses its
+revolution), the wheel and reset subscribers keep a few messages. Scans are scored at the
+robot's system rate (those between two steps are skipped, as the importer skips them), each with
+what `stream.ScanStream` says.
 A scan's latency is from its callback's start to its three outputs published. What the node
 does with each message is `ros.core.NodeCore`'s, shared with the ROS 2 node (`svae_lab.ros2`).
 """
@@ -150,7 +152,9 @@ def main() -> None:
     if ros.reset_topic:
         rospy.Subscriber(ros.reset_topic, Empty, on_reset, queue_size=10)
     # A large buffer, so that queue_size=1 drops old scans instead of reading them late.
-    rospy.Subscriber(ros.scan_topic, LaserScan, on_scan, queue_size=1, buff_size=2**24)
+    rospy.Subscriber(
+        ros.scan_topic, LaserScan, on_scan, queue_size=core.scan_queue, buff_size=2**24
+    )
     rospy.loginfo(
         f"bundle {bundle} ({detector.spec.method}, robot {robot.name}, one scan on "
         f"{detector.backend}): scans on "

@@ -93,15 +93,15 @@ class ScanStream:
         where: str = "scan",
     ) -> ScanResult | None:
         """Score one scan, or None for a scan between two steps. Raises BagError (geometry),
-        NoWheelSpeed or ScanError (bad values)."""
+        NoWheelSpeed or ScanError (bad values). `range_min` and `range_max` are numbers, or one
+        per beam (a scan joined from fragments, `scan_fragments.AssembledScan`)."""
         beams = check_scan_geometry(len(ranges), angle_min, angle_increment, self.robot, where)
         with self._lock:
             last_ns = self._last_ns
         if last_ns is not None and 0 < stamp_ns - last_ns < self._spacing_ns:
             return None
-        scan = scan_ranges(
-            np.asarray(ranges, dtype=np.float32)[beams], range_min, range_max, self.keep_nan
-        )
+        limits = [_of_beams(limit, beams) for limit in (range_min, range_max)]
+        scan = scan_ranges(np.asarray(ranges, dtype=np.float32)[beams], *limits, self.keep_nan)
         v_left, v_right = self.wheel_speeds(stamp_ns)
         with self._lock:
             new_run = self._last_ns is None or stamp_ns <= self._last_ns
@@ -118,3 +118,8 @@ class ScanStream:
             self._start_ns, self._last_ns = start_ns, stamp_ns
             self._reset_pending = False
         return ScanResult(output, t, reset)
+
+
+def _of_beams(limit: float | np.ndarray, beams: slice) -> float | np.ndarray:
+    """A scan's `range_min` or `range_max` for the beams kept: a number as is, or its slice."""
+    return limit[beams] if np.ndim(limit) else limit

@@ -1,12 +1,13 @@
 """ROS 2's conventions on DDS: topic names, QoS profiles, the domain, a loopback-only config.
 
     participant = DomainParticipant(domain_id())           # ROS_DOMAIN_ID, as ROS 2 reads it
-    reader = subscribe(participant, "/scan", LaserScan, SCAN_QOS)    # DDS topic "rt/scan"
+    reader = subscribe(participant, "/scan", LaserScan, scan_qos(1))  # DDS topic "rt/scan"
 
 A ROS 2 topic `/a/b` is the DDS topic `rt/a/b`. The QoS are those a ROS 2 user expects of a
 detector: the scan subscription best-effort with a depth of 1, so that it matches a driver's
 sensor-data (best-effort) publisher and a default (reliable) one alike and always scores the
-newest scan; the wheel subscription best-effort with a depth of 10 for the same reason; the
+newest scan (a deeper one for a scanner that publishes fragments, `scan_qos`, since each
+fragment is needed); the wheel subscription best-effort with a depth of 10 for the same reason; the
 reset subscription reliable (an operator's reset must not be lost; `ros2 topic pub` is reliable);
 the outputs reliable with a depth of 10, ROS 2's default profile. Durability is volatile
 everywhere, as in ROS 2's defaults.
@@ -33,7 +34,12 @@ from cyclonedds.sub import DataReader, InvalidSample
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-SCAN_QOS = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(1))
+
+def scan_qos(depth: int) -> Qos:
+    """The scan subscription's QoS, keeping the last `depth` scans (1: only the newest)."""
+    return Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(depth))
+
+
 WHEEL_QOS = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(10))
 RELIABLE = Policy.Reliability.Reliable(duration(milliseconds=100))  # a write blocks at most so
 RESET_QOS = Qos(RELIABLE, Policy.History.KeepLast(10))

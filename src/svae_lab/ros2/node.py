@@ -9,8 +9,10 @@ in the domain of `ROS_DOMAIN_ID`, reading `sensor_msgs/msg/LaserScan` on the rob
 `ros.scan_topic`, its `ros.wheel_type` on `ros.wheel_topic` and `std_msgs/msg/Empty` on
 `ros.reset_topic`, publishing `std_msgs/msg/Int8` (class, decision) and
 `std_msgs/msg/Float32MultiArray` (probabilities), with the QoS of `ros2/dds.py`. What it does
-with each message is `ros.core.NodeCore`'s, as in the ROS 1 node. One thread waits on all three
-subscriptions and handles what arrived, wheels and resets before scans; a scan's latency is from
+with each message is `ros.core.NodeCore`'s, as in the ROS 1 node (fragments joined with
+`scan_fragments: assemble`, the scan subscription then as deep as `core.FRAGMENT_QUEUE`). One
+thread waits on all three subscriptions and handles what arrived, wheels and resets before scans
+(all the scans held, in order, for fragments; the newest otherwise); a scan's latency is from
 its take to its three outputs written. SIGINT or SIGTERM stops it.
 """
 
@@ -73,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         error=lambda message: log("ERROR", message),
     )
     participant = DomainParticipant(domain)
-    scans = dds.subscribe(participant, ros.scan_topic, LaserScan, dds.SCAN_QOS)
+    scans = dds.subscribe(participant, ros.scan_topic, LaserScan, dds.scan_qos(core.scan_queue))
     wheels = dds.subscribe(participant, ros.wheel_topic, TYPES[wheel_type], dds.WHEEL_QOS)
     resets = (
         dds.subscribe(participant, ros.reset_topic, Empty, dds.RESET_QOS)
@@ -115,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
             core.on_wheel(message, stamp_ns(message) if hasattr(message, "header") else None)
         if resets is not None and dds.take(resets, 100):
             core.on_reset()
-        for message in dds.take(scans, 1):
+        for message in dds.take(scans, core.scan_queue):
             start = time.perf_counter()
             scan = ScanMessage(
                 stamp_ns(message), message.ranges, message.angle_min, message.angle_increment,
