@@ -6,9 +6,10 @@ STAMP := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
 .DEFAULT_GOAL := help
-.PHONY: help install system-packages ros-bridge ros-demo test test-fast lint format simulate reproduce reproduce-quick robustness ui benchmark clean slurm-up slurm-down server server-down
+.PHONY: help install system-packages ros-bridge ros-demo test test-fast lint format simulate reproduce reproduce-quick robustness ui benchmark clean slurm-up slurm-down server server-down docs docs-serve docs-figures
 UI_PORT ?= 5000
 SERVER_PORT ?= 5001
+DOCS_PORT ?= 8000
 BUNDLE ?=
 SWEEP ?= quick
 ROS_DEMO_DIR ?= outputs/ros-demo
@@ -32,19 +33,19 @@ system-packages: ## Install the Debian packages of scripts/system-packages.txt t
 ros-bridge: $(STAMP) system-packages ## Let .venv import the system's rospy and ROS message packages (svae_lab.ros.bridge)
 	$(BIN)/python -m svae_lab.ros.bridge
 
-test: $(STAMP) system-packages ros-bridge ## Install if needed, then run the whole test suite (7-9 min from a fresh clone on an idle 2-core machine; README)
+test: $(STAMP) system-packages ros-bridge ## Install if needed, then run the whole test suite
 	$(BIN)/python -m pytest -q
 
-test-fast: $(STAMP) ## Install if needed, then the tests not marked slow or integration (1-2.5 min on 2 cores; README)
+test-fast: $(STAMP) ## Install if needed, then the tests not marked slow or integration
 	$(BIN)/python -m pytest -q -m 'not slow and not integration'
 
 lint: $(STAMP) ## ruff check and format check
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks scripts docs/hooks
+	$(BIN)/ruff format --check src tests benchmarks scripts docs/hooks
 
 format: $(STAMP) ## Apply ruff's fixes and formatting
-	$(BIN)/ruff check --fix src tests benchmarks
-	$(BIN)/ruff format src tests benchmarks
+	$(BIN)/ruff check --fix src tests benchmarks scripts docs/hooks
+	$(BIN)/ruff format src tests benchmarks scripts docs/hooks
 
 simulate: $(STAMP) ## Write the default simulated benchmark (cached) and its preview figure
 	$(BIN)/python -m svae_lab.simulate --preview
@@ -92,5 +93,14 @@ server-down: ## Stop the tracking server and its PostgreSQL (by their PIDs)
 benchmark: $(STAMP) ## Training throughput of each method beside a bare PyTorch loop, and the matmul rate
 	$(BIN)/python benchmarks/throughput.py
 
+docs: $(STAMP) ## Build the documentation site strictly into site/ (a broken link or reference fails)
+	$(BIN)/mkdocs build --strict
+
+docs-serve: $(STAMP) ## Serve the documentation on http://127.0.0.1:DOCS_PORT (8000), rebuilt on edits
+	$(BIN)/mkdocs serve --dev-addr 127.0.0.1:$(DOCS_PORT)
+
+docs-figures: $(STAMP) ## Redraw the site's pictures under docs/images/ (preview, Table 1 bars, Detector timeline)
+	$(BIN)/python scripts/docs_figures.py all
+
 clean: ## Remove caches and outputs (keeps .venv and mlruns/)
-	rm -rf .pytest_cache .ruff_cache outputs multirun
+	rm -rf .pytest_cache .ruff_cache outputs multirun site

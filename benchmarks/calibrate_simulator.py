@@ -3,7 +3,7 @@
     python benchmarks/calibrate_simulator.py [robot=terrasentia] [simulator=default]
                                              [sector_features=mean|authors_flags]
 
-The calibration protocol (README, "The simulated benchmark"): the simulator is tuned only with
+The calibration protocol (docs/simulator.md#calibration-protocol): the simulator is tuned only with
 what this script prints and the physics tests (tests/test_simulate.py), never with the learned
 methods, which are its test. It generates (or reuses) the benchmark, splits it by run as
 training does (`split_runs(..., seed=0)`), and prints
@@ -140,7 +140,8 @@ def print_beside_paper(percent: np.ndarray, class_names: list[str]) -> None:
 
 
 def targets(percent: np.ndarray) -> list[tuple[str, bool]]:
-    """The calibration targets for probe (b) (README), from its matrix (rows actual, %)."""
+    """The calibration targets for probe (b) (docs/simulator.md), from its matrix (rows actual,
+    %)."""
     normal, row, untrav, trav = range(4)
     untrav_errors = np.delete(percent[untrav], untrav)
     return [

@@ -1,5 +1,5 @@
 # python -m svae_lab.evaluate --sweep KEY corruption=NAME severity=S1,S2,…  (always a multirun:
-# one job per corruption × severity, each scoring every counted run of the sweep); see README.md.
+# one job per corruption × severity, each scoring every counted run of the sweep); see docs/how-to/evaluation.md.
 defaults:
   - _self_
   - override hydra/launcher: joblib

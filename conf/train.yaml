@@ -1,4 +1,4 @@
-# python -m svae_lab.train [group=option …] [key=value …]; see README.md.
+# python -m svae_lab.train [group=option …] [key=value …]; see docs/getting-started.md#training.
 # _self_ first: the groups below, and experiment=… last of all, override this file's values.
 defaults:
   - _self_
@@ -30,7 +30,7 @@ profile: null             # a note shown first in the sweep's report (e.g. what 
 # The validation metric whose best epoch is kept and tested (and returned to sweepers).
 select_metric: val/avg_acc
 
-# Scores beyond the paper (svae_lab/evaluation, README "Evaluation beyond the paper").
+# Scores beyond the paper (svae_lab/evaluation; docs/how-to/evaluation.md).
 evaluation:
   tolerance_s: 1.0        # a detection counts up to this long after an episode's onset
   decision:               # the held decision (svae_lab/deploy/decision.py): a k-of-n debounce,

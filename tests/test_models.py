@@ -1,5 +1,6 @@
 """Every method in conf/model/ trains under a real Trainer on tiny synthetic data and reports the
-metrics of DESIGN.md §5; plus the behaviours particular to some methods, asserted on values."""
+metrics of docs/architecture.md#tracking; plus the behaviours particular to some methods, asserted
+on values."""
 
 import json
 from collections.abc import Callable

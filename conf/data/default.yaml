@@ -1,5 +1,5 @@
 # The data module (svae_lab.data.datamodule.FieldDataModule).
-# A run-log directory (DESIGN.md §3); null uses the simulated default benchmark, generated and
+# A run-log directory (docs/how-to/formats.md#run-logs); null uses the simulated default benchmark, generated and
 # cached on first use.
 defaults:
   - base_data   # the schema (svae_lab.config): keys and types checked when composed
@@ -18,11 +18,11 @@ balance: null
 augmentation: fresh       # fresh: new noise every epoch | fixed: the authors' fixed copies | none
 range_noise: 0.1          # copies: ranges × (1 + 0.1 ε)
 sector_noise: 0.4         # copies: sector features × (1 + 0.4 ε)
-# x_l's sector features, two readings of the paper (README, "x_l"):
+# x_l's sector features, two readings of the paper (docs/concepts.md#x_l-two-readings-of-the-paper):
 #   mean (default): the paper's text, eq. 6: [v_left, v_right, mean clipped distance per sector]
 #   authors_flags:  the authors' code: [25 cm clearance flag per sector, v_left, v_right]
 sector_features: mean
-# Where the scans live while training (DESIGN.md §3; README "Data"): the batches are the same.
+# Where the scans live while training (docs/how-to/season-scale.md#datasets-larger-than-memory): the batches are the same.
 #   memory: every run read into float32 arrays (fastest while they fit)
 #   mmap:   an Arrow IPC cache of the run logs, written once beside them (cache/), memory-mapped;
 #           only per-step x_l and labels in memory, each batch's scans gathered by index

@@ -1,4 +1,4 @@
-# The MLP baseline on [x_h, x_l] (paper appendix C, DESIGN.md §2). The training code passes `task=`.
+# The MLP baseline on [x_h, x_l] (paper appendix C; docs/concepts.md#the-baselines-4-appendix-c). The training code passes `task=`.
 _target_: svae_lab.models.mlp.lightning_model.MLP
 hidden: [1024, 512, 512]
 optimizer:

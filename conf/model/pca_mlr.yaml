@@ -1,4 +1,4 @@
-# The PCA+MLR baseline (paper appendix C, DESIGN.md §2): fitted once, in a single epoch, without an
+# The PCA+MLR baseline (paper appendix C; docs/concepts.md#the-baselines-4-appendix-c): fitted once, in a single epoch, without an
 # optimiser. The training code passes `task=`.
 _target_: svae_lab.models.pca_mlr.lightning_model.PCAMLR
 n_components: 30

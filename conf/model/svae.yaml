@@ -1,10 +1,10 @@
-# The supervised VAE (paper §3, DESIGN.md §2). The training code passes `task=`.
+# The supervised VAE (paper §3; docs/concepts.md#the-svae-3). The training code passes `task=`.
 _target_: svae_lab.models.svae.lightning_model.SVAE
 latent_dim: 2
 encoder_hidden: [128]
 decoder_hidden: [128]
 classifier_hidden: [64]
-# The SVAE loss (DESIGN.md §2, svae_lab.models.losses.LossConfig): α = alpha_factor × basis, basis
+# The SVAE loss (docs/concepts.md#the-svae-3, svae_lab.models.losses.LossConfig): α = alpha_factor × basis, basis
 # one of none | n_train | n_batches.
 #   authors' code (default): 0.01 × n_batches      paper §3.2: alpha_factor=0.1 alpha_basis=n_train
 loss:

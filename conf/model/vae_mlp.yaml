@@ -1,4 +1,4 @@
-# The two-stage VAE+MLP baseline (paper appendix C, DESIGN.md §2). The training code passes `task=`.
+# The two-stage VAE+MLP baseline (paper appendix C; docs/concepts.md#the-baselines-4-appendix-c). The training code passes `task=`.
 # Stage lengths: null → the trainer's max_epochs each; the Trainer runs their sum.
 _target_: svae_lab.models.vae_mlp.lightning_model.VAEMLP
 latent_dim: 2

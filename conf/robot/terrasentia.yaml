@@ -40,7 +40,7 @@ balance:
   row_collision: {keep: 1.0, copies: 2}
   untraversable_obstacle: {keep: 1.0, copies: 3}
   traversable_obstacle: {keep: 1.0, copies: 2}
-# ROS topics of its bags and of the detector node (README "ROS"); the scan topic is the one the
+# ROS topics of its bags and of the detector node (docs/how-to/ros-node.md); the scan topic is the one the
 # authors' later detector (PAAD) subscribes to.
 ros:
   scan_topic: /terrasentia/scan

@@ -1,4 +1,4 @@
-# MLflow tracking (DESIGN.md §5).
+# MLflow tracking (docs/architecture.md#tracking).
 defaults:
   - base_tracking # the schema (svae_lab.config): keys and types checked when composed
   - _self_

@@ -155,6 +155,8 @@ def type_name(kind: Any) -> str:
 
 def schema_rows(schema: type, prefix: str = "") -> list[tuple[str, str, str, str]]:
     """(key, type, default, meaning) for every field, nested dataclasses flattened."""
+    if not dataclasses.is_dataclass(schema):
+        return []
     hints = typing.get_type_hints(schema)
     comments = {}
     for klass in reversed(schema.__mro__):
@@ -286,7 +288,7 @@ def option_rows(path: Path, group: str, schema: type | None) -> list[tuple[str, 
     data = yaml.safe_load(path.read_text()) or {}
     _, comments = yaml_comments(path)
     kinds, meanings = target_types(data, GROUP_TARGETS.get(group))
-    known = {key: (kind, meaning) for key, kind, _, meaning in schema_rows(schema)} if schema else {}
+    known = {key: (kind, meaning) for key, kind, _, meaning in schema_rows(schema or object)}
     for node, spec in NODE_SCHEMAS.items():
         node_group, _, node_key = node.partition(".")
         if node_group == group and isinstance(data, dict) and node_key in data:

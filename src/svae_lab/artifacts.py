@@ -1,4 +1,5 @@
-"""The artefacts of a finished run (DESIGN.md §5), written to a folder that MLflow then logs.
+"""The artefacts of a finished run (docs/architecture.md#tracking), written to a folder that MLflow
+then logs.
 
 - `confusion.json|csv|png`: test confusion matrix, counts and percent per actual class
   (paper layout: columns actual, rows predicted);

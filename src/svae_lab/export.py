@@ -3,7 +3,8 @@
     python -m svae_lab.export RUN_ID --out bundles/svae
     python -m svae_lab.export --sweep paper --method svae --out bundles/svae   # median-kappa seed
 
-The bundle (DESIGN.md §7, `svae_lab.deploy.bundle`) holds `model.onnx`, whose graph takes the
+The bundle (docs/how-to/formats.md#the-bundle, `svae_lab.deploy.bundle`) holds `model.onnx`, whose
+graph takes the
 robot's raw ranges in metres (+inf: no return) and the two wheel speeds with a dynamic batch, does
 the preprocessing inside (clip, normalise, sector means, standardisation with the run's training
 statistics) and returns the class probabilities (and mu, log σ² for the generative methods), and

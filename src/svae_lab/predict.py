@@ -2,7 +2,8 @@
 
     python -m svae_lab.predict BUNDLE [DATA] --out preds.parquet [--threads 2]
 
-DATA is a run-log directory (DESIGN.md §3); without it, the default simulated benchmark of the
+DATA is a run-log directory (docs/how-to/formats.md#run-logs); without it, the default simulated
+benchmark of the
 bundle's robot. The Parquet file has one row per step: `run_id`, `step`, `t`, `probs` (C floats),
 `class` (the most probable), `decision` (held over resets and gaps, debounced, as the bundle's
 `decision` settings say: the same as `svae_lab.deploy.Detector` streaming the run), `reset`,

@@ -65,7 +65,8 @@ class BodyConfig:
 
 @dataclass
 class RosConfig:
-    """How the robot's ROS bags and topics carry the detector's inputs (`ros.*`; see README).
+    """How the robot's ROS bags and topics carry the detector's inputs (`ros.*`;
+    docs/how-to/import-logs.md).
 
     Scans are `sensor_msgs/LaserScan` (REP 117). The wheel speeds come from `wheel_type` messages
     on `wheel_topic`, the two speeds at the field paths `wheel_left_field`/`wheel_right_field`

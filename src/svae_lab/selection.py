@@ -1,4 +1,5 @@
-"""Model selection (DESIGN.md §4): keep the weights of the epoch with the best validation metric.
+"""Model selection (docs/concepts.md#splits-seeds-and-model-selection-43): keep the weights of the
+epoch with the best validation metric.
 
     best = BestWeights("val/avg_acc")
     trainer = L.Trainer(callbacks=[best], ...); trainer.fit(model, datamodule=dm)

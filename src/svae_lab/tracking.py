@@ -1,4 +1,5 @@
-"""MLflow tracking (DESIGN.md §5): the store, the lifecycle of a training run, tags and params.
+"""MLflow tracking (docs/architecture.md#tracking): the store, the lifecycle of a training run, tags
+and params.
 
     record = RunRecord(cfg, "svae", robot.name, datamodule.fingerprint(), sweep)
     if cfg.skip_finished and (done := record.finished()): ...     # same config and data: skip

@@ -79,7 +79,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
         best_score = best.restore(model)
         (tested,) = trainer.test(model, datamodule=datamodule, verbose=False)
         metrics = {key: float(value) for key, value in tested.items()}
-        metrics |= run_test_scores(  # events, anomaly AP, calibration (README)
+        metrics |= run_test_scores(  # events, anomaly AP, calibration (docs/how-to/evaluation.md)
             model.network, datamodule, list(robot.class_names),
             OmegaConf.to_container(cfg.evaluation, resolve=True),
             Path(tmp) / "scores" if cfg.tracking.log_artifacts else None,

@@ -1,4 +1,4 @@
-<!-- The svae_lab detector node (README "ROS"):
+<!-- The svae_lab detector node (docs/how-to/ros-node.md):
        ROS_PACKAGE_PATH=$PWD/ros roslaunch svae_lab detector.launch bundle:=$PWD/bundles/svae
      Empty arguments keep the defaults: the robot of the bundle, and that robot's ros.* topics. -->
 <launch>

@@ -1,4 +1,4 @@
-"""Preprocessing (DESIGN.md §3): run logs → the model inputs x_h, x_l.
+"""Preprocessing (docs/concepts.md#the-task): run logs → the model inputs x_h, x_l.
 
 - x_h: ranges clipped at the robot's clip distance and divided by it, (T, H) in [0, 1]
   (no return, +inf, becomes 1: nothing within the clip distance);

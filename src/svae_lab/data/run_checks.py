@@ -1,4 +1,5 @@
-"""The checks of a run's values that every reader and writer applies (DESIGN.md §3).
+"""The checks of a run's values that every reader and writer applies
+(docs/how-to/formats.md#run-logs).
 
     problem = find_problem(run, n_classes=4)     # None, or the first bad row, field and value
 

@@ -1,4 +1,4 @@
-"""Run logs, the on-disk dataset format (DESIGN.md §3): read and write a dataset.
+"""Run logs, the on-disk dataset format (docs/how-to/formats.md#run-logs): read and write a dataset.
 
     dataset = read_dataset(root, robot)           # validated, or a RunLogError
     write_dataset(root, DatasetInfo.for_robot(robot), runs)

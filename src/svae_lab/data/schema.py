@@ -1,4 +1,5 @@
-"""What a run log is (DESIGN.md §3): the records a dataset holds, in memory and in `dataset.json`.
+"""What a run log is (docs/how-to/formats.md#run-logs): the records a dataset holds, in memory and
+in `dataset.json`.
 
     from svae_lab.data.schema import DatasetInfo, RunLog
     info = DatasetInfo.for_robot(robot, source={"simulator": "tiny"})

@@ -1,4 +1,5 @@
-"""A detector bundle (DESIGN.md §7): a folder with `model.onnx` and `detector.json`.
+"""A detector bundle (docs/how-to/formats.md#the-bundle): a folder with `model.onnx` and
+`detector.json`.
 
     spec = read_bundle("bundles/svae")          # validated DetectorSpec; raises BundleError
     spec.check_robot(load_robot("terrasentia"))

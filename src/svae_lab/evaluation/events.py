@@ -4,7 +4,7 @@
     scores["episode_recall/row_collision"], scores["false_alarms_per_h"]
 
 The paper scores each time step; an operator asks how many anomalies were caught at all, how
-soon, and how often the detector cries wolf. Definitions (README, "Event-level evaluation"):
+soon, and how often the detector cries wolf. Definitions (docs/how-to/evaluation.md):
 
 - an **episode** is a maximal span of consecutive steps of one anomaly class within one run;
 - its **detection window** runs from its onset to the later of its last step and onset +
@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 NORMAL = 0
-"""The label of normal operation (DESIGN.md §1)."""
+"""The label of normal operation (docs/concepts.md#the-task)."""
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,8 @@
 
 A method's LightningModule subclasses `FailureIdentifier` (or `GenerativeFailureIdentifier` when
 its network has a decoder), sets `self.network` (its plain `Network`, `<method>/torch_model.py`)
-and provides `loss_terms`; the base class logs the loss terms, the paper's scores (DESIGN.md §5)
+and provides `loss_terms`; the base class logs the loss terms, the paper's scores
+(docs/architecture.md#tracking)
 and keeps the test confusion matrix for the training code's artefacts.
 """
 

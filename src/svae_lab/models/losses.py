@@ -1,5 +1,5 @@
 """The SVAE objective of paper eq. (4), per sample and averaged over the batch, and its settings
-(`LossConfig`, the `loss:` node of the generative model configs; DESIGN.md §2).
+(`LossConfig`, the `loss:` node of the generative model configs; docs/concepts.md#the-svae-3).
 
     loss = ‖x − x̂‖² / (2σ²) + KL(q(z|x) ‖ N(0, I)) + α · CE(y, q(y|x))
 
@@ -24,7 +24,7 @@ ALPHA_BASES = ("none", "n_train", "n_batches")
 
 @dataclass
 class LossConfig:
-    """σ² and α of the SVAE loss (DESIGN.md §2); α = alpha_factor × basis.
+    """σ² and α of the SVAE loss (docs/concepts.md#the-svae-3); α = alpha_factor × basis.
 
     | source                       | alpha_factor | alpha_basis | α               |
     |------------------------------|--------------|-------------|-----------------|

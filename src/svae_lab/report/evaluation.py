@@ -121,8 +121,8 @@ def add_event_sections(doc, groups, artifacts, class_names, ddof: int, corner: s
         "starting on a normal step outside every episode's window, per hour of normal driving. "
         "*Raw*: the argmax of each step; *held*: after the reset hold and debounce of "
         "`evaluation.decision`. A cell is the mean ± std over the seeds where its value is "
-        "defined (no delay without a recalled episode). Definitions and sources: README, "
-        "*Event-level evaluation*.",
+        "defined (no delay without a recalled episode). Definitions and sources: "
+        "docs/how-to/evaluation.md.",
     )
     if counts := _episode_counts(groups, class_names):
         doc.add(f"Test episodes: {counts}.")

@@ -1,4 +1,4 @@
-"""The report's figures, from the runs' artefacts (DESIGN.md §5).
+"""The report's figures, from the runs' artefacts (docs/architecture.md#tracking).
 
 - confusion matrices with ± std (appendix A), drawn by `svae_lab.figures.plot_confusion_matrix`;
 - reconstructions per class and the decoder latent grid (paper Fig. 4, 5a): copied from the

@@ -1,4 +1,4 @@
-"""Importers: other log layouts → run-log datasets (DESIGN.md §3).
+"""Importers: other log layouts → run-log datasets (docs/how-to/import-logs.md).
 
     python -m svae_lab.data.importers authors SRC DEST [--robot terrasentia] [--overwrite]
     python -m svae_lab.data.importers rosbag BAG... DEST [--robot terrasentia] [--labels CSV]
