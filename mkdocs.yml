@@ -13,6 +13,7 @@ theme:
   features:
     - navigation.sections
     - navigation.top
+    - toc.integrate
     - content.code.copy
     - search.highlight
 markdown_extensions:

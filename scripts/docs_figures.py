@@ -92,7 +92,7 @@ def table1(out: Path, table: Path) -> Path:
     return out
 
 
-def timeline(out: Path, epochs: int = 20) -> Path:
+def timeline(out: Path, epochs: int = 80) -> Path:
     """Train, export and stream: the Detector's raw classes and held decisions on a test run."""
     from svae_lab.data.runlog import read_dataset
     from svae_lab.data.splits import split_runs
