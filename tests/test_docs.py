@@ -18,10 +18,9 @@ DOCS = ROOT / "docs"
 PACKAGE = ROOT / "src" / "svae_lab"
 MARKER = "<!-- runnable -->"
 # What a runnable command gets so that the test is quick: the tiny benchmark and one epoch.
-QUICK = {
-    "svae_lab.simulate": ["simulator=tiny"],
-    "svae_lab.train": ["trainer.max_epochs=1", "trainer.enable_progress_bar=false"],
-}
+# The simulator's overrides go first (argparse reads its positionals in one run), Hydra's last.
+FIRST = {"svae_lab.simulate": ["simulator=tiny"]}
+LAST = {"svae_lab.train": ["trainer.max_epochs=1", "trainer.enable_progress_bar=false"]}
 
 
 def runnable_blocks(path: Path) -> list[tuple[str, str]]:
@@ -31,13 +30,14 @@ def runnable_blocks(path: Path) -> list[tuple[str, str]]:
 
 
 def quick_command(line: str) -> list[str]:
-    """One shell line as arguments (comments dropped), `python` this interpreter, the QUICK
-    overrides appended to the commands that take them."""
+    """One shell line as arguments (comments dropped), `python` this interpreter, the FIRST and
+    LAST overrides put into the commands that take them."""
     words = shlex.split(line, comments=True)
     if words[:1] == ["python"]:
         words[0] = sys.executable
-        if words[1:2] == ["-m"] and words[2] in QUICK:
-            words += QUICK[words[2]]
+        if words[1:2] == ["-m"]:
+            words[3:3] = FIRST.get(words[2], [])
+            words += LAST.get(words[2], [])
     return words
 
 
@@ -73,7 +73,7 @@ def test_the_site_builds_strictly(tmp_path):
     reference = (tmp_path / "reference" / "configuration" / "index.html").read_text()
     for key in ("robot.lidar.n_beams", "data.batch_size", "loss.alpha_basis", "max_epochs"):
         assert key.split(".", 1)[-1] in reference, key
-    assert "class=\"mermaid\"" in (tmp_path / "architecture" / "index.html").read_text()
+    assert 'class="mermaid"' in (tmp_path / "architecture" / "index.html").read_text()
 
 
 @pytest.mark.slow
