@@ -58,6 +58,8 @@ nav:
       - Import ROS bags and the authors' CSV: how-to/import-logs.md
       - Export, predict and stream: how-to/export-predict-stream.md
       - The ROS 1 node: how-to/ros-node.md
+      - The ROS 2 node: how-to/ros2-node.md
+      - LiDAR-only robots and fragmented scans: how-to/lidar-only-and-fragmented-scans.md
       - SLURM sweeps: how-to/slurm.md
       - The shared tracking server: how-to/tracking-server.md
       - Season-scale logs: how-to/season-scale.md
@@ -68,6 +70,7 @@ nav:
       - API: reference/api.md
   - Results:
       - Table 1 and appendix A: results/table1.md
+      - Parity with the authors' code: results/parity.md
       - Evaluation and robustness: results/evaluation.md
       - Benchmarks: results/benchmarks.md
   - Changelog: changelog.md
