@@ -61,6 +61,31 @@ def artifact_names(client, run_id, path=None):
 
 
 @pytest.mark.slow
+def test_selection_on_validation_runs_tests_the_best_epoch(tiny_dataset, store, monkeypatch):
+    """select_metric=val/avg_acc: validation runs, their curves, and the best epoch's weights are
+    the ones tested; without it the last epoch's are (`select_metric: null`, the default)."""
+    from svae_lab import selection
+
+    uri, artifacts = store
+    restored = []
+    original = selection.BestWeights.restore
+    monkeypatch.setattr(
+        selection.BestWeights, "restore", lambda self, m: restored.append(self) or original(self, m)
+    )
+    overrides = ["model=mlp", "trainer.max_epochs=3", "data.val_fraction=0.2"]
+    metrics = train(make_cfg(tiny_dataset, artifacts, *overrides, "select_metric=val/avg_acc"))
+    (best,) = restored
+    assert metrics["best/epoch"] == best.best_epoch in (0, 1, 2)
+    assert metrics["best/val/avg_acc"] == pytest.approx(best.best_score)
+    client, run = the_run(uri)
+    history = client.get_metric_history(run.info.run_id, "val/avg_acc")
+    assert len(history) == 3 and max(h.value for h in history) == pytest.approx(best.best_score)
+
+    with pytest.raises(ValueError, match="data.val_fraction is 0; set select_metric=null"):
+        train(make_cfg(tiny_dataset, artifacts, "model=mlp", "select_metric=val/avg_acc"))
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("method", METHODS)
 def test_every_method_trains_tests_and_is_tracked(method, tiny_dataset, store, tmp_path):
     uri, artifacts = store
@@ -81,10 +106,12 @@ def test_every_method_trains_tests_and_is_tracked(method, tiny_dataset, store, t
     assert run.data.tags["robot"] == "terrasentia" and run.data.tags["dataset_fingerprint"]
     assert run.data.params["model._target_"] == cfg.model._target_
     assert run.data.params["method"] == method and run.data.params["seed"] == "3"
-    curves = {"train/loss", "val/avg_acc", "val/kappa"}
+    curves = {"train/loss"}
     if method in GENERATIVE - {"vae_mlp"}:
-        curves |= {"train/recon", "train/kl", "train/ce", "val/recon", "val/kl", "val/ce"}
+        curves |= {"train/recon", "train/kl", "train/ce"}
     assert curves <= set(run.data.metrics)
+    # the paper's protocol: no validation runs, so no validation loop and no selection
+    assert not {key for key in run.data.metrics if key.startswith(("val/", "best/"))}
     names = artifact_names(client, run.info.run_id)
     wanted = {
         "config.yaml",

@@ -6,8 +6,13 @@
 # sample and averaged over the batch, PyTorch's default initialisation, a fresh shuffle per epoch,
 # copies 3× untraversable / 2× row collision / 2× traversable with multiplicative noise
 # (ranges 0.1, flags 0.4, wheel speeds unchanged).
-#   python -m svae_lab.train experiment=reference model=svae seed=0
+#   python -m svae_lab.train -m experiment=reference     (the SVAE, 10 seeds; then the report)
 #   python benchmarks/parity.py          (this protocol beside experiment=paper, ≥ 5 seeds each)
+hydra:
+  sweeper:
+    params:
+      model: svae
+      seed: range(10)
 robot:
   clip_m: 1.85                  # clip_thres = 1850 (mm)
 data:
@@ -18,3 +23,4 @@ data:
   undersampling: stride         # normal: count % 7 == 0 over the files' normal steps
 select_metric: null             # no model selection: the last epoch is tested
 sweep_key: reference
+skip_finished: true
