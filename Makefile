@@ -17,8 +17,7 @@ ROS_DEMO_SIMULATOR ?= $(if $(BUNDLE),default,tiny)
 help: ## List the targets and what they do
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  %-18s %s\n", $$1, $$2}'
 
-# setup.py and the C file: `pip install -e .` compiles svae_lab.deploy._rowkernel (optional).
-$(STAMP): pyproject.toml constraints.txt setup.py src/svae_lab/deploy/_rowkernel.c
+$(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev]'

@@ -1,4 +1,4 @@
-"""Bundles: what a Detector loads, what it refuses and why (issue 12 item 7)."""
+"""Bundles: what a Detector loads, what it refuses and why."""
 
 import hashlib
 import json
@@ -16,7 +16,6 @@ from svae_lab.deploy.bundle import BundleError, file_sha256, read_spec
 from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.deploy.detector import ScanError
 from svae_lab.deploy.graph import DetectorGraph
-from svae_lab.deploy.one_scan import onnxruntime_runner
 from svae_lab.deploy.spec import METADATA_KEY, Source
 from svae_lab.deploy.writer import write_bundle
 from svae_lab.robot import load_robot
@@ -73,7 +72,7 @@ def test_every_form_of_a_scan_gives_the_same_answer(toy):
     ranges = scan()
     expected = detector.step(ranges, 0.3, 0.31).probs
     batch = detector.predict_proba(ranges[None], np.array([[0.3, 0.31]]))["probs"][0]
-    np.testing.assert_allclose(expected, batch, rtol=1e-5, atol=1e-7)  # native or ONNX Runtime
+    np.testing.assert_allclose(expected, batch, rtol=1e-5, atol=1e-7)
     forms = [ranges.astype(np.float64), ranges.tolist(), ranges[None], ranges[::-1][::-1]]
     for form in forms:
         np.testing.assert_array_equal(detector.step(form, 0.3, 0.31).probs, expected)
@@ -88,28 +87,19 @@ def test_every_form_of_a_scan_gives_the_same_answer(toy):
             detector.step(signed, 0.3, 0.31)
 
 
-def test_the_onnxruntime_step_runs_the_graph_without_the_python_wrapper(toy):
-    """With backend="onnxruntime", `step` calls onnxruntime's pybind11 run method with a
-    RunOptions made once (a few µs less than the Python wrapper); where a session has no such
-    method, the public call. Both fill the bound buffers as `predict_proba` computes the scan."""
-    detector = Detector(toy["root"] / "toy", backend="onnxruntime")
-    assert detector.backend == "onnxruntime"
-    assert detector._run.func.__self__ is detector.session._sess  # the pinned onnxruntime has it
-
-    class PublicOnly:  # what an onnxruntime whose wrapper keeps no `_sess` would look like
-        def __init__(self, session):
-            self.io_binding = session.io_binding
-            self.run_with_iobinding = session.run_with_iobinding
-
-    expected = detector.predict_proba(scan(3)[None], np.array([[0.2, 0.25]]))
-    public = onnxruntime_runner(detector.spec, PublicOnly(detector.session))
-    assert public.run.func.__self__ is detector.session
-    for runner in [detector.runner, public]:
-        runner.outputs["probs"][:] = np.nan
-        runner.inputs["ranges"][0], runner.inputs["wheel_speeds"][0] = scan(3), [0.2, 0.25]
-        runner.run()
-        np.testing.assert_array_equal(runner.outputs["probs"], expected["probs"])
-        np.testing.assert_array_equal(runner.outputs["mu"], expected["mu"])
+def test_step_runs_on_buffers_bound_once(toy):
+    """Scan after scan, `step` fills the same bound buffers and gives what `predict_proba`
+    computes for that scan; the arrays it returns are copies the next scan leaves alone."""
+    detector = Detector(toy["root"] / "toy")
+    ranges = np.stack([scan(seed) for seed in range(4)])
+    speeds = np.array([[-0.8, 0.6], [0.9, -0.4], [0.1, 0.7], [-0.5, -0.9]])
+    expected = detector.predict_proba(ranges, speeds)
+    outs = [detector.step(r, float(v[0]), float(v[1])) for r, v in zip(ranges, speeds)]
+    assert len({out.probs.tobytes() for out in outs}) == len(outs)  # four different answers
+    for row, out in enumerate(outs):
+        np.testing.assert_allclose(out.probs, expected["probs"][row], rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(out.mu, expected["mu"][row], rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(out.log_var, expected["log_var"][row], rtol=1e-5, atol=1e-6)
 
 
 def test_wrong_scan_length(toy):

@@ -7,7 +7,6 @@ from hydra import compose, initialize_config_dir
 from mlflow.tracking import MlflowClient
 
 from svae_lab.deploy import Detector
-from svae_lab.deploy.row_program import native_available
 from svae_lab.export import ExportError, export_run, main
 from svae_lab.parity import verify_parity
 from svae_lab.paths import CONF_DIR
@@ -84,10 +83,6 @@ def test_every_method_exports_with_parity(trained, case, tmp_path):
     logged = trained["runs"][case]["metrics"]["test/kappa"]
     assert parity["kappa"] == pytest.approx(logged, abs=1e-6)
     assert parity["logged_kappa"] == pytest.approx(parity["kappa"], abs=1e-6)
-    # Streaming runs the trained graph on the native one-scan loop, which the Detector checked
-    # against ONNX Runtime when it opened the bundle (tests/test_row_program.py)
-    expected = "native" if native_available() else "onnxruntime"
-    assert Detector(tmp_path / method).backend == expected
 
 
 def test_a_run_without_figures_logs_its_data_and_model_but_no_png(trained):

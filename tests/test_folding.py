@@ -148,7 +148,7 @@ def gemms_by_constant(model: onnx.ModelProto) -> dict[str, int]:
 
 
 @pytest.mark.parametrize("name", SPEED_FOLDS)
-def test_every_gemm_weight_is_stored_for_the_one_scan_kernel(name, tmp_path):
+def test_every_gemm_weight_is_stored_for_the_one_row_kernel(name, tmp_path):
     """After the folds, every Gemm's weight is stored (N, K): the same values, so a prepacking
     session gives the same bits and the Detector's unpacked one the same to float32 rounding."""
     build, sector_features, _ = SPEED_FOLDS[name]

@@ -18,7 +18,6 @@ from svae_lab.data.runlog import DatasetInfo, RunLog, read_dataset, write_datase
 from svae_lab.deploy import Detector
 from svae_lab.deploy.decision import DecisionSettings, decide
 from svae_lab.deploy.detector import ScanError
-from svae_lab.deploy.row_program import native_available
 from svae_lab.predict import predict
 from svae_lab.robot import load_robot
 from svae_lab.ros.demo import ros_unavailable, run_demo
@@ -232,7 +231,5 @@ def test_node_against_a_real_master_answers_every_scan_like_predict(
     why = netns_unavailable()  # the demo runs ROS in a network namespace of its own unless:
     assert outside == [], f"listening outside loopback on the host ({why}): {outside}"
     assert len(result.latency_ms) == played_run["run"].n_steps
-    backend = "native" if native_available() else "onnxruntime"  # the launch file's default: auto
-    assert f"one scan on {backend})" in (result.logs / "node.log").read_text()
     with capsys.disabled():  # the latency figures show in the suite's output
         print(f"\nROS node against roscore, the bag played in real time: {result.summary()}")

@@ -13,7 +13,6 @@
   <arg name="latency_log" default="" doc="a CSV of each scan's latency; empty: none" />
   <arg name="log_every" default="100" doc="a latency summary every this many scans" />
   <arg name="threads" default="1" doc="ONNX Runtime threads" />
-  <arg name="backend" default="auto" doc="what runs a scan: auto, native or onnxruntime" />
 
   <node pkg="svae_lab" type="detector_node" name="svae_lab_detector" output="screen"
         required="true">
@@ -28,6 +27,5 @@
     <param name="latency_log" value="$(arg latency_log)" />
     <param name="log_every" value="$(arg log_every)" />
     <param name="threads" value="$(arg threads)" />
-    <param name="backend" value="$(arg backend)" />
   </node>
 </launch>

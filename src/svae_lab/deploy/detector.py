@@ -16,9 +16,9 @@ The decision is `deploy.decision.DecisionState` with the bundle's settings: a `r
 `t` larger than `decision.max_gap_s`, holds the previous decision (paper appendix B); optionally a
 k-of-n debounce. Without `t`, steps are one system period (1 / robot.system_rate_hz) apart.
 
-`step` runs the graph on the native one-scan loop where this install built it and the graph
-allows (`deploy/one_scan.py`: checked against ONNX Runtime when the bundle opens), else on ONNX
-Runtime; `detector.backend` says which. `predict_proba` runs whole batches on ONNX Runtime.
+`step` and `predict_proba` run the graph on ONNX Runtime: `step` on input and output buffers
+bound once (`InferenceSession.io_binding()`), so a scan allocates no tensor; `predict_proba`
+through `InferenceSession.run` on whole batches.
 """
 
 from __future__ import annotations
@@ -33,7 +33,6 @@ import onnxruntime as ort
 
 from svae_lab.deploy.bundle import check_graph_file, compare_with_graph, read_spec
 from svae_lab.deploy.decision import DecisionState
-from svae_lab.deploy.one_scan import open_runner, output_names
 from svae_lab.deploy.spec import METADATA_KEY, SPEC_FILE, BundleError, DetectorSpec, tensor_shapes
 
 if TYPE_CHECKING:
@@ -96,15 +95,17 @@ def open_session(bundle: str | Path, threads: int = 1) -> tuple[DetectorSpec, or
     spec = read_spec(bundle)
     path = check_graph_file(bundle, spec)
     options = ort.SessionOptions()
+    # One scan is too small to share between threads: every op runs on the calling thread, in
+    # graph order, with the graph fused and folded as far as ONNX Runtime goes.
     options.intra_op_num_threads = threads
     options.inter_op_num_threads = 1
     options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     options.log_severity_level = 3
-    # Unpacked weights: for one scan ONNX Runtime then takes its M = 1 kernels (a dot product
-    # per output over a weight stored (N, K), as export stores every Gemm's) instead of the
-    # packed kernel's chain of dependent FMAs; 1-2 µs less per SVAE scan, and batches of
-    # 4096 run at the same rate (benchmarks/LATENCY.md). One scan and a batch row then agree to
-    # float32 rounding (about 1e-7) instead of bit for bit.
+    # Unpacked weights: for one scan ONNX Runtime then takes its one-row kernels over the
+    # (N, K) weights export stores (deploy/folding.py) instead of its packed matrix kernel, and
+    # batches are not slower. A scan and a batch row then agree to float32 rounding (about
+    # 1e-7) rather than bit for bit.
     options.add_session_config_entry("session.disable_prepacking", "1")
     try:
         session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
@@ -134,16 +135,18 @@ def _check_io(path: Path, spec: DetectorSpec, session: ort.InferenceSession) -> 
             )
 
 
+def output_names(spec: DetectorSpec) -> list[str]:
+    """The graph's outputs in the order `predict_proba` returns them."""
+    return ["probs", "mu", "log_var"] if spec.generative else ["probs"]
+
+
 class Detector:
     """A bundle, stepped one scan at a time (see the module docstring).
 
     Args:
         bundle: the bundle folder (`model.onnx` + `detector.json`).
         robot: if given (a name, path or `RobotConfig`), refuse a bundle made for another robot.
-        threads: ONNX Runtime intra-op threads (1 is fastest for one scan), for `predict_proba`
-            and for `step` where it runs ONNX Runtime.
-        backend: what `step` runs the graph with: "auto" (the default), "native" or
-            "onnxruntime" (`deploy.one_scan`); `predict_proba` always runs ONNX Runtime.
+        threads: ONNX Runtime intra-op threads (1 is fastest for one scan).
 
     Not thread-safe: one Detector holds one run's decision state and one set of I/O buffers.
     """
@@ -153,7 +156,6 @@ class Detector:
         bundle: str | Path,
         robot: str | Path | RobotConfig | None = None,
         threads: int = 1,
-        backend: str = "auto",
     ) -> None:
         self.bundle = Path(bundle)
         self.spec, self.session = open_session(self.bundle, threads)
@@ -172,16 +174,36 @@ class Detector:
         )
         self._outputs = output_names(self.spec)
         self._where = f"scan for bundle {self.bundle}"
-        self.runner = open_runner(backend, self.bundle / self.spec.model.file, self.spec,
-                                  self.session)  # fmt: skip
-        self.backend = self.runner.backend
-        self._run = self.runner.run
-        # Row views of the runner's buffers, made once: `step` indexes nothing per scan.
-        self._scan = self.runner.inputs["ranges"][0]  # (H,)
-        self._speed_pair = self.runner.inputs["wheel_speeds"][0]  # (2,)
+        self._bind_buffers()
+
+    def _bind_buffers(self) -> None:
+        """(1, n) float32 arrays bound once as the session's inputs and outputs: `step` writes a
+        scan into them and reads the outputs back, ONNX Runtime allocates nothing per scan."""
+        inputs = {"ranges": np.zeros((1, self.n_beams), np.float32),
+                  "wheel_speeds": np.zeros((1, 2), np.float32)}  # fmt: skip
+        outputs = {name: np.zeros((1, self.spec.model.outputs[name][1]), np.float32)
+                   for name in self._outputs}  # fmt: skip
+        self._binding = self.session.io_binding()
+        # The OrtValues share the arrays' memory; they are kept so the binding never outlives them.
+        self._bound = []
+        for name, array in inputs.items():
+            self._bound.append(ort.OrtValue.ortvalue_from_numpy(array))
+            self._binding.bind_ortvalue_input(name, self._bound[-1])
+        for name, array in outputs.items():
+            self._bound.append(ort.OrtValue.ortvalue_from_numpy(array))
+            self._binding.bind_ortvalue_output(name, self._bound[-1])
+        # `run_with_iobinding` reads the run's "gpu_graph_id" on every call and, where the entry
+        # is missing, raises and catches an exception inside onnxruntime's Python wrapper, which
+        # costs about as much as the SVAE's graph. Set to -1, the documented "no graph capture"
+        # a CPU session does anyway, the read is a lookup.
+        self._run_options = ort.RunOptions()
+        self._run_options.add_run_config_entry("gpu_graph_id", "-1")
+        # Row views of the bound buffers, made once: `step` indexes nothing per scan.
+        self._scan = inputs["ranges"][0]  # (H,)
+        self._speed_pair = inputs["wheel_speeds"][0]  # (2,)
         self._scan_bits = self._scan.view(np.uint32)  # (H,) the same memory
-        self._probs = self.runner.outputs["probs"][0]  # (C,)
-        self._latent = [self.runner.outputs[name][0] for name in self._outputs[1:]]  # [mu, log_var]
+        self._probs = outputs["probs"][0]  # (C,)
+        self._latent = [outputs[name][0] for name in self._outputs[1:]]  # [mu, log_var]
 
     def clear(self) -> None:
         """Forget the decision state: the next scan starts a new run."""
@@ -203,9 +225,8 @@ class Detector:
         # The common scan, a float (H,) array of ranges >= 0 or +inf, costs one copy into the
         # bound buffer and one argmax: as unsigned integers, float32 values from +0 to +inf are
         # the bit patterns 0 to 0x7F800000, and every NaN and negative value lies above. An
-        # argmax is the cheapest numpy pass there is (a ufunc reduction such as min() costs
-        # 3-4 µs more per scan before the graph runs, a tenth of the SVAE's latency); everything
-        # else goes through `check_scans`, which names what is wrong.
+        # argmax is a cheaper numpy pass than a ufunc reduction such as min(); everything else
+        # goes through `check_scans`, which names what is wrong.
         scan = self._scan
         common = type(ranges) is np.ndarray and ranges.shape == scan.shape
         if common and ranges.dtype.kind == "f":
@@ -221,7 +242,7 @@ class Detector:
             raise ScanError(f"{self._where}: wheel speeds must be finite, got {v_left}, {v_right}")
         self._speed_pair[0] = v_left
         self._speed_pair[1] = v_right
-        self._run()
+        self.session.run_with_iobinding(self._binding, self._run_options)
         raw_class = int(self._probs.argmax())
         decision = self.state.step(raw_class, t, reset)
         probs = self._probs.copy()  # copies: the buffers are overwritten by the next scan

@@ -18,11 +18,10 @@ Concat that feeds one layer (the classifier of the SVAE and the VAE+MLP, the MLP
 the PCA+MLR's regression). The layer's x_l columns W_l see x_l · W_l = (r · M_r + b) · W_l +
 speeds · (M_s · W_l): the Gemm reads the ranges alone (M_r, the rows of M after the two speeds')
 and the speeds join the layer's Concat, with M_s · W_l (computed in float64) as two more weight
-rows. The first Concat goes, about 2 µs a scan on this project's machine
-(benchmarks/LATENCY.md), and every output is the same in real arithmetic: μ and log σ² bit for
-bit (they do not read x_l), the probabilities to float32 rounding. The authors' flags (x_l
-standardised by Sub and Div) and the uni-modal SVAE (x_l rescaled before its layer) do not match
-and are left as they are.
+rows. The first Concat goes, one operator fewer per scan, and every output is the same in real
+arithmetic: μ and log σ² bit for bit (they do not read x_l), the probabilities to float32
+rounding. The authors' flags (x_l standardised by Sub and Div) and the uni-modal SVAE (x_l
+rescaled before its layer) do not match and are left as they are.
 
     transpose_gemm_weights(model)        # every Gemm's constant weight stored (N, K), transB=1
 

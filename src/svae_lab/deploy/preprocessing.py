@@ -18,7 +18,7 @@ With sector means, the standardised x_l is one matrix product with a bias over t
 and the clamped ranges, [v_left, v_right, r_1 … r_H] (B, 2 + H) @ (2 + H, L) + (L,): the sector
 averaging, the division by clip_m and the standardisation are folded into that matrix at
 export time, so the ONNX graph holds a Concat and a Gemm where it held a sector MatMul, a Concat,
-a Sub and a Div (fewer operators per scan: benchmarks/LATENCY.md). Its sums run in another
+a Sub and a Div (fewer operators per scan). Its sums run in another
 order than numpy's, so x_l agrees with `data.features` to float32 rounding
 (tests/test_preprocessing.py).
 """

@@ -115,7 +115,6 @@ def play_to_node(
     work: Path,
     rate: float = 1.0,
     on_running: Callable[[list[int]], None] | None = None,
-    backend: str = "auto",
 ) -> tuple[dict[str, list], np.ndarray]:
     """Play `bag` to the node on a fresh master (`session.play`: in a private network namespace
     where possible); return its outputs and per-scan latencies. `on_running` gets the PIDs of
@@ -136,7 +135,6 @@ def play_to_node(
         inputs=[t for t in (ros.scan_topic, ros.wheel_topic, ros.reset_topic) if t],
         n_scans=n_scans,
         package_path=str(PACKAGE_PATH),
-        backend=backend,
     )
     play(session, on_running)
     received: dict[str, list] = {topic: [] for topic in OUTPUTS}
@@ -153,10 +151,9 @@ def run_demo(
     work: Path,
     rate: float = 1.0,
     on_running: Callable[[list[int]], None] | None = None,
-    backend: str = "auto",
 ) -> DemoResult:
     """Play `bag` to the node and run `svae_lab.predict` on the same bag imported as a run
-    (`on_running`: see `play_to_node`; `backend`: the node's `~backend`)."""
+    (`on_running`: see `play_to_node`)."""
     robot = load_robot(read_spec(bundle).robot.name)
     run = read_bag(bag, robot).run
     shutil.rmtree(work / "imported", ignore_errors=True)  # the demo's own, from an earlier call
@@ -168,7 +165,7 @@ def run_demo(
         "decision": table.column("decision").to_numpy(),
         "probs": np.stack(table.column("probs").to_numpy(zero_copy_only=False)),
     }
-    received, latency = play_to_node(bundle, bag, robot, work / "ros", rate, on_running, backend)
+    received, latency = play_to_node(bundle, bag, robot, work / "ros", rate, on_running)
     return DemoResult(run, received, predicted, latency, work / "ros")
 
 

@@ -11,8 +11,7 @@ Parameters (private, `~name`; every one but `bundle` has a default):
   (`std_msgs/Float32MultiArray`, one per class in the bundle's order), `decision_topic`
   (`std_msgs/Int8`, the held decision): default `/svae_lab/class`, `/svae_lab/probabilities`,
   `/svae_lab/decision`.
-- `backend` (what runs each scan's graph: `auto`, the default, `native` or `onnxruntime`;
-  `deploy/one_scan.py`), `threads` (ONNX Runtime's, 1), `latency_log` (a CSV of each scan's
+- `threads` (ONNX Runtime's, 1), `latency_log` (a CSV of each scan's
   stamp and latency; empty: none), `log_every` (a latency summary every this many scans, 100).
 The scan subscriber has `queue_size=1` (a late scan is dropped, never queued behind), the wheel
 and reset subscribers keep a few messages. Scans are scored at the robot's system rate (those
@@ -134,13 +133,9 @@ def main() -> None:
         rospy.logfatal("parameter ~bundle is not set: give the bundle folder (_bundle:=PATH)")
         sys.exit(2)
     try:
-        detector = Detector(
-            Path(bundle),
-            threads=int(rospy.get_param("~threads", 1)),
-            backend=str(rospy.get_param("~backend", "auto")),
-        )
+        detector = Detector(Path(bundle), threads=int(rospy.get_param("~threads", 1)))
         robot = robot_from_parameters(rospy, detector)
-    except (BundleError, ConfigError, ValueError) as error:  # ValueError: an unknown ~backend
+    except (BundleError, ConfigError, ValueError) as error:  # ValueError: a ~threads not a number
         rospy.logfatal(str(error))
         sys.exit(2)
     ros = robot.ros
@@ -224,8 +219,7 @@ def main() -> None:
     # A large buffer, so that queue_size=1 drops old scans instead of reading them late.
     rospy.Subscriber(ros.scan_topic, LaserScan, on_scan, queue_size=1, buff_size=2**24)
     rospy.loginfo(
-        f"bundle {bundle} ({detector.spec.method}, robot {robot.name}, one scan on "
-        f"{detector.backend}): scans on "
+        f"bundle {bundle} ({detector.spec.method}, robot {robot.name}): scans on "
         f"{ros.scan_topic}, wheels on {ros.wheel_topic} ({wheel_type}), resets on "
         f"{ros.reset_topic}; publishing {', '.join(outputs.values())}"
     )

@@ -51,7 +51,6 @@ class Session:
     inputs: list[str]  # the bag's topics played
     n_scans: int  # scans in the bag: answers to wait for
     package_path: str  # ROS_PACKAGE_PATH, where roslaunch finds the launch file
-    backend: str = "auto"  # the Detector's (deploy/one_scan.py)
 
 
 @cache
@@ -158,8 +157,7 @@ def run_session(session: Session, on_running: Callable[[list[int]], None] | None
         node = start(
             "node",
             ["roslaunch", "svae_lab", "detector.launch", f"bundle:={session.bundle}",
-             f"robot:={session.robot}", f"latency_log:={latency_log}", "log_every:=20",
-             f"backend:={session.backend}"],
+             f"robot:={session.robot}", f"latency_log:={latency_log}", "log_every:=20"],
         )  # fmt: skip
         wait_for(outputs_connected, 60, "connecting the node to the recorder", [node, recorder])
         player = start(
