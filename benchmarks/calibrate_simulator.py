@@ -29,7 +29,7 @@ simulator seeds 0 … S-1 (in memory, not cached) and prints probe (b)'s per-cla
 those S benchmarks × split seeds 0 … K-1 (mean, standard deviation, range), and the targets
 checked on the mean matrix:
 
-    python benchmarks/calibrate_simulator.py spread=4x3     # 12 probes, ≈ 2 min on 2 cores
+    python benchmarks/calibrate_simulator.py spread=4x3     # 12 probes
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Peak memory of one process that runs several training jobs in a row, as a reused worker of a
-parallel sweep does (issue 16: the largest process of `make reproduce` ≤ 2 GB).
+parallel sweep does (the target: the largest process of `make reproduce` ≤ 2 GB).
 
     python benchmarks/job_memory.py [--method svae_uni] [--jobs 3] [--batches 20]
 

@@ -16,7 +16,7 @@ with `--jobs` processes multiplying at once, one thread each:
   dimension is the batch, 64), so the time it gives is a floor.
 
 Everything else a run does (elementwise work, the optimiser's pass over the weights, data,
-logging, pca_mlr's fit, process start) only adds to it. A floor above the 40 minutes of issue 16
+logging, pca_mlr's fit, process start) only adds to it. A floor above the target of 40 minutes
 means no exact speed-up can reach that target on this machine at fp32; only fewer FLOPs (another
 protocol) or a faster arithmetic (a GPU, AMX bf16) can. Measure on a quiet machine: other load
 lowers the rate and raises the floor.
@@ -145,7 +145,7 @@ def main() -> None:
     print(f"\nmatmul work of the sweep: {total / 1e12:.1f} TFLOP")
     print(f"fp32 matmul rate: {rate:.1f} GFLOP/s per job with {args.jobs} multiplying at once")
     print(f"floor of the sweep's wall time: {floor_s / 60:.1f} min "
-          f"({'above' if floor_s > 40 * 60 else 'within'} issue 16's 40 min)")  # fmt: skip
+          f"({'above' if floor_s > 40 * 60 else 'within'} the 40 min target)")  # fmt: skip
 
 
 if __name__ == "__main__":

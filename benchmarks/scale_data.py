@@ -1,4 +1,4 @@
-"""Season-scale logs (issue 15): the default benchmark beside one `--scale` times its size.
+"""Season-scale logs: the default benchmark beside one `--scale` times its size.
 
     python benchmarks/scale_data.py [--scale 40] [--threads 2] [--fresh-cache]
 

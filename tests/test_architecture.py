@@ -1,4 +1,4 @@
-"""The package's structure (issue 10): data flows one way and no module imports itself back."""
+"""The package's structure: data flows one way and no module imports itself back."""
 
 import ast
 import json

@@ -1,4 +1,4 @@
-"""Every bad input the platform must refuse, beside the message it must give (issue 11).
+"""Every bad input the platform must refuse, beside the message it must give.
 
 Each case builds its input under `tmp_path` and returns the call that must fail; the table says
 what the error must say. A case that stops raising, or raises something vaguer, fails here.

@@ -1,4 +1,4 @@
-"""The cached benchmark is written as the importers write a dataset (issue 11): a generation
+"""The cached benchmark is written as the importers write a dataset: a generation
 killed at any point leaves only folders that name their owner, which the next `ensure_benchmark`
 recovers or removes; callers generating it at once never corrupt it. The kill points are built
 on disk by hand with an owner that has ended, as in `test_swap.py`."""

@@ -1,15 +1,10 @@
-"""Config folders that mirror the package, and their old names for one release."""
-
-import shutil
-import subprocess
-import sys
+"""Config folders that mirror the package; configs read with plain YAML as OmegaConf reads them."""
 
 import pytest
 import yaml
 from omegaconf import OmegaConf
 
-import svae_lab.config
-from svae_lab.config import ConfigError, load_config, renamed_overrides
+from svae_lab.config import ConfigError, load_config
 from svae_lab.paths import CONF_DIR
 from svae_lab.robot import RobotConfig
 from svae_lab.simulate.config import SimulatorConfig, load_simulator
@@ -20,18 +15,7 @@ def test_simulator_configs_live_in_conf_simulate_like_the_package():
     assert (CONF_DIR / "simulate" / "tiny.yaml").is_file()
     assert not (CONF_DIR / "simulator").exists()
     assert load_simulator("tiny").name == "tiny"
-
-
-def test_the_old_folder_is_still_read_with_a_warning_naming_the_new_one(tmp_path, monkeypatch):
-    (tmp_path / "simulator").mkdir(parents=True)
-    shutil.copy(CONF_DIR / "simulate" / "tiny.yaml", tmp_path / "simulator" / "mine.yaml")
-    monkeypatch.setattr(svae_lab.config, "CONF_DIR", tmp_path)
-    with pytest.warns(FutureWarning, match=r"conf/simulator/ is now conf/simulate/"):
-        assert (
-            load_simulator("mine").n_runs
-            == load_simulator(CONF_DIR / "simulate" / "tiny.yaml").n_runs
-        )
-    with pytest.raises(ConfigError, match="no such simulator config"):
+    with pytest.raises(ConfigError, match=r"simulate/absent.yaml: no such simulator config"):
         load_simulator("absent")
 
 
@@ -39,49 +23,6 @@ def test_the_tracking_group_lives_in_conf_tracking_like_the_module():
     assert (CONF_DIR / "tracking" / "mlflow.yaml").is_file()
     assert not (CONF_DIR / "logger").exists()
     assert compose_config(["tracking.log_artifacts=false"]).tracking.log_artifacts is False
-
-
-def test_old_group_overrides_still_work_with_a_warning_naming_the_new_one():
-    old = ["logger=mlflow", "logger.log_artifacts=false", "+logger.extra=1", "model=mlp"]
-    with pytest.warns(FutureWarning) as caught:
-        new = renamed_overrides(old, "train")
-    assert [str(w.message).split(":")[0] for w in caught] == [repr(o) for o in old[:3]]
-    assert "the config group logger is now tracking ('tracking.log_artifacts=false')" in str(
-        caught[1].message
-    )
-    assert new == [
-        "tracking=mlflow",
-        "tracking.log_artifacts=false",
-        "+tracking.extra=1",
-        "model=mlp",
-    ]
-    assert compose_config(new[:2]).tracking.log_artifacts is False
-    # Keys that only share the old names are left alone, as are other configs' groups.
-    untouched = ["data.simulator=tiny", "loggers=1", "hydra.job.name=logger"]
-    assert renamed_overrides(untouched, "train") == untouched
-    assert renamed_overrides(["simulator=tiny"], "train") == ["simulator=tiny"]
-
-
-def test_an_option_left_in_the_old_group_folder_is_named_with_where_to_move_it(
-    tmp_path, monkeypatch
-):
-    shutil.copy(CONF_DIR / "train.yaml", tmp_path / "train.yaml")
-    (tmp_path / "logger").mkdir()
-    shutil.copy(CONF_DIR / "tracking" / "mlflow.yaml", tmp_path / "logger" / "mine.yaml")
-    monkeypatch.setattr(svae_lab.config, "CONF_DIR", tmp_path)
-    with pytest.raises(ConfigError, match=r"logger/mine.yaml: conf/logger/ is now conf/tracking/"):
-        renamed_overrides(["logger=mine"], "train")
-
-
-@pytest.mark.slow
-def test_the_training_command_reads_the_old_group_name(tmp_path):
-    """`python -m svae_lab.train logger.…=…` composes as `tracking.…=…` (printed, not run)."""
-    done = subprocess.run(
-        [sys.executable, "-m", "svae_lab.train", "logger.experiment_name=old_name", "--cfg", "job"],
-        capture_output=True, text=True, cwd=tmp_path, check=True,
-    )  # fmt: skip
-    assert OmegaConf.create(done.stdout).tracking.experiment_name == "old_name"
-    assert "FutureWarning: 'logger.experiment_name=old_name': the config group" in done.stderr
 
 
 @pytest.mark.parametrize(

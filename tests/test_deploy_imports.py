@@ -1,4 +1,4 @@
-"""What the robot needs (issue 12): the deploy runtime and `svae_lab.predict` on a dataset run
+"""What the robot needs: the deploy runtime and `svae_lab.predict` on a dataset run
 with numpy, ONNX Runtime (and pyarrow for Parquet), and the ROS node with numpy, ONNX Runtime and
 PyYAML (its robot config), never importing the training stack."""
 

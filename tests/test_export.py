@@ -19,7 +19,7 @@ SMALL = {  # svae_uni at full size is 35 M weights; parity does not depend on th
                  "model.decoder_hidden=[32,64]"],
 }  # fmt: skip
 # (name, method, overrides): every method, the SVAE on the authors' x_l reading, and an SVAE
-# with temperature scaling (issue 13 item 3), whose bundle must give the calibrated probabilities
+# with temperature scaling, whose bundle must give the calibrated probabilities
 CASES = [(method, method, SMALL.get(method, [])) for method in METHODS] + [
     ("svae_authors_flags", "svae", ["data.sector_features=authors_flags"]),
     ("svae_temperature", "svae", ["model.calibrate=temperature"]),

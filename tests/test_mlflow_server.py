@@ -234,7 +234,7 @@ def test_the_server_refuses_anonymous_requests_and_an_authenticated_sweep_logs(
 
 # One client of the load test: a run with 100 params, 4 curves of 50 steps and 3 artefacts,
 # logged in batches as a job logs them, then FINISHED; it starts when `go` appears. (Few
-# requests: the basic-auth app checks the password hash at every request, ~0.1 s of CPU.)
+# requests: the basic-auth app checks the password hash at every request, which costs CPU.)
 LOAD_CLIENT = """
 import sys, time
 from pathlib import Path

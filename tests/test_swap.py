@@ -1,4 +1,4 @@
-"""A writer killed while it swaps a new dataset in for an old one (issue 11): the states it can
+"""A writer killed while it swaps a new dataset in for an old one: the states it can
 leave on disk, built by hand with a dead owner, and what the next reader or writer makes of them."""
 
 import json

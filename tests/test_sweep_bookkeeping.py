@@ -1,4 +1,4 @@
-"""The sweep's own records under concurrency, kills and a broken store (issue 11 items 1, 7, 9)."""
+"""The sweep's own records under concurrency, kills and a broken store."""
 
 from __future__ import annotations
 

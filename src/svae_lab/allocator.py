@@ -5,11 +5,9 @@
 glibc always serves a block over 32 MiB with a fresh `mmap` and returns it to the kernel on `free`.
 svae_uni's first encoder and last decoder layers have 15.5 M weights each, so every training step
 allocates and frees their 62 MB gradients, and the kernel zero-fills
-those pages again on first touch. Measured on this project's 2-core machine over svae_uni's
-training steps: the backward pass took ≈ 145 ms with glibc's defaults and ≈ 100-113 ms with freed
-memory kept on one thread, ≈ 112 ms and ≈ 69 ms on two, and `zero_grad` (which frees the
-gradients) 8.6 ms and 0.2 ms. The numbers computed do not change; only where their memory comes
-from (a seeded run gives the same test metrics either way).
+those pages again on first touch: the backward pass and `zero_grad` (which frees the gradients)
+then spend much of their time in page faults. The numbers computed do not change; only where
+their memory comes from (a seeded run gives the same test metrics either way).
 
 Where the C library is not glibc (macOS, musl), nothing is changed.
 """
@@ -33,11 +31,11 @@ def reuse_freed_memory() -> bool:
     freed memory there (process-wide).
 
     `malloc_trim(0)` first returns the heap's free pages to the system (the data module's raw
-    scans, dropped after setup: ≈ 110 MiB for the default benchmark). Then `M_MMAP_MAX = 0` stops
+    scans, dropped after setup). Then `M_MMAP_MAX = 0` stops
     the fresh `mmap` per large block, and `M_TRIM_THRESHOLD = INT_MAX` keeps the heap from
     shrinking, so the pages of last step's gradients serve the next step's. The cost is that a
-    process keeps its peak memory until it exits, and fragments it more: ≈ 3 % more peak RSS over
-    80 svae_uni steps, but 2.1 GB instead of 1.7 GB for the largest job process of the paper sweep.
+    process keeps its peak memory until it exits, and fragments it more (a higher peak RSS,
+    most of all for the largest job process of the paper sweep; benchmarks/job_memory.py).
     `release_freed_memory` at the end of each job gives the heap back before the next one.
 
     Returns:

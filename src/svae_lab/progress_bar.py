@@ -1,8 +1,7 @@
 """The training progress bar of a single run, redrawn a few times a second rather than every batch.
 
-Lightning's `TQDMProgressBar` redraws the bar and recomputes its metrics after every batch. A
-svae or vae_mlp step takes ≈ 3 ms on one core, and each redraw cost ≈ 0.2 ms of it (measured by
-timing Trainer.fit with the bar on and off); a bar that moves ten times a second looks the same.
+Lightning's `TQDMProgressBar` redraws the bar and recomputes its metrics after every batch,
+a noticeable share of a small network's step; a bar that moves ten times a second looks the same.
 """
 
 from __future__ import annotations

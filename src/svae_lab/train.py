@@ -12,7 +12,6 @@ wraps it and returns the selection metric for sweepers. The weights of the epoch
 from __future__ import annotations
 
 import gc
-import sys
 import tempfile
 import time
 from collections.abc import Sequence
@@ -37,7 +36,6 @@ from svae_lab.builders import (
     method_name,
     thread_count,
 )
-from svae_lab.config import renamed_overrides
 from svae_lab.config_checks import check_config
 from svae_lab.evaluation.run_scores import run_test_scores
 from svae_lab.paths import CONF_DIR
@@ -148,5 +146,4 @@ def main(cfg: DictConfig) -> float:
 
 
 if __name__ == "__main__":
-    sys.argv[1:] = renamed_overrides(sys.argv[1:], "train")  # conf/logger/ is conf/tracking/
     main()

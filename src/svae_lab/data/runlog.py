@@ -68,8 +68,8 @@ __all__ = [
 def numeric_array(column: pa.Array | pa.ChunkedArray) -> np.ndarray:
     """A numeric or boolean Arrow column without nulls, as a NumPy array.
 
-    pyarrow's own `to_numpy` imports pandas on first use (≈ 0.8 s a process, measured on a
-    2-core Xeon), which is most of the time an import takes; reading the buffer does not.
+    pyarrow's own `to_numpy` imports pandas on first use, which is most of the time an import
+    takes; reading the buffer does not.
     """
     array = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
     if array.null_count:
@@ -99,8 +99,8 @@ def write_dataset(root: str | Path, info: DatasetInfo, runs: Iterable[RunLog]) -
 def arrow_array(values: np.ndarray, dtype: type | np.dtype) -> pa.Array:
     """A 1-D NumPy array as an Arrow array of `dtype`, without nulls (`numeric_array` reversed).
 
-    `pa.array` imports pandas on first use to ask whether `values` is a pandas type (≈ 0.7 s
-    of a process, most of what writing a dataset costs); the buffers say all it needs.
+    `pa.array` imports pandas on first use to ask whether `values` is a pandas type (most of what
+    writing a dataset costs); the buffers say all it needs.
     """
     values = np.ascontiguousarray(values, dtype=dtype).reshape(-1)
     if values.dtype == np.bool_:

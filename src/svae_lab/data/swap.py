@@ -1,5 +1,5 @@
 """Put a complete dataset folder in place of another in one step, and recover when a process is
-killed half-way (issue 11).
+killed half-way.
 
     partial = new_sibling(destination, "partial")   # `.<name>.partial-<random>/`
     write_dataset(partial / CONTENT, …)             # `dataset.json` last: it marks it complete

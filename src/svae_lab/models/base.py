@@ -130,8 +130,8 @@ class FailureIdentifier(LightningModule, ABC):
         )
         self.test_confusion: np.ndarray | None = None
         # One optimiser step per batch, taken in `training_step`: Lightning's automatic
-        # optimisation wraps each step in a closure and hooks that cost ≈ 0.15-0.25 ms of a 3 ms
-        # svae step (Trainer.fit timed both ways). Lightning then refuses `gradient_clip_val` and
+        # optimisation wraps each step in a closure and hooks, a noticeable share of a small
+        # network's step. Lightning then refuses `gradient_clip_val` and
         # `accumulate_grad_batches`, which none of the paper's methods uses.
         self.automatic_optimization = False
         self._epoch_sums: dict[str, dict[str, tuple[Tensor, int]]] = {}  # stage → term → sum, n

@@ -94,7 +94,7 @@ class PCAMLR(FailureIdentifier):
         if missing:
             names = [self.task.class_names[c] for c in missing]
             raise ValueError(f"pca_mlr: the training batches contain no example of {names}")
-        # Exact and deterministic like the full SVD, ~5× faster for N ≫ H: the eigenvectors of
+        # Exact and deterministic like the full SVD, faster for N ≫ H: the eigenvectors of
         # the (H, H) covariance.
         pca = PCA(n_components=self.network.n_components, svd_solver="covariance_eigh").fit(x_h)
         features = np.concatenate([pca.transform(x_h), x_l], axis=1)  # (N, K + L)

@@ -57,7 +57,7 @@ class RepeatedInputLinear(nn.Module):
     The weight is drawn as `nn.Linear(H·(1 + L), out)` draws it, from the same random stream, then
     folded: a seeded network starts from the same function either way, and its later layers get
     the same initial weights. What differs is rounding (float32 sums in another order), of the
-    size that a change of thread count also makes (README, issue 16).
+    size that a change of thread count also makes.
 
     Args:
         n_beams: H, the size of x_h and the repeat count.
