@@ -22,8 +22,9 @@ from svae_lab.builders import build_model, quiet_lightning
 from svae_lab.models.base import FailureIdentifier, TaskSpec
 from svae_lab.models.networks import build_network, load_network, network_spec
 from svae_lab.models.pca_mlr.lightning_model import PCAMLR
+from svae_lab.paths import CONF_DIR
 
-MODEL_CONFIGS = sorted((Path(__file__).parents[1] / "conf" / "model").glob("*.yaml"))
+MODEL_CONFIGS = sorted((CONF_DIR / "model").glob("*.yaml"))
 CLASS_NAMES = ["normal", "row_collision", "obstacle"]
 N_BEAMS, N_LOW_DIM, BATCH_SIZE, N_BATCHES = 64, 6, 32, 4
 TASK = TaskSpec(N_BEAMS, N_LOW_DIM, CLASS_NAMES, 1.8, BATCH_SIZE * N_BATCHES, N_BATCHES)

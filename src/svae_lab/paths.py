@@ -1,11 +1,18 @@
-"""Where the project's own files are: its root (the checkout or editable install) and `conf/`."""
+"""Where the project's own files are: the Hydra config tree inside the package, and the root.
+
+The config tree (`svae_lab/conf/`) is package data, so an installed wheel finds it as a
+checkout does. The root is the checkout (or editable install) that holds `pyproject.toml`
+beside `src/`; an installed package has none and works in the current directory.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-PROJECT_DIR = Path(__file__).resolve().parents[2]
-"""The project's root, next to `src/`: `mlruns/` and `.cache/` are created here by default."""
-
-CONF_DIR = PROJECT_DIR / "conf"
+CONF_DIR = Path(__file__).resolve().parent / "conf"
 """The Hydra config tree."""
+
+_CHECKOUT = Path(__file__).resolve().parents[2]
+PROJECT_DIR = _CHECKOUT if (_CHECKOUT / "pyproject.toml").is_file() else Path.cwd()
+"""Where `mlruns/` and `.cache/` are created by default: the checkout's root, else the
+current directory."""

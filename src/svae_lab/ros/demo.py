@@ -40,7 +40,7 @@ from svae_lab.data.bags import read_bag
 from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, read_dataset, write_dataset
 from svae_lab.data.splits import split_runs
 from svae_lab.deploy.bundle import BundleError, read_spec
-from svae_lab.paths import CONF_DIR
+from svae_lab.paths import PROJECT_DIR
 from svae_lab.predict import predict
 from svae_lab.robot import RobotConfig, load_robot
 from svae_lab.ros.node import NODE_NAME, OUTPUT_TOPICS
@@ -49,7 +49,7 @@ from svae_lab.simulate import __main__ as simulate_cli
 from svae_lab.simulate.benchmark import ensure_benchmark
 from svae_lab.simulate.config import load_simulator
 
-PACKAGE_PATH = CONF_DIR.parent / "ros"  # the ROS package with the launch file (ros/svae_lab)
+PACKAGE_PATH = PROJECT_DIR / "ros"  # the ROS package with the launch file (ros/svae_lab)
 OUTPUTS = tuple(OUTPUT_TOPICS.values())
 
 
