@@ -32,6 +32,7 @@ on the same cores lengthen them.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import subprocess
 import sys
@@ -192,6 +193,9 @@ def markdown(header: list[str], rows: list[StepRow], ros_lines: list[str], comma
         "",
         *[f"- {line}" for line in header],
         "",
+        "The wall-clock tails measure the machine as much as the code: where other processes "
+        "share the cores, the scheduler's time slices set the p99.",
+        "",
         "## `Detector.step` beside eager PyTorch",
         "",
         "Time per call on one thread, the same graph, input checks and decision state on both "
@@ -229,6 +233,7 @@ def main(argv: list[str] | None = None) -> int:
         f"torch {torch.__version__}, Python {platform.python_version()}",
         f"robot {robot.name}: {robot.lidar.n_beams} beams; {args.scans} scans one at a time "
         f"({len(ranges)} simulated scans of the tiny simulator, cycled)",
+        f"{os.cpu_count()} cores; load average before the runs {os.getloadavg()[0]:.1f}",
     ]
     print("\n".join(header))
     rows, agrees = [], True
@@ -259,6 +264,8 @@ def main(argv: list[str] | None = None) -> int:
                              robot=robot, source=BENCHMARK_SOURCE)  # fmt: skip
             ros_lines, agrees = ros_node(Path(tmp) / args.ros_method, robot, Path(tmp))
         print("\n".join(ros_lines))
+    header.append(f"load average after the runs {os.getloadavg()[0]:.1f}")
+    print(header[-1])
     if args.markdown:
         command = "python benchmarks/latency.py " + " ".join(argv or sys.argv[1:])
         args.markdown.parent.mkdir(parents=True, exist_ok=True)
