@@ -193,9 +193,9 @@ class Detector:
             self._bound.append(ort.OrtValue.ortvalue_from_numpy(array))
             self._binding.bind_ortvalue_output(name, self._bound[-1])
         # `run_with_iobinding` reads the run's "gpu_graph_id" on every call and, where the entry
-        # is missing, raises and catches an exception inside onnxruntime's Python wrapper, which
-        # costs about as much as the SVAE's graph. Set to -1, the documented "no graph capture"
-        # a CPU session does anyway, the read is a lookup.
+        # is missing, raises and catches an exception inside onnxruntime's Python wrapper: a
+        # large share of a small network's step. Set to -1, the documented "no graph capture"
+        # that a CPU session does anyway, the read is a plain lookup.
         self._run_options = ort.RunOptions()
         self._run_options.add_run_config_entry("gpu_graph_id", "-1")
         # Row views of the bound buffers, made once: `step` indexes nothing per scan.
