@@ -40,7 +40,7 @@ from svae_lab.data.bags import read_bag
 from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, read_dataset, write_dataset
 from svae_lab.data.splits import split_runs
 from svae_lab.deploy.bundle import BundleError, read_spec
-from svae_lab.paths import CONF_DIR
+from svae_lab.paths import PROJECT_DIR
 from svae_lab.predict import predict
 from svae_lab.robot import RobotConfig, load_robot
 from svae_lab.ros.node import NODE_NAME, OUTPUT_TOPICS
@@ -49,7 +49,7 @@ from svae_lab.simulate import __main__ as simulate_cli
 from svae_lab.simulate.benchmark import ensure_benchmark
 from svae_lab.simulate.config import load_simulator
 
-PACKAGE_PATH = CONF_DIR.parent / "ros"  # the ROS package with the launch file (ros/svae_lab)
+PACKAGE_PATH = PROJECT_DIR / "ros"  # the ROS package with the launch file (ros/svae_lab)
 OUTPUTS = tuple(OUTPUT_TOPICS.values())
 
 
@@ -115,7 +115,6 @@ def play_to_node(
     work: Path,
     rate: float = 1.0,
     on_running: Callable[[list[int]], None] | None = None,
-    backend: str = "auto",
 ) -> tuple[dict[str, list], np.ndarray]:
     """Play `bag` to the node on a fresh master (`session.play`: in a private network namespace
     where possible); return its outputs and per-scan latencies. `on_running` gets the PIDs of
@@ -136,7 +135,6 @@ def play_to_node(
         inputs=[t for t in (ros.scan_topic, ros.wheel_topic, ros.reset_topic) if t],
         n_scans=n_scans,
         package_path=str(PACKAGE_PATH),
-        backend=backend,
     )
     play(session, on_running)
     received: dict[str, list] = {topic: [] for topic in OUTPUTS}
@@ -153,13 +151,12 @@ def run_demo(
     work: Path,
     rate: float = 1.0,
     on_running: Callable[[list[int]], None] | None = None,
-    backend: str = "auto",
 ) -> DemoResult:
     """Play `bag` to the node and run `svae_lab.predict` on the same bag imported as a run
-    (`on_running`: see `play_to_node`; `backend`: the node's `~backend`)."""
+    (`on_running`: see `play_to_node`)."""
     robot = load_robot(read_spec(bundle).robot.name)
     run, predicted = predicted_on_bag(bundle, bag, robot, work)
-    received, latency = play_to_node(bundle, bag, robot, work / "ros", rate, on_running, backend)
+    received, latency = play_to_node(bundle, bag, robot, work / "ros", rate, on_running)
     return DemoResult(run, received, predicted, latency, work / "ros")
 
 

@@ -3,7 +3,7 @@
     python -m svae_lab.ros2 --ros-args -p bundle:=bundles/svae [-p latency_log:=latency.csv]
     ROS_DOMAIN_ID=7 python -m svae_lab.ros2 --ros-args --params-file detector.yaml
 
-The same node as `python -m svae_lab.ros` (ROS 1), with the same parameters but `backend`
+The same node as `python -m svae_lab.ros` (ROS 1), with the same parameters
 (`ros2/parameters.py`), talking ROS 2's wire protocol without rclpy: a Cyclone DDS participant
 in the domain of `ROS_DOMAIN_ID`, reading `sensor_msgs/msg/LaserScan` on the robot's
 `ros.scan_topic`, its `ros.wheel_type` on `ros.wheel_topic` and `std_msgs/msg/Empty` on
