@@ -257,13 +257,20 @@ def main(argv: list[str] | None = None) -> int:
     except (BundleError, RunLogError, ConfigError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    return print_result(result, "scan", f"logs and outputs: {work}")
+
+
+def print_result(result, answered: str, where: str) -> int:
+    """Print a demo's summary and each mismatch with predict; 1 if there is one, else 0."""
     print(result.summary())
     problems = result.mismatches()
     for problem in problems:
         print(f"MISMATCH: {problem}", file=sys.stderr)
     if not problems:
-        print("every scan answered; classes, held decisions and probabilities equal predict's")
-    print(f"logs and outputs: {work}")
+        print(
+            f"every {answered} answered; classes, held decisions and probabilities equal predict's"
+        )
+    print(where)
     return 1 if problems else 0
 
 

@@ -37,7 +37,7 @@ from svae_lab.data.runlog import RunLog, RunLogError, read_dataset
 from svae_lab.data.splits import split_runs
 from svae_lab.deploy.bundle import BundleError, read_spec
 from svae_lab.robot import RobotConfig, load_robot
-from svae_lab.ros.demo import DemoResult, predicted_on_bag, train_bundle
+from svae_lab.ros.demo import DemoResult, predicted_on_bag, print_result, train_bundle
 from svae_lab.ros.node import OUTPUT_TOPICS
 from svae_lab.ros.session import DemoError, stop
 from svae_lab.ros2 import dds
@@ -211,14 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     except (BundleError, RunLogError, ConfigError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    print(result.summary())
-    problems = result.mismatches()
-    for problem in problems:
-        print(f"MISMATCH: {problem}", file=sys.stderr)
-    if not problems:
-        print("every step answered; classes, held decisions and probabilities equal predict's")
-    print(f"bag, logs and outputs: {work}")
-    return 1 if problems else 0
+    return print_result(result, "step", f"bag, logs and outputs: {work}")
 
 
 if __name__ == "__main__":
