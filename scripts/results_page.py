@@ -1,0 +1,85 @@
+"""Write the site's Table 1 page from a sweep's report, so the page is the report's, not retyped.
+
+    python scripts/results_page.py reports/paper [--out docs/results/table1.md] [--wall "1 h 9 min"]
+
+Takes from `REPORT/report.md` its header table (date, commit, robot, data, runs), the Table 1
+section (Table 1, beside the paper, each row's worst seed, the paper's findings on the sweep, the
+seeds per row), the cost table and appendix A (figures left out: the site shows its own), and
+adds the CPU this machine reports and the sweep's wall time when given. Copies
+`REPORT/tables/table1.csv` beside the page for `scripts/docs_figures.py table1`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SECTIONS = ("## Table 1", "## Training time", "## Appendix A")
+INTRO = """# Table 1 and appendix A
+
+The paper's protocol (`make reproduce`: 5 methods × 10 weight seeds on the simulated default
+benchmark: no validation runs, the last epoch tested; [why](parity.md)) and its report,
+`reports/paper/report.md`, beside the paper's field-data figures. This page is written from that
+report by `python scripts/results_page.py reports/paper`; the bars are drawn from its
+`tables/table1.csv` by `python scripts/docs_figures.py table1`.
+
+![Table 1 as bars: per-class accuracy, average and kappa, mean and seed spread of each method](../images/table1.png)
+
+"""
+
+
+def cpu_name() -> str:
+    out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
+    for line in out.splitlines():
+        if line.startswith("Model name"):
+            return line.split(":", 1)[1].strip()
+    return "unknown CPU"
+
+
+def sections(report: str) -> dict[str, str]:
+    """The report's `## ` sections by their first words, image lines left out."""
+    parts = re.split(r"(?m)^(?=## )", report)
+    found = {}
+    for part in parts:
+        for head in SECTIONS:
+            if part.startswith(head):
+                lines = [line for line in part.splitlines() if not line.startswith("![")]
+                found[head] = "\n".join(lines).strip() + "\n"
+    return found
+
+
+def header_table(report: str) -> str:
+    """The report's opening `| key | value |` table."""
+    lines = report.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("|"))
+    end = next((i for i in range(start, len(lines)) if not lines[i].startswith("|")), len(lines))
+    return "\n".join(lines[start:end]) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("report", type=Path, help="a report folder (with report.md)")
+    parser.add_argument("--out", type=Path, default=ROOT / "docs" / "results" / "table1.md")
+    parser.add_argument("--wall", help="the sweep's wall time, as measured, for the stamp")
+    args = parser.parse_args(argv)
+    report = (args.report / "report.md").read_text()
+    found = sections(report)
+    missing = [head for head in SECTIONS if head not in found]
+    if missing:
+        parser.error(f"{args.report / 'report.md'}: no section {missing[0]!r}")
+    stamp = f"Machine: {cpu_name()}, 2 cores, no GPU; PyTorch 2.13.0 (CPU)."
+    if args.wall:
+        stamp += f" `make reproduce` took {args.wall} of wall time."
+    text = INTRO + "## The sweep\n\n" + header_table(report) + "\n" + stamp + "\n\n"
+    text += "\n".join(found[head] for head in SECTIONS)
+    args.out.write_text(text)
+    shutil.copyfile(args.report / "tables" / "table1.csv", args.out.parent / "table1.csv")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
