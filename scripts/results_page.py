@@ -27,7 +27,7 @@ benchmark: no validation runs, the last epoch tested; [why](parity.md)) and its 
 report by `python scripts/results_page.py reports/paper`; the bars are drawn from its
 `tables/table1.csv` by `python scripts/docs_figures.py table1`.
 
-![Table 1 as bars: per-class accuracy, average and kappa, mean and seed spread of each method](../images/table1.png)
+![Table 1 as bars: accuracy per class, average, kappa and seed spread](../images/table1.png)
 
 """
 
