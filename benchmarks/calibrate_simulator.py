@@ -45,10 +45,11 @@ from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 from tqdm import tqdm
 
-from svae_lab.data.features import SECTOR_FEATURES, authors_clearance_flags, run_features
+from svae_lab.data.features import authors_clearance_flags, run_features
 from svae_lab.data.runlog import read_dataset
 from svae_lab.data.splits import split_runs
-from svae_lab.report.stats import percent_predicted_by_actual
+from svae_lab.evaluation.confusion import percent_predicted_by_actual
+from svae_lab.feature_layout import SECTOR_FEATURES
 from svae_lab.robot import load_robot
 from svae_lab.simulate.benchmark import ensure_benchmark, generate_runs
 from svae_lab.simulate.config import load_simulator

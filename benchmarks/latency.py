@@ -47,7 +47,7 @@ import torch
 
 from svae_lab.builders import build_model
 from svae_lab.data.bag_writer import write_bag
-from svae_lab.data.features import FeatureStats, run_features
+from svae_lab.data.features import run_features
 from svae_lab.deploy import Detector
 from svae_lab.deploy.bundle import read_spec
 from svae_lab.deploy.decision import DecisionState
@@ -56,7 +56,8 @@ from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.deploy.spec import DetectorSpec, Source
 from svae_lab.deploy.writer import write_bundle
-from svae_lab.models.base import TaskSpec
+from svae_lab.feature_layout import FeatureStats
+from svae_lab.models.task import TaskSpec
 from svae_lab.robot import RobotConfig, load_robot
 from svae_lab.ros.demo import ros_unavailable, run_demo
 from svae_lab.simulate.benchmark import generate_runs

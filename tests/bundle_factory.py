@@ -6,12 +6,12 @@ from pathlib import Path
 
 import torch
 
-from svae_lab.data.features import FeatureStats
 from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.deploy.spec import Source
 from svae_lab.deploy.writer import write_bundle
+from svae_lab.feature_layout import FeatureStats
 from svae_lab.models.svae.torch_model import SVAENetwork
 from svae_lab.robot import RobotConfig
 

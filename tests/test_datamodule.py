@@ -7,7 +7,7 @@ from runlog_factory import make_dataset
 from svae_lab.builders import dataset_path
 from svae_lab.config import ConfigError
 from svae_lab.data.datamodule import FieldDataModule
-from svae_lab.data.features import FeatureStats
+from svae_lab.feature_layout import FeatureStats
 from svae_lab.robot import load_robot
 
 

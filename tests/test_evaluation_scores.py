@@ -8,14 +8,10 @@ import torch
 from sklearn.metrics import average_precision_score
 
 from svae_lab.data.runlog import RunLog
-from svae_lab.evaluation.calibration import (
-    brier_score,
-    expected_calibration_error,
-    fit_temperature,
-    reliability_bins,
-)
+from svae_lab.evaluation.calibration import brier_score, expected_calibration_error, fit_temperature
 from svae_lab.evaluation.corruptions import CORRUPTIONS, MUD_RANGE_M, corrupt
 from svae_lab.evaluation.curves import anomaly_pr_curve
+from svae_lab.evaluation.reliability import reliability_bins
 from svae_lab.robot import load_robot
 
 
@@ -148,10 +144,10 @@ def test_random_faults_are_seeded_and_bad_severities_named():
 
 
 def test_a_fault_reaches_the_detector_through_the_features(tiny_dataset):
-    from svae_lab.data.features import FeatureStats
     from svae_lab.data.runlog import read_dataset
     from svae_lab.evaluation.robustness import faulty_outputs, score_under_fault
     from svae_lab.evaluation.scoring import EvaluationSettings
+    from svae_lab.feature_layout import FeatureStats
 
     runs = read_dataset(tiny_dataset, ROBOT).runs[:4]
     stats = FeatureStats(mean=[0.0] * ROBOT.n_low_dim, std=[1.0] * ROBOT.n_low_dim)
@@ -201,7 +197,7 @@ def test_a_runs_test_scores_and_temperature_files(tmp_path):
     import json
     from types import SimpleNamespace
 
-    from svae_lab.evaluation.calibration import ReliabilityBins
+    from svae_lab.evaluation.reliability import ReliabilityBins
     from svae_lab.evaluation.run_scores import test_scores
     from svae_lab.evaluation.scoring import EvaluationSettings
 

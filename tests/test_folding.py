@@ -7,11 +7,11 @@ import onnxruntime as ort
 import pytest
 import torch
 
-from svae_lab.data.features import FeatureStats
 from svae_lab.deploy.folding import fold_scan_scale, fold_wheel_speeds, transpose_gemm_weights
 from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.deploy.writer import export_onnx
+from svae_lab.feature_layout import FeatureStats
 from svae_lab.models.mlp.torch_model import MLPNetwork
 from svae_lab.models.pca_mlr.torch_model import PCAMLRNetwork
 from svae_lab.models.svae.torch_model import SVAENetwork

@@ -5,7 +5,6 @@ import math
 import pytest
 import torch
 
-from svae_lab.models.base import TaskSpec
 from svae_lab.models.components import reparameterise
 from svae_lab.models.losses import (
     LossConfig,
@@ -13,6 +12,7 @@ from svae_lab.models.losses import (
     kl_to_standard_normal,
     svae_terms,
 )
+from svae_lab.models.task import TaskSpec
 
 TASK = TaskSpec(
     n_beams=2,

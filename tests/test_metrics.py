@@ -11,8 +11,9 @@ from torch.utils.data import DataLoader
 from torchmetrics.classification import MulticlassConfusionMatrix
 
 from svae_lab.evaluation import confusion as numpy_scores
-from svae_lab.models.base import FailureIdentifier, TaskSpec
+from svae_lab.models.base import FailureIdentifier
 from svae_lab.models.metrics import average_accuracy, cohen_kappa, recall_per_class, scores
+from svae_lab.models.task import TaskSpec
 
 CLASS_NAMES = ["normal", "row_collision", "untraversable_obstacle", "traversable_obstacle"]
 # Class 2 is never predicted; class 3 is predicted for actual 0 and 3.

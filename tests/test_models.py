@@ -20,9 +20,10 @@ from sklearn.pipeline import make_pipeline
 from torch.utils.data import DataLoader
 
 from svae_lab.builders import build_model, quiet_lightning
-from svae_lab.models.base import FailureIdentifier, TaskSpec
+from svae_lab.models.base import FailureIdentifier
 from svae_lab.models.networks import build_network, load_network, network_spec
 from svae_lab.models.pca_mlr.lightning_model import PCAMLR
+from svae_lab.models.task import TaskSpec
 from svae_lab.paths import CONF_DIR
 
 MODEL_CONFIGS = sorted((CONF_DIR / "model").glob("*.yaml"))

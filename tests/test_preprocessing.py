@@ -5,9 +5,10 @@ import pytest
 import torch
 
 from svae_lab.data.datamodule import FieldDataModule
-from svae_lab.data.features import FeatureStats, run_features
+from svae_lab.data.features import run_features
 from svae_lab.data.runlog import read_dataset
 from svae_lab.deploy.preprocessing import Preprocessing, sector_matrix
+from svae_lab.feature_layout import FeatureStats
 from svae_lab.robot import load_robot
 
 

@@ -8,8 +8,8 @@ import pytest
 from mlflow.entities import Metric, Param
 from mlflow.tracking import MlflowClient
 
-from svae_lab.evaluation.calibration import reliability_bins
 from svae_lab.evaluation.curves import anomaly_pr_curve
+from svae_lab.evaluation.reliability import reliability_bins
 from svae_lab.report import write_report
 
 CLASSES = ["normal", "row_collision", "untraversable_obstacle", "traversable_obstacle"]

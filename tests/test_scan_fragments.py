@@ -14,11 +14,11 @@ from psenscan_factory import (
     write_psenscan_bag,
 )
 from svae_lab.data.bag_writer import BAG_START_NS
-from svae_lab.data.features import x_l_names
 from svae_lab.data.importers.rosbag import import_bags
 from svae_lab.data.ros_messages import BagError
 from svae_lab.data.runlog import read_dataset
 from svae_lab.data.scan_fragments import ScanAssembler
+from svae_lab.feature_layout import x_l_names
 from svae_lab.robot import load_robot
 
 ROBOT = load_robot("psenscan_rover")

@@ -7,10 +7,10 @@ import pytest
 import torch
 from torch import nn
 
-from svae_lab.models.base import TaskSpec
 from svae_lab.models.networks import load_network, network_spec
 from svae_lab.models.svae_uni.lightning_model import SVAEUni
 from svae_lab.models.svae_uni.torch_model import RepeatedInputLinear, SVAEUniNetwork
+from svae_lab.models.task import TaskSpec
 
 N_BEAMS, N_LOW_DIM, OUT = 40, 3, 16
 

@@ -24,6 +24,7 @@ from matplotlib.figure import Figure
 from omegaconf import OmegaConf
 
 from svae_lab.data.datamodule import FieldDataModule
+from svae_lab.evaluation.confusion import percent_predicted_by_actual
 from svae_lab.figures import (
     hold_over_resets,
     plot_confusion_matrix,
@@ -35,7 +36,6 @@ from svae_lab.figures import (
 )
 from svae_lab.models.base import FailureIdentifier
 from svae_lab.models.networks import save_network
-from svae_lab.report.stats import percent_predicted_by_actual
 from svae_lab.robot import RobotConfig
 
 

@@ -29,7 +29,8 @@ from threadpoolctl import threadpool_limits
 
 from svae_lab.cluster import job_cpus
 from svae_lab.data.datamodule import FieldDataModule
-from svae_lab.models.base import FailureIdentifier, TaskSpec
+from svae_lab.models.base import FailureIdentifier
+from svae_lab.models.task import TaskSpec
 from svae_lab.progress_bar import ThrottledProgressBar
 from svae_lab.robot import RobotConfig
 from svae_lab.selection import BestWeights

@@ -32,11 +32,11 @@ from tqdm import tqdm
 
 from svae_lab import tracking
 from svae_lab.builders import build_datamodule, limit_threads, thread_count
-from svae_lab.data.features import FeatureStats
 from svae_lab.data.runlog import RunLog
 from svae_lab.evaluation.corruptions import check_fault
 from svae_lab.evaluation.robustness import score_under_fault
 from svae_lab.evaluation.scoring import EvaluationSettings
+from svae_lab.feature_layout import FeatureStats
 from svae_lab.models.networks import read_network
 from svae_lab.paths import CONF_DIR
 from svae_lab.report.robustness import ROLE

@@ -33,13 +33,13 @@ from mlflow.tracking import MlflowClient
 
 from svae_lab import tracking
 from svae_lab.config import ConfigError
-from svae_lab.data.features import FeatureStats
 from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.deploy.spec import NAN_POLICIES, BundleError, DetectorSpec, InputPolicy, Source
 from svae_lab.deploy.writer import write_bundle
 from svae_lab.evaluation.run_scores import read_temperature
+from svae_lab.feature_layout import FeatureStats
 from svae_lab.model_registry import log_bundle
 from svae_lab.models.networks import read_network
 from svae_lab.report.runs import SweepNotFoundError, group_runs, load_sweep, sweep_class_names

@@ -40,8 +40,7 @@ from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, read_info, re
 from svae_lab.deploy.bundle import BundleError, DetectorSpec, read_spec
 from svae_lab.deploy.decision import decide
 from svae_lab.deploy.detector import Detector, ScanError
-from svae_lab.evaluation.confusion import scores
-from svae_lab.report.stats import percent_predicted_by_actual
+from svae_lab.evaluation.confusion import percent_predicted_by_actual, scores
 
 CHUNK = 4096  # scans per ONNX Runtime call: large enough to amortise the call, small in memory
 

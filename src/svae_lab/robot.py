@@ -18,8 +18,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from svae_lab.class_balance import ClassBalance, check_balance
 from svae_lab.config import ConfigError, load_config
-from svae_lab.data.balance import ClassBalance, check_balance
 
 if TYPE_CHECKING:
     from omegaconf import DictConfig

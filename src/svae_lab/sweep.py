@@ -35,8 +35,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from svae_lab import tracking
 from svae_lab.builders import build_model, dataset_path, parallel_jobs, planned_epochs
-from svae_lab.models.base import TaskSpec
 from svae_lab.models.components import dense_weights
+from svae_lab.models.task import TaskSpec
 from svae_lab.provenance import git_commit, process_tags
 from svae_lab.robot import load_robot
 from svae_lab.stale_runs import KILLED_TAG, close_stale_runs, mark_killed

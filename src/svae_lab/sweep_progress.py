@@ -4,8 +4,8 @@ left, and the summary per method when it ends.
     print(progress_line(record, client, "svae seed=3: training, 30 epochs"))
     # [4/50] svae seed=3: training, 30 epochs · elapsed 2m10s · left ≈ 41m05s
 
-The summary's std is the report's (`svae_lab.report.stats.mean_std`, sample std over seeds), so a
-sweep prints the same spread as its report.
+The summary's std is the report's (`svae_lab.evaluation.seeds.mean_std`, sample std over seeds),
+so a sweep prints the same spread as its report.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from mlflow.tracking import MlflowClient
 
-from svae_lab.report.stats import mean_std
+from svae_lab.evaluation.seeds import mean_std
 
 
 def children(client: MlflowClient, record: dict[str, Any]) -> list:

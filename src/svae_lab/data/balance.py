@@ -13,34 +13,14 @@ sector means ×(1 + 0.4ε), clipped to [0, 1]; the wheel speeds are copied uncha
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from svae_lab.class_balance import ClassBalance, check_balance
 from svae_lab.config_error import ConfigError
 
 UNDERSAMPLING_MODES = ("random", "stride")
-
-
-@dataclass
-class ClassBalance:
-    """How the training set treats one class: keep a fraction, then add noisy copies.
-
-    The final count is about `keep × copies × n`: the kept originals plus `copies − 1`
-    noisy copies of each (paper §4.2: normal keep 1/7; authors' code: copies 3/2/2).
-    """
-
-    keep: float = 1.0
-    copies: int = 1
-
-
-def check_balance(rule: ClassBalance, key: str) -> None:
-    """Raise a `ConfigError` naming `key` unless 0 < keep ≤ 1 and copies ≥ 1."""
-    if not 0 < rule.keep <= 1:
-        raise ConfigError(f"{key}.keep: must be in (0, 1], got {rule.keep}")
-    if rule.copies < 1:
-        raise ConfigError(f"{key}.copies: must be >= 1, got {rule.copies}")
 
 
 def balance_rules(

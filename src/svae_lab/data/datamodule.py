@@ -30,10 +30,10 @@ import numpy as np
 import torch
 from hydra.core.config_store import ConfigStore
 
+from svae_lab.class_balance import ClassBalance
 from svae_lab.config import ConfigError
 from svae_lab.data.balance import (
     UNDERSAMPLING_MODES,
-    ClassBalance,
     CopyNoise,
     balance_plan,
     balance_rules,
@@ -41,7 +41,7 @@ from svae_lab.data.balance import (
     noisy_sectors,
 )
 from svae_lab.data.batches import IndexedBatches, InMemoryBatches
-from svae_lab.data.features import FeatureStats, check_sector_features, sector_columns
+from svae_lab.data.features import check_sector_features, sector_columns
 from svae_lab.data.runlog import Dataset, DatasetInfo, RunLog, read_dataset, read_info, read_runs
 from svae_lab.data.scan_cache import ScanStore, ensure_scan_cache
 from svae_lab.data.split_steps import (
@@ -52,6 +52,7 @@ from svae_lab.data.split_steps import (
     split_batches,
 )
 from svae_lab.data.splits import RunSplit, split_runs
+from svae_lab.feature_layout import FeatureStats
 from svae_lab.robot import RobotConfig
 
 AUGMENTATION_MODES = ("fresh", "fixed", "none")

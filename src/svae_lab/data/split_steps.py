@@ -23,9 +23,10 @@ import torch
 
 from svae_lab.data.balance import CopyNoise, noisy_scans
 from svae_lab.data.batches import Batch
-from svae_lab.data.features import FeatureStats, run_features, scan_features
+from svae_lab.data.features import run_features, scan_features
 from svae_lab.data.runlog import RunLog
 from svae_lab.data.scan_cache import ScanStore
+from svae_lab.feature_layout import FeatureStats
 from svae_lab.robot import RobotConfig
 
 

@@ -30,12 +30,8 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
-from svae_lab.data.features import (
-    CLEARANCE_M,
-    FeatureStats,
-    check_sector_features,
-    robot_sector_beams,
-)
+from svae_lab.data.features import CLEARANCE_M, check_sector_features
+from svae_lab.feature_layout import FeatureStats, robot_sector_beams
 from svae_lab.robot import RobotConfig
 
 

@@ -7,7 +7,6 @@ import math
 from pathlib import Path
 from typing import Any
 
-from svae_lab.data.features import SECTOR_FEATURES
 from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.deploy.spec import (
     CALIBRATIONS,
@@ -22,6 +21,7 @@ from svae_lab.deploy.spec import (
     RobotGeometry,
     Source,
 )
+from svae_lab.feature_layout import SECTOR_FEATURES
 
 
 class _Reader:

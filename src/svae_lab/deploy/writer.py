@@ -21,7 +21,6 @@ from pathlib import Path
 import onnx
 import torch
 
-from svae_lab.data.features import FeatureStats
 from svae_lab.deploy.bundle import file_sha256, write_spec
 from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.deploy.detector import open_session
@@ -29,6 +28,7 @@ from svae_lab.deploy.folding import fold_scan_scale, fold_wheel_speeds, transpos
 from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.deploy.spec import METADATA_KEY, ONNX_FILE, DetectorSpec, InputPolicy, Source
+from svae_lab.feature_layout import FeatureStats
 from svae_lab.robot import RobotConfig
 
 OPSET = 17

@@ -1,7 +1,9 @@
-"""The paper's scores of one confusion matrix (rows = actual class), in numpy.
+"""The paper's scores of one confusion matrix (rows = actual class), and the matrix in the
+paper's layout (appendix A), in numpy.
 
     result = scores(counts)                 # counts: (C, C) int, rows actual, columns predicted
     result["kappa"], result["avg_acc"], result["recall"]      # float, float, (C,)
+    percent = percent_predicted_by_actual(counts)   # (C, C): columns actual, rows predicted
 
 The same formulas as `svae_lab.models.metrics`, which training computes on torch tensors, for
 `python -m svae_lab.predict`, which runs without torch (tests/test_metrics.py checks them equal).
@@ -32,3 +34,10 @@ def scores(counts: np.ndarray) -> dict[str, float | np.ndarray]:
         "avg_acc": float(recall[present].mean()) if present.any() else float("nan"),
         "recall": recall,
     }
+
+
+def percent_predicted_by_actual(counts: np.ndarray) -> np.ndarray:
+    """(C, C) counts with rows = actual → percent with columns = actual, rows = predicted."""
+    counts = np.asarray(counts, dtype=np.float64)
+    totals = counts.sum(axis=1, keepdims=True)
+    return (100.0 * counts / np.maximum(totals, 1.0)).T

@@ -20,10 +20,11 @@ from types import SimpleNamespace
 import numpy as np
 import torch
 
-from svae_lab.data.features import FeatureStats, run_features
+from svae_lab.data.features import run_features
 from svae_lab.data.runlog import RunLog
 from svae_lab.evaluation.corruptions import corrupt
 from svae_lab.evaluation.scoring import EvaluationSettings, score_outputs
+from svae_lab.feature_layout import FeatureStats
 from svae_lab.models.metrics import scores
 from svae_lab.robot import RobotConfig
 

@@ -11,13 +11,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING
 
 from torch import Tensor
 from torch.nn import functional as F
 
-if TYPE_CHECKING:
-    from svae_lab.models.base import TaskSpec
+from svae_lab.models.task import TaskSpec
 
 ALPHA_BASES = ("none", "n_train", "n_batches")
 

@@ -4,13 +4,13 @@
     python -m svae_lab.report --sweep <sweep id> --name paper
     python -m svae_lab.report --group-by model.loss.alpha_factor      # rows per swept param value
 
-Modules: `runs` (the sweep's runs, grouped into rows), `stats` (mean ± std, merged obstacles),
+Modules: `runs` (the sweep's runs, grouped into rows), `stats` (merged obstacles),
 `tables` (Markdown, CSV, LaTeX), `figures` (PNG from the runs' artefacts), `markdown`
 (`report.md` section by section), `header`, `appendix_a`, `evaluation`, `robustness` and `paper`
 (the report's sections), `build` (`write_report`, which puts them together in `report.md`).
 
-`write_report` and `SweepNotFoundError` are imported on first use, so `report.stats` (used by
-`svae_lab.predict` on the robot) does not load MLflow or matplotlib.
+`write_report` and `SweepNotFoundError` are imported on first use, so a module of the report
+such as `report.stats` can be imported without loading MLflow or matplotlib.
 """
 
 from typing import Any

@@ -13,11 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from svae_lab.evaluation.calibration import ReliabilityBins
+from svae_lab.evaluation.reliability import ReliabilityBins
+from svae_lab.evaluation.seeds import mean_std
 from svae_lab.figures.evaluation import plot_pr_curves, plot_reliability
 from svae_lab.report import figures
 from svae_lab.report.runs import Group
-from svae_lab.report.stats import mean_std
 from svae_lab.report.tables import Table, to_markdown, write_table
 
 

@@ -18,7 +18,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from mlflow.tracking import MlflowClient
 
-from svae_lab.figures import plot_confusion_matrix, plot_sensitivity
+from svae_lab.figures.matrices import plot_confusion_matrix
+from svae_lab.figures.timeline import plot_sensitivity
 from svae_lab.report.runs import Group, RunRecord
 
 

@@ -1,7 +1,8 @@
-"""Mean ± std over seeds, and the confusion matrices of appendix A.
+"""The simplified confusion matrices of appendix A: the obstacle classes merged.
 
-Confusion matrices are in the paper's layout: column j is actual class j, row i predicted
-class i, in percent of the actual class. The simplified matrix (the obstacle classes merged,
+Confusion matrices are in the paper's layout (`svae_lab.evaluation.confusion.
+percent_predicted_by_actual`): column j is actual class j, row i predicted class i, in percent
+of the actual class. The simplified matrix (the obstacle classes merged,
 appendix A) is computed from each seed's counts, normalised per actual class, and only then
 averaged, so a merged column is the share of all obstacle samples, not a mean of two shares.
 Which classes are obstacles comes from the robot config (`report.runs.sweep_obstacle_classes`).
@@ -12,32 +13,6 @@ from __future__ import annotations
 import numpy as np
 
 MERGED_OBSTACLE = "obstacle"
-
-
-def mean_std(values: np.ndarray, ddof: int) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and std over axis 0 (the seeds); std is NaN where fewer than ddof + 1 seeds.
-
-    Args:
-        values: (S, ...) one entry per seed.
-        ddof: 1 for the sample standard deviation, 0 for the population one.
-
-    Returns:
-        (mean, std), each shaped like one entry; both NaN when S = 0.
-    """
-    values = np.asarray(values, dtype=np.float64)
-    shape = values.shape[1:]
-    if values.shape[0] == 0:
-        return np.full(shape, np.nan), np.full(shape, np.nan)
-    if values.shape[0] <= ddof:
-        return values.mean(axis=0), np.full(shape, np.nan)
-    return values.mean(axis=0), values.std(axis=0, ddof=ddof)
-
-
-def percent_predicted_by_actual(counts: np.ndarray) -> np.ndarray:
-    """(C, C) counts with rows = actual → percent with columns = actual, rows = predicted."""
-    counts = np.asarray(counts, dtype=np.float64)
-    totals = counts.sum(axis=1, keepdims=True)
-    return (100.0 * counts / np.maximum(totals, 1.0)).T
 
 
 def simplified_classes(class_names: list[str], obstacles: list[str]) -> list[str] | None:

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from svae_lab.evaluation.seeds import mean_std
 from svae_lab.report.runs import Group
-from svae_lab.report.stats import mean_std
 
 
 @dataclass

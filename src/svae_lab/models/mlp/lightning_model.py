@@ -10,8 +10,9 @@ from collections.abc import Mapping, Sequence
 from torch import Tensor
 from torch.nn import functional as F
 
-from svae_lab.models.base import Batch, FailureIdentifier, OptimizerFactory, TaskSpec
+from svae_lab.models.base import Batch, FailureIdentifier, OptimizerFactory
 from svae_lab.models.mlp.torch_model import MLPNetwork
+from svae_lab.models.task import TaskSpec
 
 
 class MLP(FailureIdentifier):

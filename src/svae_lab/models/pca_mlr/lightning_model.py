@@ -20,9 +20,10 @@ from sklearn.linear_model import LogisticRegression
 from torch import Tensor
 from torch.nn import functional as F
 
-from svae_lab.models.base import Batch, FailureIdentifier, TaskSpec
+from svae_lab.models.base import Batch, FailureIdentifier
 from svae_lab.models.components import positive_int
 from svae_lab.models.pca_mlr.torch_model import PCAMLRNetwork
+from svae_lab.models.task import TaskSpec
 
 
 class PCAMLR(FailureIdentifier):

@@ -19,10 +19,11 @@ from lightning.pytorch.utilities import rank_zero_warn
 from torch import Tensor
 from torch.nn import functional as F
 
-from svae_lab.models.base import Batch, GenerativeFailureIdentifier, OptimizerFactory, TaskSpec
+from svae_lab.models.base import Batch, GenerativeFailureIdentifier, OptimizerFactory
 from svae_lab.models.components import positive_int, reparameterise
 from svae_lab.models.losses import LossConfig, elbo_terms
 from svae_lab.models.svae.torch_model import SVAENetwork
+from svae_lab.models.task import TaskSpec
 
 
 class VAEMLP(GenerativeFailureIdentifier):
