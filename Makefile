@@ -39,9 +39,10 @@ test: $(STAMP) system-packages ros-bridge ## Install if needed, then run the who
 test-fast: $(STAMP) ## Install if needed, then the tests not marked slow or integration
 	$(BIN)/python -m pytest -q -m 'not slow and not integration'
 
-lint: $(STAMP) ## ruff check and format check
+lint: $(STAMP) ## ruff check and format check, and the import contracts of pyproject.toml (lint-imports)
 	$(BIN)/ruff check src tests benchmarks scripts docs/hooks
 	$(BIN)/ruff format --check src tests benchmarks scripts docs/hooks
+	$(BIN)/lint-imports --no-cache
 
 format: $(STAMP) ## Apply ruff's fixes and formatting
 	$(BIN)/ruff check --fix src tests benchmarks scripts docs/hooks
