@@ -57,8 +57,8 @@ def test_balancing_follows_the_rules(setup_module_for_robot):
 def test_standardisation_uses_training_statistics(setup_module_for_robot):
     _, _, dm = setup_module_for_robot
     np.testing.assert_allclose(dm.stats.mean, dm.train_split.x_l.mean(axis=0), rtol=1e-5)
-    x_l = torch.cat([b["x_l"] for b in dm.val_dataloader()])
-    expected = dm.stats.apply(dm.val_split.x_l)
+    x_l = torch.cat([b["x_l"] for b in dm.test_dataloader()])  # held-out runs, training stats
+    expected = dm.stats.apply(dm.test_split.x_l)
     np.testing.assert_allclose(x_l.numpy(), expected, rtol=1e-6)
 
 

@@ -154,6 +154,7 @@ def test_a_training_run_logs_event_scores_and_its_temperature(
         f"data.path={tiny_dataset}", f"tracking.artifact_location={(tmp_path / 'a').as_uri()}",
         "trainer.max_epochs=1", "trainer.limit_train_batches=3",
         "trainer.enable_progress_bar=false", "model=mlp", "model.calibrate=temperature",
+        "data.val_fraction=0.2",  # the temperature is fitted on validation runs
     ])  # fmt: skip
     metrics = train(cfg)
     client = MlflowClient(uri)

@@ -83,6 +83,8 @@ def test_selection_on_validation_runs_tests_the_best_epoch(tiny_dataset, store, 
 
     with pytest.raises(ValueError, match="data.val_fraction is 0; set select_metric=null"):
         train(make_cfg(tiny_dataset, artifacts, "model=mlp", "select_metric=val/avg_acc"))
+    with pytest.raises(ValueError, match="model.calibrate: 'temperature' is fitted on validation"):
+        train(make_cfg(tiny_dataset, artifacts, "model=mlp", "model.calibrate=temperature"))
 
 
 @pytest.mark.slow

@@ -70,6 +70,11 @@ def config_problems(cfg: DictConfig) -> Iterator[str]:
         yield f"data.test_fraction: {test_fraction!r}, expected a fraction strictly between 0 and 1"
     if not (_is_number(val_fraction) and 0 <= val_fraction < 1):
         yield f"data.val_fraction: {val_fraction!r}, expected a fraction in [0, 1)"
+    if cfg.model.get("calibrate") == "temperature" and val_fraction == 0:
+        yield (
+            "model.calibrate: 'temperature' is fitted on validation runs, but data.val_fraction "
+            "is 0; set a fraction (e.g. data.val_fraction=0.1)"
+        )
     if cfg.select_metric is not None and val_fraction == 0:
         yield (
             f"select_metric: {cfg.select_metric!r} selects on validation runs, but "

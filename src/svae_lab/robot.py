@@ -20,6 +20,7 @@ import numpy as np
 
 from svae_lab.class_balance import ClassBalance, check_balance
 from svae_lab.config import ConfigError, load_config
+from svae_lab.paths import CONF_DIR
 
 if TYPE_CHECKING:
     from omegaconf import DictConfig
@@ -283,11 +284,12 @@ def _check_ros(ros: RosConfig) -> None:
 
 
 def robot_config_file(source: Any) -> str | None:
-    """The file `load_robot(source)` reads: the path given, or `conf/robot/<name>.yaml` for a
-    name (as error messages cite it); None for a dict, a node or a `RobotConfig`."""
+    """The file `load_robot(source)` reads: the path given, or the package's
+    `conf/robot/<name>.yaml` for a name (as error messages cite it); None for a dict, a node or a
+    `RobotConfig`."""
     if not isinstance(source, str | Path):
         return None
-    return str(source) if Path(source).suffix else f"conf/robot/{source}.yaml"
+    return str(source) if Path(source).suffix else str(CONF_DIR / "robot" / f"{source}.yaml")
 
 
 def load_robot(source: str | Path | dict[str, Any] | DictConfig | RobotConfig) -> RobotConfig:

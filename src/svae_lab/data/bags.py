@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from svae_lab.data.bag_wheels import align_wheels
 from svae_lab.data.ros_messages import (
     LABEL_TYPE,
     RESET_TYPE,
@@ -54,7 +55,6 @@ from svae_lab.data.ros_messages import (
     step_spacing_ns,
     where,
 )
-from svae_lab.data.run_checks import first_row
 from svae_lab.data.runlog import UNLABELLED, RunLog
 from svae_lab.data.scan_fragments import AssembledScan, ScanAssembler
 from svae_lab.robot import RobotConfig
@@ -266,7 +266,7 @@ def _assemble(path: Path, robot: RobotConfig, streams: dict, run_id: str) -> Bag
         wheels = streams[ros.wheel_topic]
         if not wheels.time_ns:
             raise BagError(f"{path}: topic {ros.wheel_topic} has no messages")
-        speeds = _align_wheels(path, robot, scan_ns, scans.index, wheels)
+        speeds = align_wheels(path, robot, scan_ns, scans.index, wheels.time_ns, wheels.values)
     else:  # a LiDAR-only robot: no speed is made up (`schema`)
         speeds = np.full((len(scan_ns), 2), np.nan)
     label = np.full(len(scan_ns), UNLABELLED, dtype=np.int8)
@@ -292,43 +292,3 @@ def _assemble(path: Path, robot: RobotConfig, streams: dict, run_id: str) -> Bag
         reset=reset,
     )
     return BagRun(run, start, np.array(scans.index))
-
-
-def _align_wheels(
-    path: Path, robot: RobotConfig, scan_ns: np.ndarray, scan_index: list[int], wheels: _Stream
-) -> np.ndarray:
-    """(T, 2) wheel speeds at the scan times, by `ros.wheel_alignment`."""
-    ros = robot.ros
-    wheel_ns = np.array(wheels.time_ns, dtype=np.int64)
-    values = np.array(wheels.values, dtype=np.float64)  # (W, 2)
-    after = np.searchsorted(wheel_ns, scan_ns, side="right")  # first wheel message after the scan
-    before = after - 1  # the last at or before
-    max_age = ros.wheel_max_age_s * 1e9
-    has_before = before >= 0
-    age_before = np.where(has_before, scan_ns - wheel_ns[np.maximum(before, 0)], np.inf)
-    has_after = after < len(wheel_ns)
-    age_after = np.where(
-        has_after, wheel_ns[np.minimum(after, len(wheel_ns) - 1)] - scan_ns, np.inf
-    )
-    if ros.wheel_alignment == "latest":
-        ok, need = age_before <= max_age, "at or before"
-    elif ros.wheel_alignment == "nearest":
-        ok, need = np.minimum(age_before, age_after) <= max_age, "around"
-    else:
-        exact = age_before == 0
-        ok = exact | ((age_before <= max_age) & (age_after <= max_age))
-        need = "on both sides of"
-    if (step := first_row(~ok)) is not None:
-        raise BagError(
-            f"{where(path, ros.scan_topic, scan_index[step], 'header.stamp')}: no message on "
-            f"{ros.wheel_topic} within ros.wheel_max_age_s: {ros.wheel_max_age_s} s {need} the "
-            f"scan (ros.wheel_alignment: {ros.wheel_alignment})"
-        )
-    b, a = np.maximum(before, 0), np.minimum(after, len(wheel_ns) - 1)
-    if ros.wheel_alignment == "latest":
-        return values[b]
-    if ros.wheel_alignment == "nearest":
-        return np.where((age_before <= age_after)[:, None], values[b], values[a])
-    span = np.where(age_before == 0, 1.0, (wheel_ns[a] - wheel_ns[b]).astype(np.float64))
-    weight = np.where(age_before == 0, 0.0, age_before / span)[:, None]
-    return np.where(weight == 0.0, values[b], values[b] + weight * (values[a] - values[b]))

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from svae_lab.data.schema import RunLogError
-from svae_lab.robot import RobotConfig
+from svae_lab.robot import RobotConfig, robot_config_file
 
 SCAN_TYPE = "sensor_msgs/msg/LaserScan"
 LABEL_TYPE = "std_msgs/msg/String"
@@ -75,7 +75,7 @@ def check_scan_geometry(
     """The beams of a scan that are the robot's beams, or a `BagError` saying what differs and
     which key of the robot config (`config_file`, the file it was read from; default the
     `conf/robot/<name>.yaml` its name is) to set."""
-    config_file = config_file or f"conf/robot/{robot.name}.yaml"
+    config_file = config_file or robot_config_file(robot.name)
     lidar, config = robot.lidar, f"robot '{robot.name}' ({config_file})"
     first = robot.ros.scan_first_beam
     if first is None and n_ranges != lidar.n_beams:
