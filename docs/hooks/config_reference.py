@@ -1,10 +1,11 @@
-"""The configuration reference page, generated from the structured configs and conf/ YAML.
+"""The configuration reference page, generated from the structured configs and the YAML of
+the package's config tree (`src/svae_lab/conf/`, `svae_lab.paths.CONF_DIR`).
 
     python docs/hooks/config_reference.py > /tmp/configuration.md   # the page on its own
     mkdocs build                                                    # the hook adds it to the site
 
-Every group of `conf/` is listed with its options. A group whose files name a schema (the Hydra
-config store's `base_<group>` nodes, or the loader's dataclass for `conf/simulate/`) gets the
+Every group of the tree is listed with its options. A group whose files name a schema (the Hydra
+config store's `base_<group>` nodes, or the loader's dataclass for `simulate/`) gets the
 schema's table: every key with its type, default and meaning, the meaning taken from the comment
 beside the field in the dataclass's source. Each option file then gets a table of the values it
 sets, with the comment beside the key in the YAML. Model configs take their types from the
@@ -153,6 +154,17 @@ def type_name(kind: Any) -> str:
     return str(kind).replace("typing.", "")
 
 
+def _node_schema(kind: Any) -> type | None:
+    """The dataclass a field holds: `X` or `X | None` (a section that may be left out)."""
+    if dataclasses.is_dataclass(kind):
+        return kind
+    if typing.get_origin(kind) in (typing.Union, types.UnionType):
+        nodes = [arg for arg in typing.get_args(kind) if dataclasses.is_dataclass(arg)]
+        if len(nodes) == 1 and type(None) in typing.get_args(kind):
+            return nodes[0]
+    return None
+
+
 def schema_rows(schema: type, prefix: str = "") -> list[tuple[str, str, str, str]]:
     """(key, type, default, meaning) for every field, nested dataclasses flattened."""
     if not dataclasses.is_dataclass(schema):
@@ -172,10 +184,11 @@ def schema_rows(schema: type, prefix: str = "") -> list[tuple[str, str, str, str
             default = field.default_factory()
         else:
             default = "(required)"
-        if dataclasses.is_dataclass(kind):
-            meaning = comments.get(field.name) or (inspect.getdoc(kind) or "").split("\n")[0]
-            rows.append((key, kind.__name__, "", meaning))
-            rows += schema_rows(kind, prefix=f"{key}.")
+        node = _node_schema(kind)
+        if node is not None:
+            meaning = comments.get(field.name) or (inspect.getdoc(node) or "").split("\n")[0]
+            rows.append((key, type_name(kind), "", meaning))
+            rows += schema_rows(node, prefix=f"{key}.")
             continue
         rows.append((key, type_name(kind), _value(default), comments.get(field.name, "")))
     return rows
@@ -304,6 +317,35 @@ def option_rows(path: Path, group: str, schema: type | None) -> list[tuple[str, 
     return rows
 
 
+_UNSET = object()
+
+
+def _option_values(path: Path) -> dict:
+    data = yaml.safe_load(path.read_text()) if path.is_file() else None
+    return {k: v for k, v in data.items() if k != "defaults"} if isinstance(data, dict) else {}
+
+
+def _shown(path: Path, root: Path) -> str:
+    """A config file's path as a user of a checkout finds it: `src/svae_lab/conf/…`."""
+    return f"src/svae_lab/conf/{path.relative_to(root).as_posix()}"
+
+
+def default_option(group: str, root: Path) -> str | None:
+    """The option of `group` that train.yaml's defaults list chooses, or None."""
+    data = yaml.safe_load((root / "train.yaml").read_text()) or {}
+    for entry in data.get("defaults", []):
+        if isinstance(entry, dict) and isinstance(entry.get(group), str):
+            return entry[group]
+    return None
+
+
+def _run_default(schema_default: str, run_value: Any) -> str:
+    """The default a run gets; the schema's beside it where the default option sets another."""
+    if run_value is _UNSET or _value(run_value) == schema_default:
+        return schema_default
+    return f"{_value(run_value)} (schema: {schema_default or 'none'})"
+
+
 def group_section(folder: Path, root: Path) -> list[str]:
     group = folder.relative_to(root).as_posix()
     files = sorted(folder.glob("*.yaml"))
@@ -326,12 +368,25 @@ def group_section(folder: Path, root: Path) -> list[str]:
             "type, fails when the config is composed, naming the key.",
             "",
         ]
+        chosen = default_option(group, root)
+        run_values = dict(flatten(_option_values(folder / f"{chosen}.yaml"))) if chosen else {}
+        if run_values:
+            lines[-2] += (
+                f" The default is what a run gets: the value `{group}={chosen}` sets, beside the "
+                "schema's own where they differ."
+            )
         rows = [
-            (f"`{k}`", f"`{t}`", d, m or from_yaml.get(k, "")) for k, t, d, m in schema_rows(schema)
+            (
+                f"`{k}`",
+                f"`{t}`",
+                _run_default(d, run_values.get(k, _UNSET)),
+                m or from_yaml.get(k, ""),
+            )
+            for k, t, d, m in schema_rows(schema)
         ]
         lines += table(("key", "type", "default", "meaning"), rows)
     for path in files:
-        lines += [f"### `{path.relative_to(root.parent).as_posix()}`", ""]
+        lines += [f"### `{_shown(path, root)}`", ""]
         rows = option_rows(path, group, schema)
         lines += table(("key", "type", "value", "meaning"), rows) if rows else ["(no keys)", ""]
     return lines
@@ -340,7 +395,7 @@ def group_section(folder: Path, root: Path) -> list[str]:
 def primary_section(path: Path, root: Path) -> list[str]:
     header, comments = yaml_comments(path)
     data = yaml.safe_load(path.read_text()) or {}
-    lines = [f"## `{path.relative_to(root.parent).as_posix()}`", "", _prose(header), ""]
+    lines = [f"## `{_shown(path, root)}`", "", _prose(header), ""]
     defaults = [
         entry
         for entry in data.get("defaults", [])
@@ -361,7 +416,8 @@ def render() -> str:
     lines = [
         "# Configuration reference",
         "",
-        "Generated from the structured configs and the YAML under `conf/` when the site is "
+        "Generated from the structured configs and the YAML under `src/svae_lab/conf/` when the "
+        "site is "
         "built (`docs/hooks/config_reference.py`); do not edit. Override any key on the "
         "command line (`python -m svae_lab.train data.batch_size=128`), choose an option of a "
         "group with `group=option` (`model=mlp`, `robot=orchard_scout`).",
