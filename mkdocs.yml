@@ -72,5 +72,6 @@ nav:
       - Table 1 and appendix A: results/table1.md
       - Parity with the authors' code: results/parity.md
       - Evaluation and robustness: results/evaluation.md
+      - Latency of one scan: results/latency.md
       - Benchmarks: results/benchmarks.md
   - Changelog: changelog.md
