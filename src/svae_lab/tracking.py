@@ -16,6 +16,7 @@ Sweeps (one parent run, jobs nested under it) are in `svae_lab.sweep`.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import hashlib
 import json
@@ -114,6 +115,24 @@ def default_artifact_root(uri: str) -> str | None:
             "set tracking.artifact_location (or use a tracking server with an artefact store)"
         )
     return None
+
+
+def store_paths(uri: str) -> list[Path]:
+    """The local files and folders of the store `uri` (what a command reading it must not
+    write over): a SQLite store's database and its `artifacts/`, a file store's folder; none
+    for a server."""
+    if uri.startswith("sqlite:///"):
+        database = Path(uri.removeprefix("sqlite:///"))
+        return [database, database.parent / "artifacts"]
+    if uri.startswith("file:") or ":" not in uri:
+        return [Path(uri.removeprefix("file://").removeprefix("file:"))]
+    return []
+
+
+def artifact_location(client: MlflowClient, run_id: str) -> Path:
+    """Where a run's artefacts go, for messages: a local folder, or a server's URI."""
+    uri = client.get_run(run_id).info.artifact_uri
+    return Path(uri.removeprefix("file://")) if uri.startswith("file://") else Path(uri)
 
 
 def get_experiment_id(client: MlflowClient, name: str, artifact_root: str | None = None) -> str:
@@ -244,9 +263,15 @@ class RunRecord:
             log_params(self.client, run_id, self.cfg, method=self.method)  # for the compare view
             yield self
         except BaseException as error:
+            # The status first, and each on its own: on a full disk the store may take the small
+            # status update and refuse the long traceback, and the run must not stay RUNNING.
             message = "".join(traceback.format_exception(error))[-5000:]
-            retry(lambda: self.client.set_tag(run_id, "error", message))
-            retry(lambda: self.client.set_terminated(run_id, "FAILED"))
+            for call in (
+                lambda: self.client.set_terminated(run_id, "FAILED"),
+                lambda: self.client.set_tag(run_id, "error", message),
+            ):
+                with contextlib.suppress(MlflowException, OSError):
+                    retry(call)
             raise
         retry(lambda: self.client.set_terminated(run_id, "FINISHED"))
 

@@ -1,32 +1,34 @@
-"""Put a complete dataset folder in place of another in one step, and recover when a process is
-killed half-way (issue 11).
+"""Put a complete folder (a dataset, a detector bundle, a report) in place of another in one
+step, and recover when a process is killed half-way.
 
     partial = new_sibling(destination, "partial")   # `.<name>.partial-<random>/`
     write_dataset(partial / CONTENT, …)             # `dataset.json` last: it marks it complete
     move_into_place(partial, destination)
 
 A sibling of `destination` holds `OWNER_FILE` (`provenance.process_tags()` of the process that
-made it) beside its dataset, `CONTENT`, so the owner stays recorded until the dataset has left.
-Replacing a dataset moves the old one aside whole into an `.<name>.old-<random>/` sibling, moves
-the new one into place, then deletes the old. A process killed with SIGKILL can leave:
+made it) beside its folder, `CONTENT`, so the owner stays recorded until the folder has left.
+Replacing a folder moves the old one aside whole into an `.<name>.old-<random>/` sibling, moves
+the new one into place, then deletes the old. Each kind of folder has a marker file, written
+last (`dataset.json`, `detector.json`, `report.md`), that says it is complete. A process killed
+with SIGKILL can leave:
 
 - a `.partial-` sibling (killed while writing, or after the last rename): removed;
 - an `.old-` sibling beside a complete `destination` (killed before or after the swap): removed;
 - an `.old-` sibling and no `destination` (killed between the two renames): the swap is finished
-  from the `.partial-` sibling the `.old-` one names if that dataset is complete, else the old
-  dataset is restored; then both siblings are removed.
+  from the `.partial-` sibling the `.old-` one names if its folder is complete, else the old
+  folder is restored; then both siblings are removed.
 
 `recover_interrupted` does this for siblings whose owner is certainly gone; the writers call it
-before they write, `read_info` before it opens a dataset (so a reader also clears what a dead
-writer left beside a complete one). A sibling whose owner may still run or runs on another host
-is left alone.
+before they write (`svae_lab.outputs.replace_folder`, `DatasetWriter`), `read_info` before it
+opens a dataset (so a reader also clears what a dead writer left beside a complete one). A
+sibling whose owner may still run or runs on another host is left alone.
 
 A sibling without a readable owner file was made by a version that recorded none (the
 importers before 4a5e6d9 made `.partial-` siblings holding `runs/` and `dataset.json`
 themselves, before a5cf39a `.old-` ones holding `CONTENT` alone), or by a writer killed before
 it recorded itself. Its owner cannot be asked, so it is taken for abandoned only once nothing in
 it has changed for `ABANDONED_AFTER_S`: until then it may belong to a writer that still runs.
-An abandoned `.old-` one with no `destination` is restored (which dataset replaced it is not
+An abandoned `.old-` one with no `destination` is restored (which folder replaced it is not
 recorded). With `legacy_cache`, the two folders the benchmark cache made before 731a779 are
 recovered the same way: `.<name>.<8 random characters>/` holding `runs/` and `dataset.json` (a
 generation: removed) and `.<name>.stale.<random>/old/` (a cached dataset moved aside by
@@ -50,7 +52,7 @@ OWNER_FILE = ".owner.json"
 """In a sibling: `provenance.process_tags()` of the process that made it (an `.old-` one also
 names, under `NEW_KEY`, the `.partial-` sibling whose dataset replaces it)."""
 CONTENT = "dataset"
-"""In a sibling: the dataset folder it holds."""
+"""In a sibling: the folder it holds (named so for every kind, as the first writers named it)."""
 NEW_KEY = "svae_lab.replaced_by"
 
 
@@ -58,18 +60,27 @@ def new_sibling(destination: Path, kind: str, **owner: str) -> Path:
     """A new empty hidden sibling `.<name>.<kind>-<random>` of `destination`, owned by this
     process (`owner`: more entries for its `OWNER_FILE`)."""
     sibling = Path(tempfile.mkdtemp(prefix=f".{destination.name}.{kind}-", dir=destination.parent))
-    (sibling / OWNER_FILE).write_text(json.dumps({**process_tags(), **owner}))
+    try:
+        (sibling / OWNER_FILE).write_text(json.dumps({**process_tags(), **owner}))
+    except BaseException:  # a full disk: no empty sibling is left behind
+        shutil.rmtree(sibling, ignore_errors=True)
+        raise
     return sibling
 
 
 def move_into_place(partial: Path, destination: Path) -> None:
     """Put `partial / CONTENT` at `destination`. A non-empty `destination` moves aside whole first
-    and is deleted after, so `destination` is at every moment the old dataset, the new one, or
+    and is deleted after, so `destination` is at every moment the old folder, the new one, or
     (between two renames) missing with both recorded in siblings."""
     if destination.is_dir() and any(destination.iterdir()):
         old = new_sibling(destination, "old", **{NEW_KEY: partial.name})
         os.replace(destination, old / CONTENT)
-        os.replace(partial / CONTENT, destination)
+        try:
+            os.replace(partial / CONTENT, destination)
+        except BaseException:
+            os.replace(old / CONTENT, destination)  # the old one back: a failure changes nothing
+            shutil.rmtree(old, ignore_errors=True)
+            raise
         shutil.rmtree(old, ignore_errors=True)
     else:
         os.replace(partial / CONTENT, destination)  # onto nothing, or an empty folder
@@ -119,10 +130,13 @@ def _siblings(destination: Path) -> list[str]:
         return []
 
 
-def recover_interrupted(destination: Path, legacy_cache: bool = False) -> list[Path]:
+def recover_interrupted(
+    destination: Path, legacy_cache: bool = False, marker: str = "dataset.json"
+) -> list[Path]:
     """Finish or undo the swap of a writer of `destination` killed during it, and remove the
     siblings that dead writers left behind (also the benchmark cache's older leftovers, with
-    `legacy_cache`). Returns the siblings removed."""
+    `legacy_cache`). `marker` is the file a complete folder of this kind holds. Returns the
+    siblings removed."""
     destination = destination.absolute()
     names = _siblings(destination)
     if not names:
@@ -140,7 +154,7 @@ def recover_interrupted(destination: Path, legacy_cache: bool = False) -> list[P
             complete = (
                 partial.startswith(f"{prefix}partial-")
                 and Path(partial).name == partial
-                and (new / "dataset.json").is_file()
+                and (new / marker).is_file()
             )
             try:
                 os.replace(new if complete else old / CONTENT, destination)
@@ -148,7 +162,7 @@ def recover_interrupted(destination: Path, legacy_cache: bool = False) -> list[P
                 continue  # recovered by another process meanwhile, or not ours to fill
         shutil.rmtree(old, ignore_errors=True)
         removed.append(old)
-    # after the `.old-` siblings: a complete new dataset may be needed to finish a swap
+    # after the `.old-` siblings: a complete new folder may be needed to finish a swap
     for name, kind in kinds.items():
         sibling = destination.parent / name
         if kind.startswith("partial-"):
