@@ -1,7 +1,11 @@
 """Batch prediction over a dataset, and the same decisions streamed scan by scan."""
 
 import dataclasses
+import errno
 import json
+import os
+import re
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +14,7 @@ import pytest
 from sklearn.metrics import cohen_kappa_score
 
 from bundle_factory import make_toy_bundle
+from runlog_factory import make_dataset
 from svae_lab.data.runlog import RunLogError, read_dataset, write_dataset
 from svae_lab.deploy import Detector
 from svae_lab.deploy.decision import DecisionSettings
@@ -131,3 +136,83 @@ def test_a_bad_run_late_in_the_dataset_names_its_file_and_nothing_is_written(
     with pytest.raises(RunLogError, match=message):
         predict(toy_bundle, bad, out, threads=1, progress=False)
     assert sorted(path.name for path in tmp_path.iterdir()) == ["bad"]
+
+
+def snapshot(root: Path) -> dict[str, bytes]:
+    """Every file under `root` (links as where they point), with its bytes."""
+    return {
+        str(path.relative_to(root)): os.readlink(path) if path.is_symlink() else path.read_bytes()
+        for path in sorted(root.rglob("*"))
+        if path.is_symlink() or path.is_file()
+    }
+
+
+@pytest.fixture()
+def own_inputs(toy_bundle, tmp_path):
+    """A bundle and a small dataset of this test alone, so that a write the command should
+    have refused cannot spoil another test's."""
+    bundle = shutil.copytree(toy_bundle, tmp_path / "bundle")
+    data, _ = make_dataset(tmp_path / "data", ROBOT, n_runs=2, n_steps=20)
+    os.symlink(data / "runs" / "run_001.parquet", tmp_path / "link.parquet")
+    return bundle, data
+
+
+@pytest.mark.parametrize(
+    ("out", "why"),
+    [
+        ("data/runs/run_000.parquet", r"lies inside the input .*/data; writing there would change"),
+        ("data/dataset.json", r"lies inside the input .*/data; writing there would change"),
+        ("data", r"is a folder; give the path of the file to write"),
+        ("link.parquet", r"lies inside the input .*/data"),
+        ("bundle/detector.json", r"lies inside the input .*/bundle"),
+    ],
+)
+def test_an_out_that_is_an_input_or_a_folder_is_refused_and_nothing_is_touched(
+    own_inputs, tmp_path, capsys, out, why
+):
+    """Issue 30 case 1: `--out DATA/runs/…` replaced a run log with predictions, rc 0."""
+    bundle, data = own_inputs
+    before = snapshot(tmp_path)
+    code = main([str(bundle), str(data), "--out", str(tmp_path / out), "--no-progress"])
+    error = capsys.readouterr().err
+    assert code == 2
+    assert len(error.splitlines()) == 1 and error.startswith("svae_lab.predict: ")
+    assert re.search(why, error), error
+    assert snapshot(tmp_path) == before
+
+
+def test_a_full_disk_is_one_line_naming_the_file_and_exit_status_1(
+    own_inputs, tmp_path, capsys, monkeypatch
+):
+    """Issue 30 case 6. A full disk is simulated: the lowest write, `pq.write_table`, raises
+    OSError(ENOSPC) after writing half a file, as a write on a full disk does."""
+    bundle, data = own_inputs
+    out = tmp_path / "preds.parquet"
+    assert main([str(bundle), str(data), "--out", str(out), "--no-progress"]) == 0
+    before = snapshot(tmp_path)
+    capsys.readouterr()
+
+    def disk_full(table, path, **_):
+        Path(path).write_bytes(b"PAR1 half a file")
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(pq, "write_table", disk_full)
+    assert main([str(bundle), str(data), "--out", str(out), "--no-progress"]) == 1
+    error = capsys.readouterr().err
+    assert error == (
+        f"svae_lab.predict: {out}: could not write the predictions: No space left on device; "
+        "what was there before is unchanged\n"
+    )
+    assert snapshot(tmp_path) == before  # the old predictions, whole, and no temporary file
+
+
+@pytest.mark.parametrize("file", ["data/dataset.json", "bundle/detector.json"])
+def test_a_json_file_that_is_not_utf8_is_one_line_naming_it(own_inputs, tmp_path, capsys, file):
+    """Issue 30 case 5: a `UnicodeDecodeError` traceback."""
+    bundle, data = own_inputs
+    (tmp_path / file).write_bytes((tmp_path / file).read_bytes() + "\n# Süd".encode("latin-1"))
+    code = main([str(bundle), str(data), "--out", str(tmp_path / "p.parquet"), "--no-progress"])
+    error = capsys.readouterr().err
+    assert code == 2
+    assert len(error.splitlines()) == 1
+    assert f"{tmp_path / file}: line " in error and ": not UTF-8 text (byte 0xfc" in error

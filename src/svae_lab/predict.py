@@ -9,9 +9,11 @@ bundle's robot. The Parquet file has one row per step: `run_id`, `step`, `t`, `p
 `label` (-1: unlabelled). Where labels exist it prints, and writes beside the Parquet file as
 `<out>.metrics.json`, the report's scores of the raw classes (kappa, per-class accuracy,
 confusion normalised per actual class) and the same of the held decisions. Both files are
-written whole and renamed into place, so a reader finds the old pair or the new one, never a
-half-written file; where DATA has no labels, a metrics file of an earlier prediction to the same
-`--out` is removed, so no scores of other data stay beside the new predictions.
+written whole and renamed into place (`svae_lab.outputs.replace_files`), so a reader finds the
+old pair or the new one, never a half-written file; where DATA has no labels, a metrics file of
+an earlier prediction to the same `--out` is removed, so no scores of other data stay beside the
+new predictions. An `--out` that is a folder, or is or lies inside BUNDLE or DATA, is refused
+before anything is read (exit status 2); a failed write (a full disk) exits with 1.
 
 With DATA given it needs numpy, ONNX Runtime, pyarrow and tqdm, not torch, Lightning, MLflow or
 Hydra (tests/test_deploy_imports.py), so it runs where the detector runs.
@@ -21,9 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +40,7 @@ from svae_lab.deploy.bundle import BundleError, DetectorSpec, read_spec
 from svae_lab.deploy.decision import decide
 from svae_lab.deploy.detector import Detector, ScanError
 from svae_lab.evaluation.confusion import scores
+from svae_lab.outputs import check_file_output, replace_files
 from svae_lab.report.stats import percent_predicted_by_actual
 
 CHUNK = 4096  # scans per ONNX Runtime call: large enough to amortise the call, small in memory
@@ -93,8 +94,20 @@ def metrics(label: np.ndarray, predicted: np.ndarray, class_names: list[str]) ->
     }
 
 
+def metrics_path(out: Path) -> Path:
+    """The metrics file beside the predictions `out`."""
+    return out.with_name(out.stem + ".metrics.json")
+
+
 def predict(bundle: Path, data: Path, out: Path, threads: int = 2, progress: bool = True) -> dict:
-    """Write the predictions of `bundle` over the dataset `data` to `out`; return the metrics."""
+    """Write the predictions of `bundle` over the dataset `data` to `out`; return the metrics.
+
+    Raises:
+        OutputError: `out` or its metrics file is a folder, or is or lies in `bundle` or `data`.
+        WriteError: writing failed (a full disk); the files at `out` are as they were.
+    """
+    for path in (out, metrics_path(out)):
+        check_file_output(path, inputs=[bundle, data])
     detector = Detector(bundle, threads=threads)
     spec = detector.spec
     info = read_info(data)
@@ -131,34 +144,13 @@ def predict(bundle: Path, data: Path, out: Path, threads: int = 2, progress: boo
     if (joined["label"] >= 0).any():
         summary["raw"] = metrics(joined["label"], joined["class"], spec.class_names)
         summary["held"] = metrics(joined["label"], joined["decision"], spec.class_names)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    metrics_path = out.with_name(out.stem + ".metrics.json")
     parts = [(out, lambda path: pq.write_table(table, path, compression="zstd"))]
     if "raw" in summary:
         text = json.dumps(summary, indent=2) + "\n"
-        parts.append((metrics_path, lambda path: path.write_text(text)))
+        parts.append((metrics_path(out), lambda path: path.write_text(text)))
     # Without labels, no scores: those of an earlier prediction to the same --out go.
-    write_then_rename(parts, remove=[metrics_path])
+    replace_files(parts, "the predictions", remove=[metrics_path(out)])
     return summary
-
-
-def write_then_rename(
-    parts: list[tuple[Path, Callable[[Path], None]]], remove: Iterable[Path] = ()
-) -> None:
-    """Each `write(partial)` of the (path, write) `parts` to `.<name>.partial` beside its path;
-    once all are written, the files of `remove` go and each partial file is renamed over its path.
-    A failed write leaves every path as it was and no partial file behind."""
-    partials = [path.with_name(f".{path.name}.partial") for path, _ in parts]
-    try:
-        for (_, write), partial in zip(parts, partials, strict=True):
-            write(partial)
-        for path in remove:
-            path.unlink(missing_ok=True)
-        for (path, _), partial in zip(parts, partials, strict=True):
-            os.replace(partial, path)
-    finally:
-        for partial in partials:
-            partial.unlink(missing_ok=True)
 
 
 def format_metrics(summary: dict[str, Any]) -> str:
