@@ -1,7 +1,9 @@
 """Bundles: what a Detector loads, what it refuses and why (issue 12 item 7)."""
 
+import errno
 import hashlib
 import json
+import os
 import pickle
 import shutil
 
@@ -19,6 +21,7 @@ from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.one_scan import onnxruntime_runner
 from svae_lab.deploy.spec import METADATA_KEY, Source
 from svae_lab.deploy.writer import write_bundle
+from svae_lab.outputs import OutputError, WriteError
 from svae_lab.robot import load_robot
 
 ROBOT = load_robot("terrasentia")
@@ -281,3 +284,107 @@ def test_format_1_bundles_are_still_read(bundle, toy):
     edit(bundle, lambda d: d.update(calibration={"method": "none", "temperature": 1.0}))
     with pytest.raises(BundleError, match=r"'calibration': unknown key"):
         Detector(bundle)
+
+
+def folder_bytes(folder):
+    return {path.name: path.read_bytes() for path in sorted(folder.iterdir())}
+
+
+def rewrite(bundle, seed=3):
+    source = Source(run_id=None, git_commit="test", dataset_fingerprint=None)
+    return write_bundle(toy_graph(ROBOT, seed), bundle, method="toy", robot=ROBOT, source=source)
+
+
+def test_a_failure_between_the_two_files_of_a_re_export_leaves_the_old_bundle_whole(
+    bundle, monkeypatch
+):
+    """Issue 30 case 3: `model.onnx` was replaced, then `detector.json` rewritten; an error in
+    between (injected here) left a bundle refused for its sha mismatch."""
+    import svae_lab.deploy.writer as writer
+
+    before = folder_bytes(bundle)
+
+    def fails(spec, folder):
+        raise RuntimeError("injected between model.onnx and detector.json")
+
+    monkeypatch.setattr(writer, "write_spec", fails)
+    with pytest.raises(RuntimeError, match="injected"):
+        rewrite(bundle)
+    assert folder_bytes(bundle) == before
+    assert sorted(p.name for p in bundle.parent.iterdir()) == ["toy"]  # no temporary sibling
+    Detector(bundle)  # loads: graph and JSON still agree
+
+
+def test_a_full_disk_while_exporting_leaves_the_old_bundle_and_no_partial_file(bundle, monkeypatch):
+    """Issue 30 case 3 (a `.model.onnx.partial` was left behind). A full disk is simulated: the
+    graph's write, `onnx.save`, raises OSError(ENOSPC)."""
+    import svae_lab.deploy.writer as writer
+
+    before = folder_bytes(bundle)
+
+    def disk_full(model, path):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(writer.onnx, "save", disk_full)
+    with pytest.raises(WriteError) as error:
+        rewrite(bundle)
+    assert str(error.value) == (
+        f"{bundle}: could not write a detector bundle: No space left on device; what was there "
+        "before is unchanged"
+    )
+    assert folder_bytes(bundle) == before
+    assert sorted(p.name for p in bundle.parent.iterdir()) == ["toy"]
+
+
+def test_a_re_export_replaces_both_files(bundle):
+    old = read_spec(bundle).model.sha256
+    spec = rewrite(bundle, seed=5)
+    assert spec.model.sha256 != old
+    assert read_spec(bundle).model.sha256 == spec.model.sha256 == file_sha256(bundle / "model.onnx")
+    assert sorted(p.name for p in bundle.iterdir()) == ["detector.json", "model.onnx"]
+    assert sorted(p.name for p in bundle.parent.iterdir()) == ["toy"]
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda out: out.write_text("x"), r"toy: exists and is not a folder"),
+        (
+            lambda out: (out.mkdir(), (out / "notes.txt").write_text("mine")),
+            r"toy: not empty and not a detector bundle \(no detector.json\)",
+        ),
+        (
+            lambda out: (shutil.copytree(out.parent / "bundle", out), (out / "notes.txt").touch()),
+            r"toy: holds \['notes.txt'\], which a detector bundle does not contain",
+        ),
+    ],
+    ids=["a file", "a folder that is not a bundle", "a bundle with other files"],
+)
+def test_a_bundle_is_written_only_where_nothing_else_is_lost(bundle, make, message):
+    """Issue 30 case 3: export wrote into a non-empty folder that is not a bundle, and gave a
+    `FileExistsError` for an existing file."""
+    shutil.move(bundle, bundle.parent / "bundle")
+    out = bundle
+    make(out)
+    before = sorted(p.name for p in out.iterdir()) if out.is_dir() else out.read_bytes()
+    with pytest.raises(OutputError, match=message):
+        rewrite(out)
+    assert (sorted(p.name for p in out.iterdir()) if out.is_dir() else out.read_bytes()) == before
+    assert sorted(p.name for p in out.parent.iterdir()) == ["bundle", "toy"]
+
+
+def test_an_export_killed_between_its_renames_is_finished_by_the_next(bundle):
+    """What SIGKILL between the two renames leaves: the old bundle moved aside, the new one
+    complete beside it, no bundle in place; the next export of the same folder cleans up."""
+    from svae_lab.data.swap import CONTENT, NEW_KEY, OWNER_FILE
+    from test_swap import dead_owner
+
+    old, new = bundle.parent / ".toy.old-k1", bundle.parent / ".toy.partial-k1"
+    for sibling in (old, new):
+        sibling.mkdir()
+        (sibling / OWNER_FILE).write_text(json.dumps(dead_owner(**{NEW_KEY: new.name})))
+    shutil.copytree(bundle, new / CONTENT)
+    shutil.move(bundle, old / CONTENT)
+    spec = rewrite(bundle, seed=6)
+    assert read_spec(bundle).model.sha256 == spec.model.sha256
+    assert sorted(p.name for p in bundle.parent.iterdir()) == ["toy"]

@@ -1,6 +1,9 @@
 """Export of trained runs: all five methods, parity under ONNX Runtime, MLflow Model + registry."""
 
+import errno
 import json
+import os
+import re
 
 import pytest
 from hydra import compose, initialize_config_dir
@@ -119,6 +122,61 @@ def test_export_errors(trained, tmp_path):
             export_run(client, run_id, tmp_path / "y")
     finally:
         moved.rename(weights)
+
+
+@pytest.mark.parametrize(
+    ("make", "why"),
+    [
+        (lambda out, store: (out.write_text("x"), out)[1], r"out: exists and is not a folder"),
+        (
+            lambda out, store: (out.mkdir(), (out / "notes.txt").write_text("mine"), out)[2],
+            r"out: not empty and not a detector bundle \(no detector.json\)",
+        ),
+        (lambda out, store: store / "artifacts" / "out", r"lies inside the input .*/artifacts"),
+        (lambda out, store: store, r"store: holds the input .*/store/mlflow.db; replacing"),
+    ],
+    ids=["a file", "a folder that is not a bundle", "inside the store", "the store's folder"],
+)
+def test_an_out_that_is_not_for_a_bundle_is_refused_before_the_run_is_read(
+    new_store, tmp_path, capsys, make, why
+):
+    """Issue 30 case 3: export wrote into a non-empty folder that is not a bundle, and gave a
+    `FileExistsError` traceback for an existing file."""
+    store = tmp_path / "store"
+    uri = new_store(store / "mlflow.db")
+    (store / "artifacts").mkdir()
+    out = make(tmp_path / "out", store)
+    before = sorted(str(path) for path in tmp_path.rglob("*"))
+    code = main(["no_such_run", "--out", str(out), "--tracking-uri", uri, "--no-log"])
+    error = capsys.readouterr().err
+    assert code == 2
+    assert len(error.splitlines()) == 1 and error.startswith(f"svae_lab.export: {out}: ")
+    assert re.search(why, error), error
+    assert sorted(str(path) for path in tmp_path.rglob("*")) == before
+
+
+def test_a_full_disk_is_one_line_and_the_bundle_there_stays(trained, tmp_path, capsys, monkeypatch):
+    """Issue 30 case 6. A full disk is simulated: the graph's write, `onnx.save`, raises
+    OSError(ENOSPC)."""
+    import svae_lab.deploy.writer as writer
+
+    run_id, out = trained["runs"]["mlp"]["run_id"], tmp_path / "bundle"
+    arguments = [run_id, "--out", str(out), "--tracking-uri", trained["uri"], "--no-log"]
+    assert main(arguments) == 0
+    before = {path.name: path.read_bytes() for path in out.iterdir()}
+    capsys.readouterr()
+
+    def disk_full(model, path):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(writer.onnx, "save", disk_full)
+    assert main(arguments) == 1
+    assert capsys.readouterr().err == (
+        f"svae_lab.export: {out}: could not write a detector bundle: No space left on device; "
+        "what was there before is unchanged\n"
+    )
+    assert {path.name: path.read_bytes() for path in out.iterdir()} == before
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["bundle"]
 
 
 @pytest.mark.slow

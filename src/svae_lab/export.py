@@ -16,6 +16,11 @@ exact bundle folder under `bundle/`, and registered in the Model Registry under 
 
 `--sweep` takes a sweep id (`svae_lab.sweep_id`) or a sweep key (`sweep_key=…` of the reproduce
 profiles) and picks the method's run of median test kappa, as the report does.
+
+`--out` must be new, an empty folder or a bundle (which is then replaced whole, never file by
+file), and neither the MLflow store nor inside it: anything else is refused before the run is
+read (exit status 2). A failed write (a full disk) exits with 1 and leaves the bundle that was
+there intact.
 """
 
 from __future__ import annotations
@@ -31,16 +36,18 @@ from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
 
 from svae_lab import tracking
+from svae_lab.cli import run_command
 from svae_lab.config import ConfigError
 from svae_lab.data.features import FeatureStats
 from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.deploy.spec import NAN_POLICIES, BundleError, DetectorSpec, InputPolicy, Source
-from svae_lab.deploy.writer import write_bundle
+from svae_lab.deploy.writer import BUNDLE, write_bundle
 from svae_lab.evaluation.run_scores import read_temperature
 from svae_lab.model_registry import log_bundle
 from svae_lab.models.networks import read_network
+from svae_lab.outputs import check_folder_output, writing
 from svae_lab.report.runs import SweepNotFoundError, group_runs, load_sweep, sweep_class_names
 from svae_lab.robot import load_robot
 
@@ -97,6 +104,7 @@ def export_run(
     `decision` holds `DecisionSettings` fields; by default the reset step alone is held
     (appendix B), a gap over `GAP_PERIODS` system periods counts as a reset, no debounce.
     """
+    check_folder_output(out, BUNDLE, inputs=tracking.store_paths(client.tracking_uri))
     try:
         run = client.get_run(run_id)
     except MlflowException:
@@ -210,7 +218,8 @@ def main(argv: list[str] | None = None) -> int:
     # One progress bar per downloaded artefact would bury the command's own output.
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
     client = MlflowClient(tracking.tracking_uri(args.tracking_uri))
-    try:
+
+    def export() -> str:
         run_id = args.run or sweep_run(client, args.experiment, args.sweep, args.method)
         spec = export_run(client, run_id, args.out, decision_from_args(args), args.nan_ranges)
         line = f"[svae_lab] {spec.method} run {run_id} exported to {args.out}"
@@ -227,13 +236,14 @@ def main(argv: list[str] | None = None) -> int:
                 f"kappa {parity['kappa']:.4f} (the run logged {parity['logged_kappa']:.4f})"
             )
         if not args.no_log:
-            version = log_bundle(client, run_id, args.out, spec)
+            where = tracking.artifact_location(client, run_id)
+            with writing(where, "the bundle into the MLflow store", f"; {args.out} is written"):
+                version = log_bundle(client, run_id, args.out, spec)
             line += f"; registered as model '{spec.robot.name}' version {version}"
-    except (BundleError, ExportError, SweepNotFoundError, ValueError) as error:
-        print(f"svae_lab.export: {error}", file=sys.stderr)
-        return 2
-    print(line)
-    return 0
+        return line
+
+    errors = (BundleError, ExportError, SweepNotFoundError, ValueError)
+    return run_command("svae_lab.export", export, errors)
 
 
 if __name__ == "__main__":

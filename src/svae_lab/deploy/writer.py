@@ -7,14 +7,15 @@
 class probabilities (B, C) and, for generative networks, (mu, log_var) (B, d) each. The feature
 statistics written to `detector.json` are the float32 values inside the graph, and so is its
 temperature (`calibration`: method "temperature" where the graph divides the logits by T). The
-bundle is opened again under ONNX Runtime before this returns, so a bundle that is written also
-loads.
+bundle is written into a temporary sibling of `out`, opened there under ONNX Runtime, and only
+then swapped in whole (`svae_lab.outputs.replace_folder`): a bundle that is written also loads,
+and after any failure the bundle that was at `out` is intact, both files. `out` must be new, an
+empty folder or a bundle (`BUNDLE`).
 """
 
 from __future__ import annotations
 
 import json
-import os
 import warnings
 from pathlib import Path
 
@@ -28,11 +29,21 @@ from svae_lab.deploy.detector import open_session
 from svae_lab.deploy.folding import fold_scan_scale, fold_wheel_speeds, transpose_gemm_weights
 from svae_lab.deploy.graph import DetectorGraph
 from svae_lab.deploy.preprocessing import Preprocessing
-from svae_lab.deploy.spec import METADATA_KEY, ONNX_FILE, DetectorSpec, InputPolicy, Source
+from svae_lab.deploy.spec import (
+    METADATA_KEY,
+    ONNX_FILE,
+    SPEC_FILE,
+    DetectorSpec,
+    InputPolicy,
+    Source,
+)
+from svae_lab.outputs import FolderKind, replace_folder
 from svae_lab.robot import RobotConfig
 
 OPSET = 17
 INPUTS = ("ranges", "wheel_speeds")
+BUNDLE = FolderKind("a detector bundle", SPEC_FILE, frozenset({ONNX_FILE, SPEC_FILE}))
+"""What a bundle folder holds; `detector.json`, written last, marks a complete one."""
 
 
 def export_onnx(graph: DetectorGraph, path: Path, n_beams: int, outputs: list[str]) -> None:
@@ -72,8 +83,6 @@ def write_bundle(
     mine = (pre.n_beams, pre.clip_m, pre.sector_beams)
     if mine != (expected.n_beams, expected.clip_m, expected.sector_beams):
         raise ValueError(f"the graph's preprocessing is not that of robot '{robot.name}'")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     spec = DetectorSpec.for_robot(
         robot,
         method=method,
@@ -86,20 +95,19 @@ def write_bundle(
         source=source,
     )
     spec.decision, spec.inputs = decision or DecisionSettings(), inputs or InputPolicy()
-    partial = out / f".{ONNX_FILE}.partial"
-    export_onnx(graph, partial, robot.n_beams, graph.output_names)
-    model = onnx.load(str(partial))
-    fold_scan_scale(model)  # one operator fewer per scan where x_h feeds only the first layer
-    fold_wheel_speeds(model)  # and one Concat fewer where x_l feeds one layer's Concat
-    transpose_gemm_weights(model)  # the layout of ONNX Runtime's fast one-scan kernel
-    entry = model.metadata_props.add()
-    entry.key, entry.value = METADATA_KEY, json.dumps(spec.graph_fields(), sort_keys=True)
-    model.producer_name = "svae_lab"
-    onnx.checker.check_model(model)
-    onnx.save(model, str(partial))
-    os.replace(partial, out / ONNX_FILE)
-
-    spec.model.sha256 = file_sha256(out / ONNX_FILE)
-    write_spec(spec, out)
-    open_session(out)  # refuses what it would refuse on the robot
+    with replace_folder(Path(out), BUNDLE) as folder:
+        path = folder / ONNX_FILE
+        export_onnx(graph, path, robot.n_beams, graph.output_names)
+        model = onnx.load(str(path))
+        fold_scan_scale(model)  # one operator fewer per scan where x_h feeds only the first layer
+        fold_wheel_speeds(model)  # and one Concat fewer where x_l feeds one layer's Concat
+        transpose_gemm_weights(model)  # the layout of ONNX Runtime's fast one-scan kernel
+        entry = model.metadata_props.add()
+        entry.key, entry.value = METADATA_KEY, json.dumps(spec.graph_fields(), sort_keys=True)
+        model.producer_name = "svae_lab"
+        onnx.checker.check_model(model)
+        onnx.save(model, str(path))
+        spec.model.sha256 = file_sha256(path)
+        write_spec(spec, folder)  # last: it marks the bundle complete
+        open_session(folder)  # refuses what it would refuse on the robot, before `out` changes
     return spec
