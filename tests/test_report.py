@@ -2,7 +2,10 @@
 runs, the simplified matrix from counts, grouping by a param, logging, and clear errors."""
 
 import csv
+import errno
 import json
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -500,3 +503,85 @@ def test_methods_a_killed_sweep_never_started_are_listed_as_missing(tmp_path, ne
         ("mlp", "FINISHED"),
         ("svae", "missing"),
     ]
+
+
+def _snapshot(root):
+    return {
+        str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()
+    }
+
+
+def test_a_full_disk_keeps_the_previous_report_whole(store, tmp_path, capsys, monkeypatch):
+    """Issue 30 case 2: the old `report.md` and `runs.csv` were deleted first, then the report
+    failed half-way with a 0-byte `calibration.csv`. A full disk is simulated: opening
+    `tables/cost.csv` for writing leaves a 0-byte file and raises OSError(ENOSPC)."""
+    uri, _, _ = store
+    arguments = ["--sweep", "sweep-paper", "--name", "paper", "--tracking-uri", uri]
+    arguments += ["--out", str(tmp_path)]
+    assert main([*arguments, "--no-log"]) == 0
+    before = _snapshot(tmp_path)
+    capsys.readouterr()
+    real_open = Path.open
+
+    def open_on_a_full_disk(path, mode="r", *args, **kwargs):
+        if path.name == "cost.csv" and "w" in mode:
+            real_open(path, mode, *args, **kwargs).close()
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+        return real_open(path, mode, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "open", open_on_a_full_disk)
+    assert main(arguments) == 1
+    error = capsys.readouterr().err
+    report_dir = tmp_path / "paper"
+    assert error == (
+        f"svae_lab.report: {report_dir}: could not write a report: No space left on device "
+        f"({report_dir / 'tables' / 'cost.csv'}); what was there before is unchanged\n"
+    )
+    assert _snapshot(tmp_path) == before  # the old report, every file; nothing beside it
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["paper"]
+
+
+@pytest.mark.parametrize(
+    ("make", "why"),
+    [
+        (lambda out: out.write_text("x"), "exists and is not a folder; a report is a folder"),
+        (
+            lambda out: (out.mkdir(), (out / "notes.md").write_text("mine")),
+            "not empty and not a report (no report.md)",
+        ),
+        (
+            lambda out: (out.mkdir(), (out / "report.md").touch(), (out / "notes.md").touch()),
+            "holds ['notes.md'], which a report does not contain",
+        ),
+    ],
+    ids=["a file", "a folder that is not a report", "a report with other files"],
+)
+def test_a_report_is_written_only_where_nothing_else_is_lost(store, tmp_path, capsys, make, why):
+    """Issue 30 item 1: the report folder is replaced whole, so one that holds anything but a
+    report is refused, with nothing touched."""
+    uri, _, _ = store
+    report_dir = tmp_path / "paper"
+    make(report_dir)
+    before = sorted(str(p) for p in tmp_path.rglob("*"))
+    arguments = ["--sweep", "sweep-paper", "--name", "paper", "--tracking-uri", uri]
+    code = main([*arguments, "--out", str(tmp_path)])
+    assert code == 2
+    assert capsys.readouterr().err == f"svae_lab.report: {report_dir}: {why}" + (
+        "; choose a new or empty folder: nothing else is ever replaced\n"
+        if "no report.md" in why
+        else "; replacing the folder would delete them: move them, or choose a new folder\n"
+        if "holds" in why
+        else "\n"
+    )
+    assert sorted(str(p) for p in tmp_path.rglob("*")) == before
+
+
+def test_a_report_inside_the_store_is_refused(tmp_path, new_store, capsys):
+    """Issue 30 item 1: `--out` inside the MLflow store's artefacts."""
+    uri = new_store(tmp_path / "mlflow.db")
+    out = tmp_path / "artifacts" / "reports"
+    code = main(["--name", "paper", "--tracking-uri", uri, "--out", str(out)])
+    assert code == 2
+    error = capsys.readouterr().err
+    assert error.startswith(f"svae_lab.report: {out / 'paper'}: lies inside the input ")
+    assert not out.exists()

@@ -6,19 +6,23 @@
 Layout of `reports/<name>/`: `report.md`, `runs.csv` (every run and whether it counted),
 `tables/` (Table 1, each row's confusion matrix and the simplified matrix, the event-level,
 calibration and robustness tables, as .md, .csv, .tex) and `figures/` (PNG). The same files go
-to the sweep's parent run under `report/`.
+to the sweep's parent run under `report/`. The folder is written beside itself and swapped in
+whole (`svae_lab.outputs.replace_folder`): after any failure the previous report is there, every
+file of it. A folder that is not a report, holds other files, or is or holds the MLflow store is
+refused (`OutputError`) before anything is written.
 """
 
 from __future__ import annotations
 
 import csv
-import shutil
 import tempfile
 from pathlib import Path
 
 import numpy as np
+from mlflow.tracking import MlflowClient
 
 from svae_lab import tracking
+from svae_lab.outputs import FolderKind, check_folder_output, replace_folder, writing
 from svae_lab.report import figures
 from svae_lab.report.appendix_a import add_appendix_a
 from svae_lab.report.evaluation import add_event_sections
@@ -28,12 +32,18 @@ from svae_lab.report.paper import beside_paper
 from svae_lab.report.robustness import add_robustness_section
 from svae_lab.report.runs import (
     Group,
+    Sweep,
     group_runs,
     load_sweep,
     sweep_class_names,
     sweep_obstacle_classes,
 )
 from svae_lab.report.tables import cost_table, results_table, to_markdown, write_table
+
+REPORT = FolderKind(
+    "a report", "report.md", frozenset({"report.md", "runs.csv", "tables", "figures"})
+)
+"""What a report folder holds; `report.md`, written last, marks a complete one."""
 
 
 def _figures(
@@ -97,13 +107,46 @@ def report_folder(out: str | Path, name: str) -> Path:
     return Path(out) / name
 
 
-def _clear(report_dir: Path) -> None:
-    """Remove what an earlier report wrote here, so no stale table or figure survives."""
-    for name in ("tables", "figures"):
-        shutil.rmtree(report_dir / name, ignore_errors=True)
-    for name in ("report.md", "runs.csv"):
-        (report_dir / name).unlink(missing_ok=True)
-    report_dir.mkdir(parents=True, exist_ok=True)
+def _write(
+    folder: Path,
+    client: MlflowClient,
+    sweep: Sweep,
+    groups: list[Group],
+    class_names: list[str],
+    name: str,
+    group_by: str,
+    ddof: int,
+) -> None:
+    """Every file of the report into `folder`, `report.md` last."""
+    doc = Markdown(folder)
+    doc.add(*header_lines(sweep, groups, name, group_by, ddof))
+
+    table = results_table(groups, class_names, ddof, corner=group_by)
+    doc.add("## Table 1: classification results", "", to_markdown(table))
+    doc.files(write_table(table, folder / "tables", "table1"))
+    if group_by == "method" and (paper := beside_paper(table, class_names)) is not None:
+        doc.add("### Beside the paper's Table 1 (field data)", "", to_markdown(paper))
+        doc.files(write_table(paper, folder / "tables", "table1_beside_paper"))
+    doc.add("Seeds per row:", "", *(f"- {group.status_line()}" for group in groups))
+    cost = cost_table(groups, ddof, corner=group_by)
+    doc.add("## Training time and reconstruction error", "", to_markdown(cost))
+    doc.files(write_table(cost, folder / "tables", "cost"))
+    average = table.mean[:, len(class_names)]
+    best = groups[int(np.nanargmax(average))]
+
+    with tempfile.TemporaryDirectory(prefix="svae_lab-report-") as scratch:
+        artifacts = figures.Artifacts(client, Path(scratch))
+        add_event_sections(doc, groups, artifacts, class_names, ddof, corner=group_by)
+        add_robustness_section(doc, groups, sweep.evaluations, ddof)
+        obstacles = sweep_obstacle_classes(sweep.runs)
+        by_method = group_by == "method"
+        add_appendix_a(
+            doc, groups, best, artifacts, class_names, obstacles, ddof, by_method=by_method
+        )
+        _figures(doc, groups, artifacts, class_names)
+    _write_runs_csv(groups, folder / "runs.csv")
+    doc.add("Every run of the sweep and whether it counted: [runs.csv](runs.csv)")
+    (folder / "report.md").write_text("\n".join(doc.parts))
 
 
 def write_report(
@@ -141,6 +184,9 @@ def write_report(
     if name is not None:
         report_folder(out, name)  # a bad name fails before anything is read
     client = tracking.open_client(tracking_uri)
+    store = tracking.store_paths(client.tracking_uri)
+    if name is not None:  # and a folder it may not write, before the sweep is read
+        check_folder_output(report_folder(out, name), REPORT, store)
     sweep = load_sweep(client, experiment, sweep_id)
     if not sweep.runs:
         raise ValueError(f"sweep {sweep.sweep_id!r} in experiment {experiment!r} has no runs")
@@ -152,37 +198,12 @@ def write_report(
 
     name = name or report_name(sweep)
     report_dir = report_folder(out, name)
-    _clear(report_dir)
-    doc = Markdown(report_dir)
-    doc.add(*header_lines(sweep, groups, name, group_by, ddof))
-
-    table = results_table(groups, class_names, ddof, corner=group_by)
-    doc.add("## Table 1: classification results", "", to_markdown(table))
-    doc.files(write_table(table, report_dir / "tables", "table1"))
-    if group_by == "method" and (paper := beside_paper(table, class_names)) is not None:
-        doc.add("### Beside the paper's Table 1 (field data)", "", to_markdown(paper))
-        doc.files(write_table(paper, report_dir / "tables", "table1_beside_paper"))
-    doc.add("Seeds per row:", "", *(f"- {group.status_line()}" for group in groups))
-    cost = cost_table(groups, ddof, corner=group_by)
-    doc.add("## Training time and reconstruction error", "", to_markdown(cost))
-    doc.files(write_table(cost, report_dir / "tables", "cost"))
-    average = table.mean[:, len(class_names)]
-    best = groups[int(np.nanargmax(average))]
-
-    with tempfile.TemporaryDirectory(prefix="svae_lab-report-") as scratch:
-        artifacts = figures.Artifacts(client, Path(scratch))
-        add_event_sections(doc, groups, artifacts, class_names, ddof, corner=group_by)
-        add_robustness_section(doc, groups, sweep.evaluations, ddof)
-        obstacles = sweep_obstacle_classes(sweep.runs)
-        by_method = group_by == "method"
-        add_appendix_a(
-            doc, groups, best, artifacts, class_names, obstacles, ddof, by_method=by_method
-        )
-        _figures(doc, groups, artifacts, class_names)
-    _write_runs_csv(groups, report_dir / "runs.csv")
-    doc.add("Every run of the sweep and whether it counted: [runs.csv](runs.csv)")
-    (report_dir / "report.md").write_text("\n".join(doc.parts))
-
+    with replace_folder(report_dir, REPORT, store) as folder:  # checked before it writes
+        _write(folder, client, sweep, groups, class_names, name, group_by, ddof)
     if log_to_mlflow:
-        tracking.retry(lambda: client.log_artifacts(sweep.parent.run_id, str(report_dir), "report"))
+        where = tracking.artifact_location(client, sweep.parent.run_id) / "report"
+        with writing(where, "the report into the MLflow store", f"; {report_dir} is written"):
+            tracking.retry(
+                lambda: client.log_artifacts(sweep.parent.run_id, str(report_dir), "report")
+            )
     return report_dir
