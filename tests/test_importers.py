@@ -1,4 +1,6 @@
+import errno
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -97,7 +99,7 @@ def test_overwrite_replaces_the_whole_dataset_and_a_failure_leaves_it_as_it_was(
     assert sorted(path.name for path in tmp_path.iterdir()) == ["first", "out", "second"]
 
 
-def test_cli_refuses_a_non_empty_destination_with_exit_status_1(tmp_path, capsys):
+def test_cli_refuses_a_non_empty_destination_with_exit_status_2(tmp_path, capsys):
     from svae_lab.data.importers.__main__ import main
 
     source = tmp_path / "authors"
@@ -105,12 +107,71 @@ def test_cli_refuses_a_non_empty_destination_with_exit_status_1(tmp_path, capsys
     destination = tmp_path / "out"
     destination.mkdir()
     (destination / "notes.txt").write_text("mine")
-    assert main(["authors", str(source), str(destination)]) == 1
+    assert main(["authors", str(source), str(destination)]) == 2
     assert "not empty" in capsys.readouterr().err
-    assert main(["authors", str(source), str(destination), "--overwrite"]) == 1
+    assert main(["authors", str(source), str(destination), "--overwrite"]) == 2
     assert (destination / "notes.txt").read_text() == "mine"
     assert main(["authors", str(source), str(tmp_path / "new")]) == 0
     assert read_dataset(tmp_path / "new").n_steps == 3
+
+
+def tree(root):
+    return sorted(str(path.relative_to(root)) for path in root.rglob("*"))
+
+
+def test_cli_refuses_a_destination_inside_its_source(tmp_path, capsys):
+    """Issue 30 item 1: DEST may not lie in what is imported."""
+    from svae_lab.data.importers.__main__ import main
+
+    source = tmp_path / "authors"
+    write_authors_run(source, "run", [0, 1, 0])
+    before = tree(tmp_path)
+    assert main(["authors", str(source), str(source / "lidar" / "out")]) == 2
+    assert capsys.readouterr().err == (
+        f"svae_lab.data.importers: {source / 'lidar' / 'out'}: lies inside the input {source}; "
+        "writing there would change what is read\n"
+    )
+    assert tree(tmp_path) == before
+
+
+def test_cli_refuses_to_overwrite_a_dataset_that_holds_its_source(tmp_path, capsys):
+    """Replacing DEST whole would delete the source folder inside it."""
+    from svae_lab.data.importers.__main__ import main
+
+    dataset = tmp_path / "out"
+    write_authors_run(tmp_path / "first", "old", [0, 1, 0])
+    import_authors_csv(tmp_path / "first", dataset)
+    source = dataset / "raw"
+    write_authors_run(source, "run", [0, 1, 0])
+    before = tree(tmp_path)
+    assert main(["authors", str(source), str(dataset), "--overwrite"]) == 2
+    assert capsys.readouterr().err == (
+        f"svae_lab.data.importers: {dataset}: holds the input {source}; replacing the folder "
+        "would delete it\n"
+    )
+    assert tree(tmp_path) == before
+
+
+def test_a_full_disk_is_one_line_naming_the_destination(tmp_path, capsys, monkeypatch):
+    """Issue 30 case 6: a raw `OSError: [Errno 28]` traceback. A full disk is simulated: the
+    lowest write of a run, `pq.write_table`, raises OSError(ENOSPC)."""
+    import svae_lab.data.runlog as runlog
+    from svae_lab.data.importers.__main__ import main
+
+    source, destination = tmp_path / "authors", tmp_path / "out"
+    write_authors_run(source, "run", [0, 1, 0])
+    before = tree(tmp_path)
+
+    def disk_full(table, path, **_):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(runlog.pq, "write_table", disk_full)
+    assert main(["authors", str(source), str(destination)]) == 1
+    assert capsys.readouterr().err == (
+        f"svae_lab.data.importers: {destination}: could not write run 'run' of the dataset: "
+        "No space left on device; what was there before is unchanged\n"
+    )
+    assert tree(tmp_path) == before
 
 
 def test_pair_by_order_and_drop_trailing_lidar_import_what_they_say(tmp_path):

@@ -1,7 +1,10 @@
 """The field simulator: determinism, sensors, physical sanity, the cached benchmark."""
 
+import errno
 import json
 import math
+import os
+import re
 
 import numpy as np
 import pytest
@@ -248,15 +251,72 @@ def test_simulate_out_writes_as_the_importers_do(tmp_path, capsys):
     assert len(read_dataset(out, TERRASENTIA).runs) == 3
     assert sorted(p.name for p in tmp_path.iterdir()) == ["data", "tiny3.yaml"]
     # A second run refuses the dataset there, unless --overwrite; other files are never replaced.
-    with pytest.raises(SystemExit, match="data: not empty.*pass --overwrite"):
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_status:
         main([f"simulator={config}", "--out", str(out)])
+    assert exit_status.value.code == 2
+    assert re.fullmatch(
+        r"svae_lab.simulate: .*data: not empty.*pass --overwrite[^\n]*\n", capsys.readouterr().err
+    )
     config.write_text("name: tiny3\nn_runs: 4\nrun_steps: [5, 8]\n")
     main([f"simulator={config}", "--out", str(out), "--overwrite"])
     assert len(read_dataset(out, TERRASENTIA).runs) == 4
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "notes.txt").write_text("mine")
-    with pytest.raises(SystemExit, match="mine: not empty and not a run-log dataset"):
+    with pytest.raises(SystemExit) as exit_status:
         main([f"simulator={config}", "--out", str(mine), "--overwrite"])
+    assert exit_status.value.code == 2
+    assert "mine: not empty and not a run-log dataset" in capsys.readouterr().err
     assert (mine / "notes.txt").read_text() == "mine"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["data", "mine", "tiny3.yaml"]
+
+
+@pytest.mark.parametrize(
+    ("arguments", "why"),
+    [
+        (["--out", "{tmp}/file"], r"file: exists and is not a folder; a dataset is a folder"),
+        (["--out", "{tmp}/data", "--bag", "{tmp}/folder"], r"folder: is a folder; give the path"),
+        (["--out", "{tmp}/data", "--bag", "{tmp}/data/x.bag"], r"x.bag: lies inside the input"),
+    ],
+    ids=["--out a file", "--bag a folder", "--bag in the dataset"],
+)
+def test_an_output_of_the_wrong_kind_is_refused_before_anything_is_simulated(
+    tmp_path, capsys, arguments, why
+):
+    """Issue 30 item 1, for `python -m svae_lab.simulate`."""
+    from svae_lab.simulate.__main__ import main
+
+    (tmp_path / "file").write_text("mine")
+    (tmp_path / "folder").mkdir()
+    with pytest.raises(SystemExit) as exit_status:
+        main(["simulator=tiny", *(a.format(tmp=tmp_path) for a in arguments)])
+    assert exit_status.value.code == 2
+    error = capsys.readouterr().err
+    assert len(error.splitlines()) == 1 and re.search(why, error), error
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "folder"]
+
+
+def test_a_full_disk_is_one_line_naming_the_dataset_and_nothing_is_left(
+    tmp_path, capsys, monkeypatch
+):
+    """Issue 30 case 6: a raw `OSError: [Errno 28]` traceback naming no path. A full disk is
+    simulated: the lowest write of a run, `pq.write_table`, raises OSError(ENOSPC)."""
+    import svae_lab.data.runlog as runlog
+    from svae_lab.simulate.__main__ import main
+
+    def disk_full(table, path, **_):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(runlog.pq, "write_table", disk_full)
+    out = tmp_path / "data"
+    with pytest.raises(SystemExit) as exit_status:
+        main(["simulator=tiny", "--out", str(out)])
+    assert exit_status.value.code == 1
+    *_, line = capsys.readouterr().err.rstrip("\n").split("\n")  # after the progress bar
+    assert re.fullmatch(
+        rf"svae_lab.simulate: {re.escape(str(out))}: could not write run 'run_\d+' of the "
+        r"dataset: No space left on device; what was there before is unchanged",
+        line,
+    )
+    assert list(tmp_path.iterdir()) == []

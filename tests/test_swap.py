@@ -13,6 +13,7 @@ from runlog_factory import make_dataset
 from svae_lab.data.importers.writer import DatasetWriter
 from svae_lab.data.runlog import DatasetInfo, RunLogError, read_dataset
 from svae_lab.data.swap import ABANDONED_AFTER_S, CONTENT, NEW_KEY, OWNER_FILE
+from svae_lab.outputs import OutputError
 from svae_lab.provenance import process_tags
 from svae_lab.robot import load_robot
 
@@ -96,7 +97,7 @@ def test_a_reader_clears_a_dead_writers_siblings_beside_a_complete_dataset(tmp_p
 
 def test_the_next_writer_recovers_before_it_checks_the_destination(tmp_path):
     destination = interrupted(tmp_path, "between the renames, no new dataset")
-    with pytest.raises(RunLogError, match="not empty.*pass --overwrite"):
+    with pytest.raises(OutputError, match="not empty.*pass --overwrite"):
         DatasetWriter(destination, INFO)  # the old dataset is back, so it is not written over
     assert len(read_dataset(destination).runs) == 2
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dataset"]

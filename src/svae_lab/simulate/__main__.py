@@ -12,7 +12,11 @@
 - `--preview` also writes `preview.png` (example scans per class, one run's wheel speeds) into
   the dataset directory.
 - `--bag OUT.bag` also writes one run (`--run`, default the first) as a ROS 1 bag with the robot's
-  `ros.*` topics (`svae_lab.data.bag_writer`), for the bag importer and the ROS node.
+  `ros.*` topics (`svae_lab.data.bag_writer`), for the bag importer and the ROS node; it is
+  written beside OUT.bag and renamed into place, and may not be a folder or lie in the dataset.
+
+A DIR or OUT.bag that may not be written, a bad config or dataset ends the command with one line
+(exit status 2), a failed write (a full disk) with one naming the path (exit status 1).
 """
 
 from __future__ import annotations
@@ -24,10 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
+from svae_lab.config import ConfigError
 from svae_lab.data.bag_writer import write_bag
 from svae_lab.data.runlog import RunLogError, read_dataset, read_info, read_runs
+from svae_lab.outputs import OutputError, WriteError, check_file_output, replace_files
 from svae_lab.robot import load_robot
-from svae_lab.simulate.benchmark import ensure_benchmark, write_benchmark
+from svae_lab.simulate.benchmark import benchmark_dir, ensure_benchmark, write_benchmark
 from svae_lab.simulate.config import load_simulator
 from svae_lab.simulate.preview import write_preview
 
@@ -62,17 +68,25 @@ def parse(argv: list[str]) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None) -> Path:
+    """The command; the dataset's folder, or SystemExit (status 2 or 1) after one line."""
     args = parse(sys.argv[1:] if argv is None else argv)
+    try:
+        return simulate(args)
+    except (ConfigError, RunLogError, OutputError, WriteError) as error:
+        print(f"svae_lab.simulate: {error}", file=sys.stderr)
+        sys.exit(1 if isinstance(error, WriteError) else 2)
+
+
+def simulate(args: argparse.Namespace) -> Path:
     robot, sim = load_robot(args.robot), load_simulator(args.simulator)
+    root = args.out if args.out is not None else benchmark_dir(robot, sim)
+    if args.bag is not None:
+        check_file_output(args.bag, inputs=[root])  # before anything is simulated
     start = time.perf_counter()
     if args.out is None:
         root = ensure_benchmark(robot, sim, force=args.force, progress=True)
     else:
-        root = args.out
-        try:
-            write_benchmark(robot, sim, root, args.overwrite, progress=True)
-        except RunLogError as error:  # a DIR it may not write into: as the importers say it
-            sys.exit(f"svae_lab.simulate: {error}")
+        write_benchmark(robot, sim, root, args.overwrite, progress=True)
     info = read_info(root)
     # --preview draws examples from every run, so it reads the whole dataset once; else the
     # runs are read (and validated) one at a time.
@@ -83,13 +97,16 @@ def main(argv: list[str] | None = None) -> Path:
     per_class = ", ".join(f"{name} {n}" for name, n in zip(info.class_names, counts.tolist()))
     print(f"{root}: {len(info.runs)} runs, {sum(info.runs.values())} steps ({per_class})")
     if dataset is not None:
-        print(f"preview: {write_preview(dataset, robot, root / 'preview.png')}")
+        preview = root / "preview.png"
+        replace_files([(preview, lambda path: write_preview(dataset, robot, path))], "the preview")
+        print(f"preview: {preview}")
     if args.bag is not None:
         run_id = args.run or next(iter(info.runs))
         if run_id not in info.runs:
-            sys.exit(f"error: --run {run_id}: no such run in {root} (runs: {sorted(info.runs)})")
+            raise RunLogError(f"--run {run_id}: no such run in {root} (runs: {sorted(info.runs)})")
         (run,) = read_runs(root, [run_id], robot)
-        print(f"bag of {run_id}: {write_bag(run, robot, args.bag)}")
+        replace_files([(args.bag, lambda path: write_bag(run, robot, path))], "the bag")
+        print(f"bag of {run_id}: {args.bag}")
     print(f"done in {time.perf_counter() - start:.1f} s")
     return root
 

@@ -19,6 +19,7 @@ import json
 import os
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import closing
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -26,8 +27,9 @@ from typing import Any
 from tqdm import tqdm
 
 from svae_lab.data.importers.writer import DatasetWriter
-from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError
+from svae_lab.data.runlog import DatasetInfo, RunLog
 from svae_lab.data.swap import recover_interrupted
+from svae_lab.outputs import OutputError
 from svae_lab.paths import PROJECT_DIR
 from svae_lab.robot import RobotConfig, load_robot
 from svae_lab.simulate.config import SimulatorConfig, load_simulator
@@ -83,16 +85,18 @@ def iter_runs(
     expected_steps = sim.n_runs * sum(sim.run_steps) / 2
     workers = workers or min(os.cpu_count() or 1, sim.n_runs)
     bar = tqdm(total=sim.n_runs, desc=f"simulating {sim.name}", unit="run", disable=not progress)
-    if workers > 1 and expected_steps >= PARALLEL_MIN_STEPS:
-        with ProcessPoolExecutor(workers) as pool:
-            for run in pool.map(_simulate, jobs, chunksize=1):
+    try:  # closed also when the caller stops early: an error then starts a line of its own
+        if workers > 1 and expected_steps >= PARALLEL_MIN_STEPS:
+            with ProcessPoolExecutor(workers) as pool:
+                for run in pool.map(_simulate, jobs, chunksize=1):
+                    bar.update(1)
+                    yield run
+        else:
+            for run in map(_simulate, jobs):
                 bar.update(1)
                 yield run
-    else:
-        for run in map(_simulate, jobs):
-            bar.update(1)
-            yield run
-    bar.close()
+    finally:
+        bar.close()
 
 
 def benchmark_info(robot: RobotConfig, sim: SimulatorConfig) -> DatasetInfo:
@@ -118,8 +122,9 @@ def write_benchmark(
     the reader checks it, whole or not at all; `root` must be new or empty, and `overwrite`
     replaces a run-log dataset there and nothing else."""
     with DatasetWriter(root, benchmark_info(robot, sim), overwrite) as writer:
-        for run in iter_runs(robot, sim, progress=progress):
-            writer.add(run)
+        with closing(iter_runs(robot, sim, progress=progress)) as runs:
+            for run in runs:
+                writer.add(run)
     return Path(root)
 
 
@@ -159,7 +164,7 @@ def ensure_benchmark(
     final.parent.mkdir(parents=True, exist_ok=True)
     try:
         write_benchmark(robot, sim, final, overwrite=force, progress=progress)
-    except (RunLogError, OSError):
+    except (OutputError, OSError):
         # Refused or lost the last rename because another caller put a complete dataset of the
         # same key there meanwhile: that one is as good as ours.
         if _completed(final) in (None, before):

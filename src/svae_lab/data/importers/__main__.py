@@ -11,6 +11,7 @@ from svae_lab.cli import run_command
 from svae_lab.config import ConfigError
 from svae_lab.data.importers import IMPORTERS
 from svae_lab.data.runlog import RunLogError
+from svae_lab.outputs import check_not_an_input
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -34,14 +35,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def sources(args: argparse.Namespace) -> list[Path]:
+    """Every path the layout's arguments name but DEST: what the import reads."""
+    values = (value for key, value in vars(args).items() if key != "destination")
+    items = (item for value in values for item in (value if isinstance(value, list) else [value]))
+    return [item for item in items if isinstance(item, Path)]
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return run_command(
-        "svae_lab.data.importers",
-        lambda: f"wrote {args.run(args)}",
-        (RunLogError, ConfigError),
-        status=1,
-    )
+
+    def run() -> str:
+        # DEST may not be a source, lie in one or hold one (replacing it would delete it)
+        check_not_an_input(args.destination, sources(args), folder=True)
+        return f"wrote {args.run(args)}"
+
+    return run_command("svae_lab.data.importers", run, (RunLogError, ConfigError), status=1)
 
 
 if __name__ == "__main__":

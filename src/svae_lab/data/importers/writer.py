@@ -8,7 +8,9 @@ Nothing is written at `destination` until every run has been added and checked: 
 a hidden sibling folder (`.<name>.partial-<random>`), and only a complete dataset is renamed into
 place (`swap.move_into_place`). A failure (bad data, a full disk, Ctrl-C) removes the sibling and
 leaves `destination` as it was. `destination` must be missing or empty; with `overwrite=True` an
-existing run-log dataset (a folder with a `dataset.json`) is replaced, and nothing else ever is.
+existing run-log dataset (a folder with a `dataset.json`) is replaced, and nothing else ever is
+(else `svae_lab.outputs.OutputError`); an `OSError` while writing (a full disk) becomes a
+`WriteError` that names `destination`.
 A process killed with SIGKILL can leave hidden siblings behind, never a half-written
 `destination`; each names its owner (host, boot and process), and the next writer (or reader) of
 the same destination removes those whose owner is gone, finishing or undoing a swap that was
@@ -40,6 +42,7 @@ from svae_lab.data.swap import (
     new_sibling,
     recover_interrupted,
 )
+from svae_lab.outputs import KEPT, OutputError, writing
 
 Locate = Callable[[RunProblem], str]
 """Where a problem is in the source (file, line, column, field), for the error message."""
@@ -50,16 +53,16 @@ def check_destination(destination: Path, overwrite: bool) -> None:
     if not destination.exists():
         return
     if not destination.is_dir():
-        raise RunLogError(f"{destination}: exists and is not a folder")
+        raise OutputError(f"{destination}: exists and is not a folder; a dataset is a folder")
     if not any(destination.iterdir()):
         return
     if not overwrite:
-        raise RunLogError(
+        raise OutputError(
             f"{destination}: not empty; writing into it would mix old and new files. "
             "Choose a new folder, or pass --overwrite to replace the dataset there"
         )
     if not (destination / "dataset.json").is_file():
-        raise RunLogError(
+        raise OutputError(
             f"{destination}: not empty and not a run-log dataset (no dataset.json); "
             "--overwrite only replaces a dataset, never other files"
         )
@@ -82,9 +85,14 @@ class DatasetWriter:
         self._partial: Path | None = None
 
     def __enter__(self) -> DatasetWriter:
-        self.destination.parent.mkdir(parents=True, exist_ok=True)
-        self._partial = new_sibling(self.destination, "partial")
-        (self._partial / CONTENT / "runs").mkdir(parents=True)
+        with writing(self.destination, "the dataset", KEPT):
+            self.destination.parent.mkdir(parents=True, exist_ok=True)
+            self._partial = new_sibling(self.destination, "partial")
+            try:
+                (self._partial / CONTENT / "runs").mkdir(parents=True)
+            except OSError:  # `__exit__` does not run when `__enter__` fails
+                shutil.rmtree(self._partial, ignore_errors=True)
+                raise
         return self
 
     def add(self, run: RunLog, locate: Locate | None = None) -> None:
@@ -106,9 +114,10 @@ class DatasetWriter:
             if run.run_id in self._runs:
                 raise RunLogError(f"run {run.run_id!r}: two runs have this id")
             self._runs[run.run_id] = run.n_steps
-        write_run(
-            self._partial / CONTENT / "runs" / f"{run.run_id}.parquet", run, self.info.n_beams
-        )
+        with writing(self.destination, f"run {run.run_id!r} of the dataset", KEPT):
+            write_run(
+                self._partial / CONTENT / "runs" / f"{run.run_id}.parquet", run, self.info.n_beams
+            )
 
     def __exit__(
         self,
@@ -129,6 +138,7 @@ class DatasetWriter:
         self.info.runs = dict(sorted(self._runs.items()))
         # written last: a `dataset.json` marks the new dataset complete (`recover_interrupted`)
         text = json.dumps(asdict(self.info), indent=2) + "\n"
-        (partial / CONTENT / "dataset.json").write_text(text)
-        check_destination(self.destination, self.overwrite)  # again: time has passed
-        move_into_place(partial, self.destination)
+        with writing(self.destination, "the dataset", KEPT):
+            (partial / CONTENT / "dataset.json").write_text(text)
+            check_destination(self.destination, self.overwrite)  # again: time has passed
+            move_into_place(partial, self.destination)
