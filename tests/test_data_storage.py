@@ -1,7 +1,9 @@
 """Memory-mapped storage (`data.storage=mmap`): the batches of the in-memory path, bit for bit,
 from a cache written once."""
 
+import errno
 import os
+import re
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -20,6 +22,7 @@ from svae_lab.data.runlog import (
     write_dataset,
 )
 from svae_lab.data.scan_cache import ScanStore, ensure_scan_cache
+from svae_lab.outputs import WriteError
 from svae_lab.robot import load_robot
 
 ROBOT = load_robot("terrasentia")
@@ -148,7 +151,52 @@ def test_the_cache_validates_the_runs_it_copies(tmp_path):
     root = write_dataset(tmp_path / "bad", info, runs)
     with pytest.raises(RunLogError, match=r"run_1\.parquet: row 7, field 'ranges': NaN"):
         ensure_scan_cache(root, ROBOT)
-    assert not any(p.suffix == ".arrow" for p in (root / "cache").iterdir())
+    assert sorted(p.name for p in root.iterdir()) == ["dataset.json", "runs"]  # no cache/ left
+
+
+def test_a_run_file_that_is_a_symlink_loop_is_named_and_no_cache_is_left(tmp_path):
+    """Issue 30 case 8: a raw `OSError` (ELOOP), and an empty `cache/` left in the dataset."""
+    root = write_runs(tmp_path, n_runs=3)
+    run_file = root / "runs" / "run_001.parquet"
+    run_file.unlink()
+    os.symlink(run_file.name, run_file)
+    dm = FieldDataModule(ROBOT, root, storage="mmap")
+    with pytest.raises(RunLogError) as error:
+        dm.setup()
+    assert str(error.value) == f"{run_file}: cannot be read (a loop of symlinks)"
+    assert sorted(p.name for p in root.iterdir()) == ["dataset.json", "runs"]
+
+
+def test_a_cache_that_is_not_arrow_is_named(tmp_path):
+    """Issue 30 item 4: the scan cache is a file read too."""
+    root = write_runs(tmp_path, n_runs=3)
+    path = ensure_scan_cache(root, ROBOT)
+    path.write_bytes(b"ARROW1 cut short")
+    with pytest.raises(RunLogError) as error:
+        FieldDataModule(ROBOT, root, storage="mmap").setup()
+    assert str(error.value).startswith(f"{path}: not a readable scan cache (")
+    assert str(error.value).endswith("; delete it and it is written again from the run logs")
+
+
+def test_a_full_disk_while_caching_names_the_cache_and_leaves_nothing(tmp_path, monkeypatch):
+    """A full disk is simulated: the cache's lowest write, `pa.OSFile`, raises OSError(ENOSPC)."""
+    import svae_lab.data.scan_cache as scan_cache
+
+    root = write_runs(tmp_path, n_runs=3)
+
+    def disk_full(path, mode):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(scan_cache.pa, "OSFile", disk_full)
+    with pytest.raises(WriteError) as error:
+        ensure_scan_cache(root, ROBOT)
+    assert re.fullmatch(
+        rf"{re.escape(str(root))}/cache/scans-\w+\.arrow: could not write the scan cache: No "
+        r"space left on device; use data.storage=memory, or a copy of the dataset where there "
+        r"is room",
+        str(error.value),
+    )
+    assert sorted(p.name for p in root.iterdir()) == ["dataset.json", "runs"]
 
 
 def test_auto_storage_maps_datasets_whose_scans_pass_the_threshold(tmp_path):

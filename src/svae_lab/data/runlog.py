@@ -15,6 +15,7 @@ and the field; nothing is silently dropped or reordered. The records are in
 
 from __future__ import annotations
 
+import errno
 import json
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import asdict
@@ -60,6 +61,7 @@ __all__ = [
     "read_run_table",
     "read_runs",
     "run_files",
+    "unreadable",
     "write_dataset",
     "write_run",
 ]
@@ -178,12 +180,23 @@ def _read_run(path: Path, run_id: str, info: DatasetInfo) -> RunLog:
     return read_run_table(path, run_id, info)[0]
 
 
+def unreadable(path: Path, error: Exception, what: str = "Parquet file") -> str:
+    """The message for a file that cannot be opened (`error`: what the reader raised): a loop of
+    symlinks, a missing target or no permission as the system says it, else not a `what`."""
+    try:
+        path.stat()
+    except OSError as stat_error:
+        reason = "a loop of symlinks" if stat_error.errno == errno.ELOOP else stat_error.strerror
+        return f"{path}: cannot be read ({reason})"
+    return f"{path}: not a readable {what} ({error})"
+
+
 def read_run_table(path: Path, run_id: str, info: DatasetInfo) -> tuple[RunLog, pa.Table]:
     """One run file, validated, and the Parquet table it came from (ranges in the file's units)."""
     try:
         table = pq.read_table(path)
     except (OSError, pa.ArrowException) as error:
-        raise RunLogError(f"{path}: not a readable Parquet file ({error})") from None
+        raise RunLogError(unreadable(path, error)) from None
     missing = [name for name in COLUMNS if name not in table.column_names]
     if missing:
         raise RunLogError(f"{path}: missing column(s) {missing}; expected {list(COLUMNS)}")

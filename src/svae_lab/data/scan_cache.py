@@ -7,9 +7,10 @@
 The cache is one uncompressed Arrow IPC file, `<root>/cache/scans-<key>.arrow`, one record
 batch per run in `dataset.json` order, the ranges in the run logs' own units and dtype. The key
 hashes `dataset.json` and each run file's name, size and modification time, so a changed dataset
-gets a new cache; it is written to a temporary file and renamed into place, so parallel jobs
-never read a half-written one. Every run is validated as `read_dataset` validates it before it
-is written, so reading the cache checks nothing again.
+gets a new cache; it is written to a temporary file and renamed into place
+(`svae_lab.outputs.replace_files`), so parallel jobs never read a half-written one. Every run is
+validated as `read_dataset` validates it before it is written, so reading the cache checks
+nothing again; a cache file that cannot be read is a `RunLogError` naming it.
 
 `ScanStore` reads the file through `pyarrow.memory_map` and copies only the rows asked for. The
 pages a process has touched in a mapping count as its resident memory until the mapping goes,
@@ -20,9 +21,8 @@ again: the operating system's page cache keeps the data, and the process's memor
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
-import os
-import tempfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,8 +32,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from svae_lab.data.dataset_json import check_robot_matches, read_info
-from svae_lab.data.runlog import numeric_array, read_run_table, run_files
+from svae_lab.data.runlog import numeric_array, read_run_table, run_files, unreadable
 from svae_lab.data.schema import RANGE_SCALE, DatasetInfo, RunLog, RunLogError
+from svae_lab.outputs import replace_files
 from svae_lab.robot import RobotConfig
 
 CACHE_VERSION = 1  # bump when the cache's layout changes
@@ -64,13 +65,20 @@ def scan_cache_key(root: Path) -> str:
     digest = hashlib.sha256(f"scan cache {CACHE_VERSION}\n".encode())
     digest.update((root / "dataset.json").read_bytes())
     for path in sorted((root / "runs").glob("*.parquet")):
-        stat = path.stat()
+        try:
+            stat = path.stat()
+        except OSError as error:
+            raise RunLogError(unreadable(path, error)) from None
         digest.update(f"{path.name} {stat.st_size} {stat.st_mtime_ns}\n".encode())
     return digest.hexdigest()[:16]
 
 
 def ensure_scan_cache(root: str | Path, robot: RobotConfig) -> Path:
-    """The cache file of the dataset at `root`, written (validating every run) if missing."""
+    """The cache file of the dataset at `root`, written (validating every run) if missing.
+
+    Every run file is opened before the cache folder is made, and a folder made here is removed
+    again if the cache cannot be written, so a dataset that cannot be cached is left as it was.
+    """
     root = Path(root)
     info = read_info(root)
     check_robot_matches(info, robot, str(root / "dataset.json"))
@@ -78,32 +86,46 @@ def ensure_scan_cache(root: str | Path, robot: RobotConfig) -> Path:
     final = root / CACHE_DIR / f"scans-{scan_cache_key(root)}.arrow"
     if final.is_file():
         return final
+    stored = _stored_type(files)
+    made = not final.parent.exists()
     try:
-        final.parent.mkdir(exist_ok=True)
-        handle, temporary = tempfile.mkstemp(prefix=f".{final.name}.", dir=final.parent)
-    except OSError as error:
-        raise RunLogError(
-            f"{final.parent}: cannot write the scan cache there ({error}); "
-            "use data.storage=memory, or a copy of the dataset in a writable folder"
-        ) from None
-    os.close(handle)
-    try:
-        _write_cache(Path(temporary), files, info)
-        os.replace(temporary, final)
-    finally:
-        Path(temporary).unlink(missing_ok=True)
+        replace_files(
+            [(final, lambda path: _write_cache(path, files, info, stored))],
+            "the scan cache",
+            note="; use data.storage=memory, or a copy of the dataset where there is room",
+        )
+    except BaseException:
+        if made:
+            with contextlib.suppress(OSError):  # made here and still empty: not left behind
+                final.parent.rmdir()
+        raise
     for stale in final.parent.glob("scans-*.arrow"):
         if stale != final:
             stale.unlink(missing_ok=True)
     return final
 
 
-def _write_cache(path: Path, files: dict[str, Path], info: DatasetInfo) -> None:
-    # The runs' own dtype where they all share one, else float32, the dtype the reader casts to.
-    types = {pq.read_schema(file).field("ranges").type.value_type for file in files.values()}
+def _stored_type(files: dict[str, Path]) -> pa.DataType:
+    """The runs' own range dtype where they all share one, else float32 (what the reader casts
+    to); reads each file's schema, naming the file that cannot be read."""
+    types = set()
+    for path in files.values():
+        try:
+            schema = pq.read_schema(path)
+        except (OSError, pa.ArrowException) as error:
+            raise RunLogError(unreadable(path, error)) from None
+        kind = schema.field("ranges").type if "ranges" in schema.names else None
+        if isinstance(kind, pa.ListType | pa.FixedSizeListType | pa.LargeListType):
+            types.add(kind.value_type)  # anything else: `read_run_table` says what is wrong
     stored = types.pop() if len(types) == 1 else pa.float32()
     if not (pa.types.is_floating(stored) or pa.types.is_integer(stored)):
         stored = pa.float32()
+    return stored
+
+
+def _write_cache(
+    path: Path, files: dict[str, Path], info: DatasetInfo, stored: pa.DataType
+) -> None:
     schema = pa.schema(
         [
             ("ranges", pa.list_(stored, info.n_beams)),
@@ -140,6 +162,18 @@ class ScanStore:
         self._views: dict[int, np.ndarray] = {}
         self._touched = 0
         self.n_maps = 0  # how often the file was mapped
+        try:
+            self._read_steps()
+        except (OSError, pa.ArrowException, KeyError, TypeError, ValueError) as error:
+            self._close()
+            raise RunLogError(
+                f"{unreadable(self.path, error, 'scan cache')}; delete it and it is written "
+                "again from the run logs"
+            ) from None
+        self.starts = np.cumsum([0] + [run.n_steps for run in self.runs])  # (R + 1,)
+        self._close()
+
+    def _read_steps(self) -> None:
         reader = self._open()
         metadata = reader.schema.metadata
         self.range_scale = np.float32(RANGE_SCALE[metadata[b"range_units"].decode()])
@@ -151,8 +185,6 @@ class ScanStore:
             batch = reader.get_batch(index)
             columns = {name: numeric_array(batch.column(name)).copy() for name in STEP_COLUMNS}
             self.runs.append(RunSteps(run_id, **columns))
-        self.starts = np.cumsum([0] + [run.n_steps for run in self.runs])  # (R + 1,)
-        self._close()
 
     @property
     def n_steps(self) -> int:
