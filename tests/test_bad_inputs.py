@@ -7,6 +7,7 @@ what the error must say. A case that stops raising, or raises something vaguer, 
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pyarrow as pa
@@ -16,8 +17,10 @@ import pytest
 from authors_factory import edit_line, write_authors_run
 from runlog_factory import make_dataset
 from svae_lab.config_checks import check_config
+from svae_lab.data.balance import ClassBalance
 from svae_lab.data.importers.authors import import_authors_csv
 from svae_lab.data.runlog import read_dataset
+from svae_lab.deploy.bundle import read_spec
 from svae_lab.report import write_report
 from svae_lab.robot import load_robot
 from svae_lab.train import compose_config
@@ -192,6 +195,59 @@ def system_rate_other_than_the_robot(tmp_path):
     return _info_with(tmp_path, system_rate_hz=10.0)
 
 
+# ---- files that cannot be decoded (issue 30) ---------------------------------------------------
+
+
+LATIN_1 = '{"robot": "terrasentia", "note": "Feld S\u00fcd"}\n'.encode("latin-1")
+"""A JSON file saved by an editor in Latin-1: the ü is byte 0xfc, not UTF-8."""
+
+
+def _dataset_root(tmp_path):
+    return make_dataset(tmp_path / "ds", TERRASENTIA, n_runs=2, n_steps=20)[0]
+
+
+def dataset_json_not_utf8(tmp_path):
+    root = _dataset_root(tmp_path)
+    (root / "dataset.json").write_bytes(LATIN_1)
+    return lambda: read_dataset(root, TERRASENTIA)
+
+
+def dataset_json_a_symlink_loop(tmp_path):
+    root = _dataset_root(tmp_path)
+    (root / "dataset.json").unlink()
+    os.symlink("dataset.json", root / "dataset.json")
+    return lambda: read_dataset(root, TERRASENTIA)
+
+
+def run_file_a_symlink_loop(tmp_path):
+    root = _dataset_root(tmp_path)
+    (root / "runs" / "run_001.parquet").unlink()
+    os.symlink("run_001.parquet", root / "runs" / "run_001.parquet")
+    return lambda: read_dataset(root, TERRASENTIA)
+
+
+def run_file_not_parquet(tmp_path):
+    root = _dataset_root(tmp_path)
+    (root / "runs" / "run_001.parquet").write_text("t,ranges\n0.0,1.0\n")
+    return lambda: read_dataset(root, TERRASENTIA)
+
+
+def detector_json_not_utf8(tmp_path):
+    (tmp_path / "bundle").mkdir()
+    (tmp_path / "bundle" / "detector.json").write_bytes(LATIN_1)
+    return lambda: read_spec(tmp_path / "bundle")
+
+
+def robot_config_not_utf8(tmp_path):
+    (tmp_path / "mine.yaml").write_bytes("name: s\u00fcd\n".encode("latin-1"))
+    return lambda: load_robot(tmp_path / "mine.yaml")
+
+
+def robot_config_with_a_nan(tmp_path):
+    (tmp_path / "mine.yaml").write_text("name: mine\nclip_m: .nan\n")
+    return lambda: load_robot(tmp_path / "mine.yaml")
+
+
 # ---- the report ------------------------------------------------------------------------------
 
 
@@ -232,6 +288,60 @@ def all_steps_as_test_fraction(tmp_path):
     return _composed("data.test_fraction=1.0")
 
 
+def infinite_alpha_factor(tmp_path):
+    return _composed("model=svae", "model.loss.alpha_factor=inf")
+
+
+def nan_range_noise(tmp_path):
+    return _composed("data.range_noise=nan")
+
+
+def infinite_robot_range(tmp_path):
+    return _composed("robot.lidar.range_max_m=inf")
+
+
+def negative_range_noise(tmp_path):
+    return _composed("data.range_noise=-0.1")
+
+
+def zero_latent_size(tmp_path):
+    return _composed("model=svae", "model.latent_dim=0")
+
+
+def zero_layer_width(tmp_path):
+    return _composed("model=mlp", "model.hidden=[1024,0]")
+
+
+def zero_variance(tmp_path):
+    return _composed("model=svae", "model.loss.sigma2=0")
+
+
+def zero_mmap_threshold(tmp_path):
+    return _composed("data.mmap_threshold_gb=0")
+
+
+def negative_seed(tmp_path):
+    return _composed("seed=-1")
+
+
+def keep_over_one(tmp_path):
+    cfg = compose_config([])
+    cfg.data.balance = {"normal": ClassBalance(keep=1.5, copies=1)}  # as an experiment file may
+    return lambda: check_config(cfg)
+
+
+def debounce_k_over_n(tmp_path):
+    return _composed("evaluation.decision.debounce_k=4")
+
+
+def negative_tolerance(tmp_path):
+    return _composed("evaluation.tolerance_s=-1")
+
+
+def negative_batch_limit(tmp_path):
+    return _composed("trainer.limit_train_batches=-2")
+
+
 CASES = [
     # item 2: the destination of an import
     (non_empty_destination, r"out: not empty; writing into it would mix old and new files"),
@@ -262,6 +372,14 @@ CASES = [
     (step_count_as_string, r"dataset.json: field 'runs', run 'run_000': '20' steps"),
     (run_id_escaping_the_folder, r"dataset.json: field 'runs': run id '../run_000' is not a plain"),
     (system_rate_other_than_the_robot, r"field 'system_rate_hz' is 10.0 but robot 'terrasentia'"),
+    # issue 30 item 4: a file that cannot be decoded is named, with why
+    (dataset_json_not_utf8, r"ds/dataset.json: line 1: not UTF-8 text \(byte 0xfc at offset 40\)"),
+    (dataset_json_a_symlink_loop, r"ds/dataset.json: cannot be read \(a loop of symlinks\)"),
+    (run_file_a_symlink_loop, r"runs/run_001.parquet: cannot be read \(a loop of symlinks\)"),
+    (run_file_not_parquet, r"runs/run_001.parquet: not a readable Parquet file \(.*magic bytes"),
+    (detector_json_not_utf8, r"bundle/detector.json: line 1: not UTF-8 text \(byte 0xfc"),
+    (robot_config_not_utf8, r"mine.yaml: line 1: not UTF-8 text \(byte 0xfc at offset 7\)"),
+    (robot_config_with_a_nan, r"mine.yaml: robot.clip_m: nan, expected a finite number"),
     # item 6: nothing that becomes a path may leave the report folder
     (report_name_that_is_a_path, r"report name '../elsewhere' is not a plain folder name"),
     # item 10: values that would fail late fail when composed, naming the key
@@ -271,6 +389,20 @@ CASES = [
     (seed_not_a_number, r"seed: 'abc' is not an integer"),
     (zero_epochs, r"trainer.max_epochs: 0, expected a positive integer"),
     (all_steps_as_test_fraction, r"data.test_fraction: 1.0, expected a fraction strictly between"),
+    # issue 30 item 3: no number may be nan or inf, and each key is in its range, when composed
+    (infinite_alpha_factor, r"model.loss.alpha_factor: inf, expected a finite number"),
+    (nan_range_noise, r"data.range_noise: nan, expected a finite number"),
+    (infinite_robot_range, r"robot.lidar.range_max_m: inf, expected a finite number"),
+    (negative_range_noise, r"data.range_noise: -0.1, expected a noise scale >= 0"),
+    (zero_latent_size, r"model.latent_dim: 0, expected a positive integer"),
+    (zero_layer_width, r"model.hidden\[1\]: 0, expected a layer width >= 1"),
+    (zero_variance, r"model.loss.sigma2: 0, expected a variance > 0"),
+    (zero_mmap_threshold, r"data.mmap_threshold_gb: 0.0, expected a size in GB > 0"),
+    (negative_seed, r"seed: -1, expected a seed in \[0, 2\*\*32\)"),
+    (keep_over_one, r"data.balance.normal.keep: 1.5, expected \(0, 1\]"),
+    (debounce_k_over_n, r"evaluation.decision.debounce_k: must be <= debounce_n=3, got 4"),
+    (negative_tolerance, r"evaluation.tolerance_s: -1, expected seconds >= 0"),
+    (negative_batch_limit, r"trainer.limit_train_batches: -2, expected a number of batches"),
 ]
 
 

@@ -11,14 +11,16 @@ with the key in the message (`data.batch_size`, `robot.lidar.n_beams`, …). `lo
 config file with plain YAML and checks its keys and types against the schema itself, as OmegaConf
 would (a wrong key, a value that is not of the field's type; dicts merge onto their defaults,
 lists replace them), so that what runs on the robot (the ROS node reading its robot's topics)
-needs neither Hydra nor OmegaConf; a Hydra node given to it is unwrapped with OmegaConf. Values
-are checked further where they are used (the schemas' `__post_init__`). Such a file holds plain
-values: a `${…}` interpolation, which only Hydra resolves, is refused with its key.
+needs neither Hydra nor OmegaConf; a Hydra node given to it is unwrapped with OmegaConf. No float
+may be `nan` or `inf`; values are checked further where they are used (the schemas'
+`__post_init__`). Such a file holds plain values: a `${…}` interpolation, which only Hydra
+resolves, is refused with its key; a file that is not UTF-8 is refused with its line.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 import types
 import typing
@@ -30,6 +32,7 @@ from typing import Any, TypeVar
 import yaml
 
 from svae_lab.config_error import ConfigError
+from svae_lab.json_file import read_text_file
 from svae_lab.paths import CONF_DIR
 
 T = TypeVar("T")
@@ -62,7 +65,7 @@ def load_config(schema: type[T], source: Any, group: str, folder: str | None = N
             raise ConfigError(f"{path}: no such {group} config (known: {known})")
         origin = str(path)
         try:
-            source = yaml.safe_load(path.read_text()) or {}
+            source = yaml.safe_load(read_text_file(path, ConfigError, "")) or {}
         except yaml.YAMLError as error:
             raise ConfigError(f"{path}: not readable as YAML ({error})") from None
         if isinstance(source, dict):
@@ -157,9 +160,13 @@ def _scalar(kind: type, value: Any, key: str) -> Any:
     if kind in (int, float) and not isinstance(value, bool | Mapping | list | tuple):
         if kind is float or not isinstance(value, float):
             try:
-                return kind(value)
+                number = kind(value)
             except (TypeError, ValueError):
                 pass
+            else:
+                if not math.isfinite(number):  # no key of any schema can be nan or inf
+                    raise _KeyProblem(key, f"{value}, expected a finite number")
+                return number
     names = {int: "Integer", float: "Float", bool: "Boolean", str: "String"}
     raise _KeyProblem(
         key,

@@ -9,6 +9,7 @@ The reconstruction term is the Gaussian negative log-likelihood without its cons
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
@@ -45,10 +46,12 @@ class LossConfig:
     alpha_basis: str = "n_batches"
 
     def __post_init__(self) -> None:
-        if not self.sigma2 > 0:
-            raise ValueError(f"loss.sigma2 must be > 0, got {self.sigma2!r}")
-        if not self.alpha_factor >= 0:
-            raise ValueError(f"loss.alpha_factor must be >= 0, got {self.alpha_factor!r}")
+        if not (math.isfinite(self.sigma2) and self.sigma2 > 0):
+            raise ValueError(f"loss.sigma2 must be a finite number > 0, got {self.sigma2!r}")
+        if not (math.isfinite(self.alpha_factor) and self.alpha_factor >= 0):
+            raise ValueError(
+                f"loss.alpha_factor must be a finite number >= 0, got {self.alpha_factor!r}"
+            )
         if self.alpha_basis not in ALPHA_BASES:
             raise ValueError(
                 f"loss.alpha_basis must be one of {', '.join(ALPHA_BASES)}, "
