@@ -1,5 +1,6 @@
 """The training entry point end to end: every method, MLflow records, sweeps, failures."""
 
+import errno
 import json
 import os
 import re
@@ -10,11 +11,12 @@ from pathlib import Path
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
-from hydra.errors import InstantiationException, MissingConfigException
+from hydra.errors import MissingConfigException
 from mlflow.tracking import MlflowClient
 from threadpoolctl import threadpool_info
 
 from svae_lab.builders import limit_threads
+from svae_lab.config import ConfigError
 from svae_lab.models.networks import read_network
 from svae_lab.paths import CONF_DIR
 from svae_lab.train import train
@@ -145,6 +147,56 @@ def test_a_failing_run_is_marked_failed_with_its_error(tiny_dataset, store, monk
     assert "no space left for the artefacts" in run.data.tags["error"]
 
 
+def test_a_full_disk_ends_the_run_failed_with_one_line_naming_the_file(
+    tiny_dataset, store, monkeypatch, capsys
+):
+    """Issue 30 case 6: the run stayed RUNNING (until the next run marked it KILLED) and the
+    command printed a raw `OSError: [Errno 28]`. A full disk is simulated: the write of
+    `network.pt` (`torch.save`) raises OSError(ENOSPC), and the store, on the same disk, refuses
+    the long `error` tag as SQLite refuses a write it has no room for."""
+    from mlflow.exceptions import MlflowException
+
+    import svae_lab.models.networks as networks
+    import svae_lab.train as training
+
+    def disk_full(state, path):
+        Path(path).write_bytes(b"PK truncated")
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+    set_tag = MlflowClient.set_tag
+
+    def store_full(self, run_id, key, value, *args, **kwargs):
+        if key == "error":
+            raise MlflowException("(sqlite3.OperationalError) database or disk is full")
+        return set_tag(self, run_id, key, value, *args, **kwargs)
+
+    uri, artifacts = store
+    monkeypatch.setattr(networks.torch, "save", disk_full)
+    monkeypatch.setattr(MlflowClient, "set_tag", store_full)
+    with pytest.raises(SystemExit) as exit_status:
+        training.main(make_cfg(tiny_dataset, artifacts, "model=mlp", "tracking.log_figures=false"))
+    assert exit_status.value.code == 1
+    error = capsys.readouterr().err
+    assert re.fullmatch(
+        r"svae_lab.train: /\S+: could not write the run's artefacts: No space left on device "
+        r"\(/\S+/out/model/network.pt\); the MLflow run is marked FAILED\n",
+        error,
+    ), error
+    assert the_run(uri)[1].info.status == "FAILED"
+
+
+def test_a_bad_config_value_is_one_line_and_exit_status_2(tiny_dataset, store, capsys):
+    import svae_lab.train as training
+
+    _, artifacts = store
+    with pytest.raises(SystemExit) as exit_status:
+        training.main(make_cfg(tiny_dataset, artifacts, "model=svae", "data.range_noise=nan"))
+    assert exit_status.value.code == 2
+    assert capsys.readouterr().err == (
+        "svae_lab.train: data.range_noise: nan, expected a finite number\n"
+    )
+
+
 def test_a_bad_config_value_fails_before_any_run(tiny_dataset, store):
     uri, artifacts = store
     cfg = make_cfg(tiny_dataset, artifacts, "model=mlp", "select_metric=val/no_such_metric")
@@ -192,7 +244,7 @@ def test_bad_overrides_name_what_is_wrong(tiny_dataset, store):
     with pytest.raises(MissingConfigException, match="no_such_method"):
         make_cfg(tiny_dataset, artifacts, "model=no_such_method")
     cfg = make_cfg(tiny_dataset, artifacts, "model=svae", "model.latent_dim=-2")
-    with pytest.raises(InstantiationException, match=r"model.latent_dim must be a positive"):
+    with pytest.raises(ConfigError, match=r"model.latent_dim: -2, expected a positive integer"):
         train(cfg)
 
 

@@ -6,7 +6,9 @@
 
 `train(cfg)` is a plain function returning the test metrics (tests call it); the Hydra main only
 wraps it and returns the selection metric for sweepers. The weights of the epoch with the best
-`select_metric` on the validation runs are tested once, at the end.
+`select_metric` on the validation runs are tested once, at the end. A bad config or dataset ends a
+single run with one line naming the key or file (exit status 2), a failed write (a full disk)
+with one naming the path (exit status 1, the MLflow run FAILED); a sweep's job raises them.
 """
 
 from __future__ import annotations
@@ -37,15 +39,19 @@ from svae_lab.builders import (
     method_name,
     thread_count,
 )
-from svae_lab.config import renamed_overrides
+from svae_lab.config import ConfigError, renamed_overrides
 from svae_lab.config_checks import check_config
+from svae_lab.data.runlog import RunLogError
 from svae_lab.evaluation.run_scores import run_test_scores
+from svae_lab.outputs import OutputError, WriteError, writing
 from svae_lab.paths import CONF_DIR
 from svae_lab.robot import load_robot
 from svae_lab.stale_runs import close_stale_runs
 from svae_lab.sweep import sweep_record
 from svae_lab.sweep_progress import progress_line
-from svae_lab.tracking import RunRecord
+from svae_lab.tracking import RunRecord, artifact_location
+
+FAILED_NOTE = "; the MLflow run is marked FAILED"
 
 
 def train(cfg: DictConfig) -> dict[str, float]:
@@ -79,22 +85,27 @@ def train(cfg: DictConfig) -> dict[str, float]:
         best_score = best.restore(model)
         (tested,) = trainer.test(model, datamodule=datamodule, verbose=False)
         metrics = {key: float(value) for key, value in tested.items()}
-        metrics |= run_test_scores(  # events, anomaly AP, calibration (README)
-            model.network, datamodule, list(robot.class_names),
-            OmegaConf.to_container(cfg.evaluation, resolve=True),
-            Path(tmp) / "scores" if cfg.tracking.log_artifacts else None,
-            calibrate=cfg.model.get("calibrate", "none"),
-        )  # fmt: skip
+        with writing(Path(tmp), "the run's scores", FAILED_NOTE):
+            metrics |= run_test_scores(  # events, anomaly AP, calibration (README)
+                model.network, datamodule, list(robot.class_names),
+                OmegaConf.to_container(cfg.evaluation, resolve=True),
+                Path(tmp) / "scores" if cfg.tracking.log_artifacts else None,
+                calibrate=cfg.model.get("calibrate", "none"),
+            )  # fmt: skip
         metrics[f"best/{cfg.select_metric}"] = best_score
         metrics["time/train_s"] = time.perf_counter() - started
         run.log_metrics(metrics, step=trainer.global_step)
-        run.log_config()
+        store = artifact_location(run.client, run.run_id)
+        with writing(store, "the run's config", FAILED_NOTE):
+            run.log_config()
         if cfg.tracking.log_artifacts:
-            write_artifacts(
-                model, datamodule, robot, Path(tmp) / "out", figures=cfg.tracking.log_figures
-            )
-            run.log_artifacts(Path(tmp) / "out")
-            run.log_artifacts(Path(tmp) / "scores")  # PR curve, reliability bins
+            with writing(Path(tmp), "the run's artefacts", FAILED_NOTE):
+                write_artifacts(
+                    model, datamodule, robot, Path(tmp) / "out", figures=cfg.tracking.log_figures
+                )
+            with writing(store, "the run's artefacts", FAILED_NOTE):
+                run.log_artifacts(Path(tmp) / "out")
+                run.log_artifacts(Path(tmp) / "scores")  # PR curve, reliability bins
     del model, trainer, datamodule, best
     gc.collect()  # Lightning's trainer and module refer to each other
     release_freed_memory()  # a reused worker process's next job starts from what it needs
@@ -143,7 +154,13 @@ def compose_config(overrides: Sequence[str] = (), return_hydra_config: bool = Fa
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="train")
 def main(cfg: DictConfig) -> float:
-    metrics = train(cfg)
+    try:
+        metrics = train(cfg)
+    except (ConfigError, RunLogError, OutputError, WriteError) as error:
+        if current_sweep() is not None:
+            raise  # the sweep records the job's failure
+        print(f"svae_lab.train: {error}", file=sys.stderr)
+        sys.exit(1 if isinstance(error, WriteError) else 2)
     return metrics[f"best/{cfg.select_metric}"]
 
 
