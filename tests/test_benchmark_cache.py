@@ -12,12 +12,12 @@ import pytest
 
 from runlog_factory import make_dataset
 from svae_lab.data.runlog import read_dataset
-from svae_lab.data.swap import CONTENT, OWNER_FILE
 from svae_lab.provenance import process_tags
 from svae_lab.robot import load_robot
 from svae_lab.simulate import benchmark
 from svae_lab.simulate.benchmark import benchmark_dir, ensure_benchmark
 from svae_lab.simulate.config import load_simulator
+from svae_lab.swap import CONTENT, OWNER_FILE
 from test_swap import KILL_POINTS, age, dead_owner, interrupted, sibling
 
 ROBOT = load_robot("terrasentia")

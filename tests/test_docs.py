@@ -9,9 +9,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import grimp
 import pytest
 
-from test_architecture import GRAPH, MODULES
+_IMPORTS = grimp.build_graph("svae_lab")  # the package's import graph, as lint-imports sees it
+MODULES = sorted(_IMPORTS.modules)
+GRAPH = {module: _IMPORTS.find_modules_directly_imported_by(module) for module in MODULES}
 
 ROOT = Path(__file__).parents[1]
 DOCS = ROOT / "docs"

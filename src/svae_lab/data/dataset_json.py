@@ -18,8 +18,8 @@ from svae_lab.data.schema import (
     RunLogError,
     check_run_id,
 )
-from svae_lab.data.swap import recover_interrupted
 from svae_lab.json_file import read_json_file
+from svae_lab.swap import recover_interrupted
 
 if TYPE_CHECKING:
     from svae_lab.robot import RobotConfig
