@@ -25,7 +25,7 @@ SMALL = {  # svae_uni at full size is 35 M weights; parity does not depend on th
 # with temperature scaling, whose bundle must give the calibrated probabilities
 CASES = [(method, method, SMALL.get(method, [])) for method in METHODS] + [
     ("svae_authors_flags", "svae", ["data.sector_features=authors_flags"]),
-    ("svae_temperature", "svae", ["model.calibrate=temperature"]),
+    ("svae_temperature", "svae", ["model.calibrate=temperature", "data.val_fraction=0.2"]),
 ]
 
 
