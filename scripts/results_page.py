@@ -1,12 +1,15 @@
 """Write the site's Table 1 page from a sweep's report, so the page is the report's, not retyped.
 
     python scripts/results_page.py reports/paper [--out docs/results/table1.md] [--wall "1 h 9 min"]
+                                   [--readme README.md]
 
 Takes from `REPORT/report.md` its header table (date, commit, robot, data, runs), the Table 1
 section (Table 1, beside the paper, each row's worst seed, the paper's findings on the sweep, the
 seeds per row), the cost table and appendix A (figures left out: the site shows its own), and
 adds the CPU this machine reports and the sweep's wall time when given. Copies
-`REPORT/tables/table1.csv` beside the page for `scripts/docs_figures.py table1`.
+`REPORT/tables/table1.csv` beside the page for `scripts/docs_figures.py table1`. With `--readme`,
+also puts Table 1 with the paper's SVAE row, the stamp and the findings count between the
+README's `<!-- table1 begin -->` and `<!-- table1 end -->` lines.
 """
 
 from __future__ import annotations
@@ -65,6 +68,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("report", type=Path, help="a report folder (with report.md)")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "results" / "table1.md")
     parser.add_argument("--wall", help="the sweep's wall time, as measured, for the stamp")
+    parser.add_argument("--readme", type=Path, help="also update Table 1 in this README")
     args = parser.parse_args(argv)
     report = (args.report / "report.md").read_text()
     found = sections(report)
@@ -79,6 +83,31 @@ def main(argv: list[str] | None = None) -> None:
     args.out.write_text(text)
     shutil.copyfile(args.report / "tables" / "table1.csv", args.out.parent / "table1.csv")
     print(f"wrote {args.out}")
+    if args.readme:
+        readme_table(args.readme, args.report, report, stamp)
+        print(f"updated {args.readme}")
+
+
+def readme_table(readme: Path, report_dir: Path, report: str, stamp: str) -> None:
+    """Table 1 (rounded as the report's Markdown), the paper's SVAE, the sweep's facts."""
+    table = (report_dir / "tables" / "table1.md").read_text().split("\n\n", 1)[1]
+    rows = [line for line in table.splitlines() if line.startswith("|")]
+    facts = dict(re.findall(r"^\| ([^|]+?) \| (.+?) \|$", header_table(report), flags=re.M))
+    held = re.search(r"(\d+ of \d+) findings hold", report)
+    lines = [
+        "<!-- table1 begin -->",
+        f"Git commit {facts.get('git commit', 'unknown')}; {facts.get('date', '')}. {stamp}",
+        "",
+        *rows,
+        "| SVAE, paper (field data) | 98.94 | 82.19 | 58.45 | 88.42 | 82.00 | 0.840 | 10 |",
+        "",
+        f"Of the paper's headline findings, {held.group(1) if held else 'none checked'} hold on "
+        "this sweep ([which](docs/results/table1.md)).",
+        "<!-- table1 end -->",
+    ]
+    text = readme.read_text()
+    begin, end = text.index("<!-- table1 begin -->"), text.index("<!-- table1 end -->")
+    readme.write_text(text[:begin] + "\n".join(lines) + text[end + len("<!-- table1 end -->") :])
 
 
 if __name__ == "__main__":
