@@ -15,6 +15,7 @@ from svae_lab.data.bag_writer import write_bag
 from svae_lab.data.ros_messages import stamp_ns
 from svae_lab.data.runlog import read_dataset
 from svae_lab.deploy import Detector
+from svae_lab.deploy.spec import BundleError
 from svae_lab.robot import load_robot
 from svae_lab.ros.core import NodeCore, ScanMessage, robot_with_overrides
 from svae_lab.ros.demo import predicted_on_bag
@@ -85,8 +86,7 @@ def test_core_logs_bad_messages_once_per_interval_and_skips_them(toy_bundle):
     assert (moved.ros.scan_topic, moved.ros.wheel_topic) == ("/front", ROBOT.ros.wheel_topic)
 
 
-# A wheeled robot with the PSENscan's fragments: bundles take wheel speeds, and the LiDAR-only
-# psenscan_rover exports none, so the node's assembly is compared on this one.
+# A wheeled robot with the PSENscan's fragments: the node's assembly with wheel speeds.
 FRAGMENTED = load_robot(
     {
         **robot_dict("psenscan_rover"),
@@ -167,3 +167,40 @@ def test_a_bad_fragment_is_logged_and_assembly_resumes_at_the_next_revolution(
     assert f"/laser_1/scan message {overlapping}: " in errors[1]
     assert "overlapping" in errors[1] and "(10 beams)" in errors[1]
     assert core.dropped_revolutions == 0  # the abandoned revolutions are errors, not drops
+
+
+LIDAR_ONLY = load_robot("psenscan_rover")
+
+
+def test_core_steps_a_lidar_only_robot_on_its_fragments_alone_as_predict_does(tmp_path):
+    """No wheel topic, no wheel message: every answer on the fragment stream equals predict's
+    on the imported bag, whose speed columns are NaN."""
+    bundle = tmp_path / "lidar_only"
+    make_toy_bundle(bundle, LIDAR_ONLY, seed=2)
+    bag = write_psenscan_bag(tmp_path / "run.bag", LIDAR_ONLY, 90, skip=frozenset({(0, 0)}))
+    steps, predicted = predicted_on_bag(bundle, bag, LIDAR_ONLY, tmp_path)
+    assert np.isnan(steps.v_left).all()
+    warnings, errors = [], []
+    core = NodeCore(Detector(bundle), LIDAR_ONLY, warnings.append, errors.append)
+    answers = []
+    with AnyReader([bag]) as reader:
+        for connection, _, raw in reader.messages():
+            assert connection.topic == LIDAR_ONLY.ros.scan_topic  # the bag holds no wheels
+            message = reader.deserialize(raw, connection.msgtype)
+            if (answer := core.on_scan(scan_message(message))) is not None:
+                answers.append(answer)
+    assert errors == [] and core.n_wheels == 0 and core.dropped_revolutions == 1
+    assert steps.n_steps == len(answers) == 13
+    assert len(set(predicted["class"].tolist())) > 1  # the comparison below is not of constants
+    assert [a.raw_class for a in answers] == predicted["class"].tolist()
+    assert [a.decision for a in answers] == predicted["decision"].tolist()
+    np.testing.assert_allclose([a.probs for a in answers], predicted["probs"], atol=1e-5)
+
+
+def test_a_robot_without_the_bundles_wheel_speeds_is_refused(fragmented_bundle):
+    """The wheeled bundle's robot with its wheel topic gone (`ros.wheel_topic: null`)."""
+    no_wheels = load_robot({**robot_dict("psenscan_rover"), "name": FRAGMENTED.name})
+    with pytest.raises(BundleError, match=r"bundle takes wheel speeds, robot .* has none"):
+        Detector(fragmented_bundle, robot=no_wheels)
+    with pytest.raises(ValueError, match=r"ros.wheel_topic: None, but bundle .* takes wheel"):
+        NodeCore(Detector(fragmented_bundle), no_wheels, print, print)

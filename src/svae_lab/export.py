@@ -5,9 +5,10 @@
 
 The bundle (docs/how-to/formats.md#the-bundle, `svae_lab.deploy.bundle`) holds `model.onnx`, whose
 graph takes the
-robot's raw ranges in metres (+inf: no return) and the two wheel speeds with a dynamic batch, does
-the preprocessing inside (clip, normalise, sector means, standardisation with the run's training
-statistics) and returns the class probabilities (and mu, log σ² for the generative methods), and
+robot's raw ranges in metres (+inf: no return) and the two wheel speeds with a dynamic batch (a
+LiDAR-only robot's, `ros.wheel_topic: null`, the ranges alone), does the preprocessing inside
+(clip, normalise, sector means, standardisation with the run's training statistics) and returns
+the class probabilities (and mu, log σ² for the generative methods), and
 `detector.json`. A run trained with `model.calibrate=temperature` exports its calibrated
 probabilities: the graph divides the logits by the run's T (`model/calibration.json`) before its
 softmax, and `detector.json` says so (`calibration`). The bundle is also logged to its run as an
@@ -131,13 +132,6 @@ def export_run(
             temperature = read_temperature(local)  # 1.0 unless model.calibrate=temperature
         except (ValueError, ConfigError, TypeError, OSError) as error:
             raise ExportError(f"run {run_id}: {error}") from None
-    if not robot.has_wheel_speeds:
-        raise ExportError(
-            f"run {run_id}: robot '{robot.name}' is LiDAR-only (ros.wheel_topic: null), but a "
-            "detector bundle's graph takes two inputs, ranges and wheel_speeds, and this "
-            "svae_lab builds no bundle without wheel_speeds; the trained network is in the "
-            "run's artefacts (model/network.pt)"
-        )
     settings = DecisionSettings(
         **{"max_gap_s": GAP_PERIODS / robot.system_rate_hz, **(decision or {})}
     )

@@ -30,7 +30,8 @@ def verify_parity(client: MlflowClient, run_id: str, bundle: Path) -> dict[str, 
     The platform side is the run's network (`model/`) on its data module's test split, rebuilt
     from the run's `config.yaml` (same data, same split), as `train` tests it, with the
     temperature the run fitted (`model.calibrate=temperature`) as its calibrated scores apply
-    it; the bundle side takes the raw ranges and wheel speeds of the same test steps. The test
+    it; the bundle side takes the raw ranges and wheel speeds (none for a LiDAR-only robot) of
+    the same test steps. The test
     runs are read and compared one at a time (`FieldDataModule.test_logs`).
 
     Returns:
@@ -65,6 +66,8 @@ def verify_parity(client: MlflowClient, run_id: str, bundle: Path) -> dict[str, 
             logits = network(x_h, x_l).numpy()  # (n, C)
         platform.append(probabilities(logits, temperature))  # softmax(logits / T)
         speeds = np.stack([log.v_left, log.v_right], axis=1)[rows]
+        if not robot.has_wheel_speeds:
+            speeds = None  # a LiDAR-only robot's bundle takes the ranges alone
         probs.append(detector.predict_proba(log.ranges[rows], speeds)["probs"])
     platform, probs = np.concatenate(platform), np.concatenate(probs)  # (N, C)
     counts = np.zeros((robot.n_classes, robot.n_classes), np.int64)

@@ -54,6 +54,7 @@ def check_dataset(spec: DetectorSpec, info: DatasetInfo, where: str) -> None:
         "angle_min_deg": spec.robot.angle_min_deg,
         "angle_increment_deg": spec.robot.angle_increment_deg,
         "class_names": spec.class_names,
+        "wheel_speeds": spec.wheel_speeds,
     }
     if (mismatch := first_mismatch(info, mine)) is not None:
         key, theirs = mismatch
@@ -64,10 +65,14 @@ def check_dataset(spec: DetectorSpec, info: DatasetInfo, where: str) -> None:
 
 
 def predict_run(detector: Detector, run: RunLog) -> dict[str, np.ndarray]:
-    """One run → probs (T, C), class (T,), decision (T,)."""
-    speeds = np.stack([run.v_left, run.v_right], axis=1)
+    """One run → probs (T, C), class (T,), decision (T,); the speeds are read only where the
+    bundle takes them (a LiDAR-only robot's run has NaN speed columns)."""
+    speeds = np.stack([run.v_left, run.v_right], axis=1) if detector.spec.wheel_speeds else None
     chunks = [
-        detector.predict_proba(run.ranges[start : start + CHUNK], speeds[start : start + CHUNK])
+        detector.predict_proba(
+            run.ranges[start : start + CHUNK],
+            None if speeds is None else speeds[start : start + CHUNK],
+        )
         for start in range(0, run.n_steps, CHUNK)
     ]
     probs = np.concatenate([chunk["probs"] for chunk in chunks])

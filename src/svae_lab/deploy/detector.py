@@ -3,6 +3,7 @@
     from svae_lab.deploy import Detector
     detector = Detector("bundles/svae")                     # optional: robot="terrasentia"
     out = detector.step(ranges, v_left, v_right, t=scan_time_s, reset=False)
+    out = detector.step(ranges, t=scan_time_s)             # a LiDAR-only robot's bundle
     out.probs, out.raw_class, out.decision, out.held         # (C,), int, int, bool
 
 `ranges` are the scan's H ranges in metres as the driver gives them (REP 117): +inf is no return,
@@ -10,7 +11,9 @@
 training: by default (`inputs.nan_ranges = "reject"` in detector.json) such a scan raises
 `ScanError` and leaves the detector's state as it was, so the caller skips it; with `"no_return"`
 NaN reads as +inf. Negative finite ranges, a scan of the wrong length and non-finite wheel speeds
-always raise `ScanError`.
+always raise `ScanError`. A bundle of a LiDAR-only robot (no `wheel_speeds` among its graph's
+inputs, `DetectorSpec.wheel_speeds`) takes no speeds: speeds given to it, or none given to a
+bundle that takes them, raise `ValueError` (a caller's mistake, not a scan to skip).
 
 The decision is `deploy.decision.DecisionState` with the bundle's settings: a `reset`, or a gap in
 `t` larger than `decision.max_gap_s`, holds the previous decision (paper appendix B); optionally a
@@ -124,7 +127,7 @@ def _check_io(path: Path, spec: DetectorSpec, session: ort.InferenceSession) -> 
         "outputs": {arg.name: arg.shape for arg in session.get_outputs()},
     }
     latent_dim = spec.latent_dim if spec.generative else None
-    expected = tensor_shapes(spec.robot.n_beams, spec.n_classes, latent_dim)
+    expected = tensor_shapes(spec.robot.n_beams, spec.n_classes, latent_dim, spec.wheel_speeds)
     for side in ("inputs", "outputs"):
         shapes = {name: [d if isinstance(d, int) else None for d in shape]
                   for name, shape in actual[side].items()}  # fmt: skip
@@ -174,13 +177,18 @@ class Detector:
         )
         self._outputs = output_names(self.spec)
         self._where = f"scan for bundle {self.bundle}"
+        self._takes = (
+            "takes the wheel speeds" if self.spec.wheel_speeds
+            else "is LiDAR-only: its graph takes no wheel_speeds (detector.json model.inputs)"
+        )  # fmt: skip
         self._bind_buffers()
 
     def _bind_buffers(self) -> None:
         """(1, n) float32 arrays bound once as the session's inputs and outputs: `step` writes a
         scan into them and reads the outputs back, ONNX Runtime allocates nothing per scan."""
-        inputs = {"ranges": np.zeros((1, self.n_beams), np.float32),
-                  "wheel_speeds": np.zeros((1, 2), np.float32)}  # fmt: skip
+        inputs = {"ranges": np.zeros((1, self.n_beams), np.float32)}
+        if self.spec.wheel_speeds:
+            inputs["wheel_speeds"] = np.zeros((1, 2), np.float32)
         outputs = {name: np.zeros((1, self.spec.model.outputs[name][1]), np.float32)
                    for name in self._outputs}  # fmt: skip
         self._binding = self.session.io_binding()
@@ -200,7 +208,8 @@ class Detector:
         self._run_options.add_run_config_entry("gpu_graph_id", "-1")
         # Row views of the bound buffers, made once: `step` indexes nothing per scan.
         self._scan = inputs["ranges"][0]  # (H,)
-        self._speed_pair = inputs["wheel_speeds"][0]  # (2,)
+        speeds = inputs.get("wheel_speeds")
+        self._speed_pair = None if speeds is None else speeds[0]  # (2,); None: LiDAR-only
         self._scan_bits = self._scan.view(np.uint32)  # (H,) the same memory
         self._probs = outputs["probs"][0]  # (C,)
         self._latent = [outputs[name][0] for name in self._outputs[1:]]  # [mu, log_var]
@@ -212,16 +221,21 @@ class Detector:
     def step(
         self,
         ranges: np.ndarray,
-        v_left: float,
-        v_right: float,
+        v_left: float | None = None,
+        v_right: float | None = None,
         t: float | None = None,
         reset: bool = False,
     ) -> StepOutput:
-        """Score one scan (H ranges in metres) with the wheel speeds (m/s) at time `t` (s).
+        """Score one scan (H ranges in metres) with the wheel speeds (m/s; none for a LiDAR-only
+        robot's bundle) at time `t` (s).
 
         Raises:
             ScanError: for a scan or speed the model cannot score; the state is left unchanged.
+            ValueError: speeds given to a LiDAR-only bundle, or none to one that takes them.
         """
+        pair = self._speed_pair
+        if (v_left is None) != (v_right is None) or (v_left is None) == (pair is not None):
+            raise self._speeds_error(f"step got v_left={v_left}, v_right={v_right}")
         # The common scan, a float (H,) array of ranges >= 0 or +inf, costs one copy into the
         # bound buffer and one argmax: as unsigned integers, float32 values from +0 to +inf are
         # the bit patterns 0 to 0x7F800000, and every NaN and negative value lies above. An
@@ -238,10 +252,13 @@ class Detector:
             if scans.shape[0] != 1:
                 raise ScanError(f"{self._where}: step takes one scan, got {scans.shape[0]}")
             np.copyto(scan, scans[0])
-        if not (math.isfinite(v_left) and math.isfinite(v_right)):
-            raise ScanError(f"{self._where}: wheel speeds must be finite, got {v_left}, {v_right}")
-        self._speed_pair[0] = v_left
-        self._speed_pair[1] = v_right
+        if pair is not None:
+            if not (math.isfinite(v_left) and math.isfinite(v_right)):
+                raise ScanError(
+                    f"{self._where}: wheel speeds must be finite, got {v_left}, {v_right}"
+                )
+            pair[0] = v_left
+            pair[1] = v_right
         self.session.run_with_iobinding(self._binding, self._run_options)
         raw_class = int(self._probs.argmax())
         decision = self.state.step(raw_class, t, reset)
@@ -253,11 +270,25 @@ class Detector:
             )
         return StepOutput(probs, raw_class, decision, self.state.holding)
 
-    def predict_proba(self, ranges: np.ndarray, wheel_speeds: np.ndarray) -> dict[str, np.ndarray]:
-        """A batch: (N, H) ranges and (N, 2) speeds → {"probs": (N, C), ["mu", "log_var"]}."""
+    def predict_proba(
+        self, ranges: np.ndarray, wheel_speeds: np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
+        """A batch: (N, H) ranges and (N, 2) speeds (None for a LiDAR-only robot's bundle) →
+        {"probs": (N, C), ["mu", "log_var"]}; ValueError where the speeds do not fit the bundle."""
+        if (wheel_speeds is None) == self.spec.wheel_speeds:
+            given = "none" if wheel_speeds is None else f"shape {np.shape(wheel_speeds)}"
+            raise self._speeds_error(f"predict_proba got wheel_speeds {given}")
         scans = check_scans(ranges, self.n_beams, self.spec.inputs.nan_ranges, self._where)
-        speeds = np.asarray(wheel_speeds, dtype=np.float32)
-        if speeds.shape != (scans.shape[0], 2) or not np.isfinite(speeds).all():
-            raise ScanError(f"{self._where}: wheel speeds must be finite, shape ({len(scans)}, 2)")
-        outputs = self.session.run(self._outputs, {"ranges": scans, "wheel_speeds": speeds})
+        feeds = {"ranges": scans}
+        if wheel_speeds is not None:
+            speeds = np.asarray(wheel_speeds, dtype=np.float32)
+            if speeds.shape != (scans.shape[0], 2) or not np.isfinite(speeds).all():
+                raise ScanError(
+                    f"{self._where}: wheel speeds must be finite, shape ({len(scans)}, 2)"
+                )
+            feeds["wheel_speeds"] = speeds
+        outputs = self.session.run(self._outputs, feeds)
         return dict(zip(self._outputs, outputs))
+
+    def _speeds_error(self, got: str) -> ValueError:
+        return ValueError(f"bundle {self.bundle} {self._takes}; {got}")

@@ -3,6 +3,7 @@
     graph = DetectorGraph(Preprocessing.for_robot(robot, stats), network)
     probs, mu, log_var = graph(ranges, wheel_speeds)       # generative networks
     (probs,) = graph(ranges, wheel_speeds)                  # mlp, pca_mlr
+    probs, mu, log_var = graph(ranges)                      # a LiDAR-only robot's: no speeds
     graph = DetectorGraph(preprocessing, network, temperature=1.7)   # softmax(logits / 1.7)
 
 The network is a method's plain `svae_lab.models.components.Network`; the probabilities are the
@@ -34,6 +35,7 @@ class DetectorGraph(nn.Module):
         self.preprocessing = preprocessing
         self.network = network
         self.temperature = float(temperature)
+        self.wheel_speeds = preprocessing.wheel_speeds  # False: the graph takes the ranges alone
         self.generative = network.is_generative
         self.latent_dim = getattr(network, "latent_dim", None) if self.generative else None
 
@@ -41,8 +43,12 @@ class DetectorGraph(nn.Module):
     def output_names(self) -> list[str]:
         return ["probs", "mu", "log_var"] if self.generative else ["probs"]
 
-    def forward(self, ranges: Tensor, wheel_speeds: Tensor) -> tuple[Tensor, ...]:
-        """(B, H) metres, (B, 2) m/s → probs (B, C)[, mu (B, d), log_var (B, d)]."""
+    @property
+    def input_names(self) -> list[str]:
+        return ["ranges", "wheel_speeds"] if self.wheel_speeds else ["ranges"]
+
+    def forward(self, ranges: Tensor, wheel_speeds: Tensor | None = None) -> tuple[Tensor, ...]:
+        """(B, H) metres[, (B, 2) m/s] → probs (B, C)[, mu (B, d), log_var (B, d)]."""
         x_h, x_l = self.preprocessing(ranges, wheel_speeds)  # (B, H), (B, L)
         if self.generative:
             mu, log_var = self.network.encode(x_h, x_l)  # (B, d) each

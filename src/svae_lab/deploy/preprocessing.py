@@ -3,6 +3,7 @@ module, so that an exported graph takes what the robot gives.
 
     pre = Preprocessing.for_robot(robot, stats)             # stats: the run's FeatureStats
     x_h, x_l = pre(ranges, wheel_speeds)                    # (B, H) metres, (B, 2) m/s
+    x_h, x_l = pre(ranges)                                  # a LiDAR-only robot: no speeds
 
 - x_h: ranges clamped to [0, clip_m] and divided by clip_m. +inf (no return) becomes 1, as in
   `data.features.scan_features`; -inf (REP 117: closer than the scanner can measure) becomes 0,
@@ -12,7 +13,8 @@ module, so that an exported graph takes what the robot gives.
   x_h (`deploy.folding`).
 - x_l: [v_left, v_right, sector means of x_h] (`data.sector_features=mean`) or [25 cm clearance
   flags of each sector, v_left, v_right] (`authors_flags`), standardised with the training-set
-  statistics.
+  statistics. A robot without wheel speeds (`ros.wheel_topic: null`) has x_l without them:
+  [sector means] or [flags], and the module takes the ranges alone.
 
 With sector means, the standardised x_l is one matrix product with a bias over the wheel speeds
 and the clamped ranges, [v_left, v_right, r_1 … r_H] (B, 2 + H) @ (2 + H, L) + (L,): the sector
@@ -55,6 +57,8 @@ class Preprocessing(nn.Module):
         mean, std: the standardisation of x_l (L = 2 + S values each).
         sector_features: `mean` ([v_left, v_right, sector means of x_h]) or `authors_flags`
             ([25 cm clearance flags, v_left, v_right]), as `data.features` reads x_l.
+        wheel_speeds: False for a LiDAR-only robot: x_l has no speeds (L = S) and `forward`
+            takes none.
     """
 
     def __init__(
@@ -65,13 +69,15 @@ class Preprocessing(nn.Module):
         mean: Sequence[float],
         std: Sequence[float],
         sector_features: str = "mean",
+        wheel_speeds: bool = True,
     ) -> None:
         super().__init__()
         check_sector_features(sector_features)
-        n_low_dim = 2 + len(sector_beams)
+        n_speeds = 2 if wheel_speeds else 0
+        n_low_dim = n_speeds + len(sector_beams)
         if len(mean) != n_low_dim or len(std) != n_low_dim:
             raise ValueError(
-                f"feature statistics: expected {n_low_dim} values (2 speeds + "
+                f"feature statistics: expected {n_low_dim} values ({n_speeds} speeds + "
                 f"{len(sector_beams)} sectors), got mean {len(mean)}, std {len(std)}"
             )
         if min(std) <= 0:
@@ -79,18 +85,21 @@ class Preprocessing(nn.Module):
         self.n_beams = int(n_beams)
         self.clip_m = float(clip_m)
         self.sector_features = sector_features
+        self.wheel_speeds = bool(wheel_speeds)
         self.sector_beams = [(int(start), int(stop)) for start, stop in sector_beams]
         self.register_buffer("mean", torch.tensor(mean, dtype=torch.float32))  # (L,)
         self.register_buffer("std", torch.tensor(std, dtype=torch.float32))  # (L,)
         # x_l = [v, r] @ low_dim_matrix + low_dim_bias (sector means), computed in float64:
-        # (x_l_raw - mean) / std with x_l_raw = [v, (r / clip_m) @ sectors].
+        # (x_l_raw - mean) / std with x_l_raw = [v, (r / clip_m) @ sectors]; without speeds,
+        # r @ low_dim_matrix + low_dim_bias.
         mean64 = torch.tensor(mean, dtype=torch.float64)
         std64 = torch.tensor(std, dtype=torch.float64)
-        matrix = torch.zeros(2 + n_beams, n_low_dim, dtype=torch.float64)
-        matrix[0, 0], matrix[1, 1] = 1.0 / std64[0], 1.0 / std64[1]
+        matrix = torch.zeros(n_speeds + n_beams, n_low_dim, dtype=torch.float64)
+        for speed in range(n_speeds):
+            matrix[speed, speed] = 1.0 / std64[speed]
         sectors = sector_matrix(n_beams, sector_beams).double()  # (H, S)
-        matrix[2:, 2:] = sectors / (self.clip_m * std64[2:])
-        self.register_buffer("low_dim_matrix", matrix.float())  # (2 + H, L)
+        matrix[n_speeds:, n_speeds:] = sectors / (self.clip_m * std64[n_speeds:])
+        self.register_buffer("low_dim_matrix", matrix.float())  # (2 + H, L) or (H, L)
         self.register_buffer("low_dim_bias", (-mean64 / std64).float())  # (L,)
 
     @classmethod
@@ -98,9 +107,17 @@ class Preprocessing(nn.Module):
         cls, robot: RobotConfig, stats: FeatureStats, sector_features: str = "mean"
     ) -> Preprocessing:
         beams = robot_sector_beams(robot, sector_features)
-        return cls(robot.n_beams, robot.clip_m, beams, stats.mean, stats.std, sector_features)
+        return cls(
+            robot.n_beams, robot.clip_m, beams, stats.mean, stats.std, sector_features,
+            robot.has_wheel_speeds,
+        )  # fmt: skip
 
-    def forward(self, ranges: Tensor, wheel_speeds: Tensor) -> tuple[Tensor, Tensor]:
+    def forward(self, ranges: Tensor, wheel_speeds: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """(B, H) metres and (B, 2) m/s, or None where x_l has no speeds → x_h, x_l."""
+        if (wheel_speeds is not None) != self.wheel_speeds:
+            takes = "takes (B, 2) wheel speeds" if self.wheel_speeds else "takes no wheel speeds"
+            raise ValueError(f"this preprocessing {takes} (its x_l is {self.mean.numel()} wide)")
+        speeds = [wheel_speeds] if self.wheel_speeds else []
         clip = torch.tensor(self.clip_m, dtype=torch.float32)
         clamped = torch.clamp(ranges, min=0.0, max=self.clip_m)  # (B, H) metres
         x_h = clamped / clip  # (B, H)
@@ -111,7 +128,7 @@ class Preprocessing(nn.Module):
                 (ranges[:, start:stop].amin(dim=1, keepdim=True) >= CLEARANCE_M).float()
                 for start, stop in self.sector_beams
             ]  # S × (B, 1)
-            x_l = torch.cat([*flags, wheel_speeds], dim=1)  # (B, L)
+            x_l = torch.cat([*flags, *speeds], dim=1)  # (B, L)
             return x_h, (x_l - self.mean) / self.std
-        inputs = torch.cat([wheel_speeds, clamped], dim=1)  # (B, 2 + H)
+        inputs = torch.cat([*speeds, clamped], dim=1) if speeds else clamped  # (B, 2 + H)
         return x_h, torch.addmm(self.low_dim_bias, inputs, self.low_dim_matrix)  # (B, L)

@@ -5,6 +5,8 @@
 `DetectorSpec.for_robot` describes a graph built for a robot (the bundle writer's spec),
 `tensor_shapes` the graph's inputs and outputs that the writer declares and the detector checks;
 `svae_lab.deploy.bundle` reads and checks bundles; `spec_reader` validates the JSON into these.
+A LiDAR-only robot's graph (`ros.wheel_topic: null`) takes no
+`wheel_speeds` input: `model.inputs` holds `ranges` alone, and `x_l` no speeds.
 Format 2 added `calibration`, the temperature the graph divides the logits by before its
 softmax. Format 1 bundles are still read: their graphs apply no temperature, so they read as
 `calibration.method = "none"`.
@@ -34,15 +36,18 @@ CALIBRATIONS = ("none", "temperature")
 
 
 def tensor_shapes(
-    n_beams: int, n_classes: int, latent_dim: int | None
+    n_beams: int, n_classes: int, latent_dim: int | None, wheel_speeds: bool = True
 ) -> dict[str, dict[str, list[int | None]]]:
     """The graph's inputs and outputs by name, with their shapes (None: the dynamic batch): raw
-    ranges (B, H) and wheel speeds (B, 2) in, probabilities (B, C) out, and for a generative
-    method (`latent_dim` not None) mu and log σ² (B, d)."""
+    ranges (B, H) and, for a robot with wheel speeds, the speeds (B, 2) in, probabilities (B, C)
+    out, and for a generative method (`latent_dim` not None) mu and log σ² (B, d)."""
     outputs: dict[str, list[int | None]] = {"probs": [None, n_classes]}
     if latent_dim is not None:
         outputs |= {"mu": [None, latent_dim], "log_var": [None, latent_dim]}
-    return {"inputs": {"ranges": [None, n_beams], "wheel_speeds": [None, 2]}, "outputs": outputs}
+    inputs: dict[str, list[int | None]] = {"ranges": [None, n_beams]}
+    if wheel_speeds:
+        inputs["wheel_speeds"] = [None, 2]
+    return {"inputs": inputs, "outputs": outputs}
 
 
 class BundleError(ValueError):
@@ -146,7 +151,12 @@ class DetectorSpec:
         """The description of a graph built for `robot`: its geometry, classes and x_l layout
         come from the robot; `model.sha256` stays empty until the graph's file is written, and
         `decision` and `inputs`, which the graph does not depend on, are the defaults."""
-        shapes = tensor_shapes(robot.n_beams, robot.n_classes, latent_dim if generative else None)
+        shapes = tensor_shapes(
+            robot.n_beams,
+            robot.n_classes,
+            latent_dim if generative else None,
+            robot.has_wheel_speeds,
+        )
         return cls(
             method=method,
             generative=generative,
@@ -166,6 +176,12 @@ class DetectorSpec:
     @property
     def n_classes(self) -> int:
         return len(self.class_names)
+
+    @property
+    def wheel_speeds(self) -> bool:
+        """Whether the graph takes the wheel speeds (`model.inputs`); a LiDAR-only robot's
+        (`ros.wheel_topic: null`) takes the ranges alone."""
+        return "wheel_speeds" in self.model.inputs
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -187,6 +203,12 @@ class DetectorSpec:
                     f"this bundle is for robot '{self.robot.name}' ({key} = {mine[key]}), "
                     f"{where} is '{robot.name}' ({key} = {theirs[key]})"
                 )
+        if robot.has_wheel_speeds != self.wheel_speeds:
+            takes = "takes wheel speeds" if self.wheel_speeds else "is LiDAR-only (no wheel_speeds)"
+            has = (
+                "has wheel speeds" if robot.has_wheel_speeds else "has none (ros.wheel_topic: null)"
+            )
+            raise BundleError(f"this bundle {takes}, {where} '{robot.name}' {has}")
         if list(robot.class_names) != self.class_names:
             raise BundleError(
                 f"this bundle's classes are {self.class_names}, {where} '{robot.name}' has "

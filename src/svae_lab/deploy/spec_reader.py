@@ -123,10 +123,20 @@ def parse_spec(path: Path, data: Any) -> DetectorSpec:
     class_names = top.get("class_names", [str])
     if len(class_names) < 2 or len(set(class_names)) != len(class_names):
         top.fail(f"must be at least two distinct names, got {class_names}", "class_names")
+    model = top.child("model")
+    graph = GraphInfo(
+        **model.fields(GraphInfo, {"file": str, "sha256": str, "opset": int}),
+        inputs=_dims(model, "inputs"),
+        outputs=_dims(model, "outputs"),
+    )
+    if Path(graph.file).name != graph.file:
+        model.fail(f"must be a file name inside the bundle, got {graph.file!r}", "model.file")
+    speeds = "wheel_speeds" in graph.inputs  # a LiDAR-only robot's graph takes the ranges alone
+    n_low_dim = 2 * speeds + len(geometry.sector_beams)
     x_l = top.get("x_l", [str])
-    n_low_dim = 2 + len(geometry.sector_beams)
     if len(x_l) != n_low_dim:
-        top.fail(f"must name {n_low_dim} features (2 speeds + sectors), got {x_l}", "x_l")
+        what = "2 speeds + sectors" if speeds else "sectors alone: model.inputs has no wheel_speeds"
+        top.fail(f"must name {n_low_dim} features ({what}), got {x_l}", "x_l")
     stats = top.child("feature_stats")
     stats.unknown({"mean", "std"})
     feature_stats = {"mean": stats.get("mean", [float]), "std": stats.get("std", [float])}
@@ -145,14 +155,6 @@ def parse_spec(path: Path, data: Any) -> DetectorSpec:
 
     source = top.child("source")
     source.unknown(set(Source.__dataclass_fields__))
-    model = top.child("model")
-    graph = GraphInfo(
-        **model.fields(GraphInfo, {"file": str, "sha256": str, "opset": int}),
-        inputs=_dims(model, "inputs"),
-        outputs=_dims(model, "outputs"),
-    )
-    if Path(graph.file).name != graph.file:
-        model.fail(f"must be a file name inside the bundle, got {graph.file!r}", "model.file")
 
     decision = top.child("decision", optional=True)
     settings = DecisionSettings()

@@ -3,9 +3,10 @@
     graph = DetectorGraph(Preprocessing.for_robot(robot, stats), network)
     spec = write_bundle(graph, out, method="svae", robot=robot, source=source)
 
-`graph` (`deploy.graph.DetectorGraph`) maps (ranges (B, H) metres, wheel_speeds (B, 2) m/s) to
-class probabilities (B, C) and, for generative networks, (mu, log_var) (B, d) each. The feature
-statistics written to `detector.json` are the float32 values inside the graph, and so is its
+`graph` (`deploy.graph.DetectorGraph`) maps (ranges (B, H) metres, wheel_speeds (B, 2) m/s; a
+LiDAR-only robot's graph the ranges alone) to class probabilities (B, C) and, for generative
+networks, (mu, log_var) (B, d) each. The feature statistics written
+to `detector.json` are the float32 values inside the graph, and so is its
 temperature (`calibration`: method "temperature" where the graph divides the logits by T). The
 bundle is written into a temporary sibling of `out`, opened there under ONNX Runtime, and only
 then swapped in whole (`svae_lab.outputs.replace_folder`): a bundle that is written also loads,
@@ -41,7 +42,6 @@ from svae_lab.outputs import FolderKind, replace_folder
 from svae_lab.robot import RobotConfig
 
 OPSET = 17
-INPUTS = ("ranges", "wheel_speeds")
 BUNDLE = FolderKind("a detector bundle", SPEC_FILE, frozenset({ONNX_FILE, SPEC_FILE}))
 """What a bundle folder holds; `detector.json`, written last, marks a complete one."""
 
@@ -49,7 +49,8 @@ BUNDLE = FolderKind("a detector bundle", SPEC_FILE, frozenset({ONNX_FILE, SPEC_F
 def export_onnx(graph: DetectorGraph, path: Path, n_beams: int, outputs: list[str]) -> None:
     """Trace `graph` (eval mode) to ONNX with a dynamic batch dimension."""
     graph = graph.eval()
-    example = (torch.full((2, n_beams), 1.0), torch.zeros(2, 2))
+    inputs = graph.input_names
+    example = (torch.full((2, n_beams), 1.0), torch.zeros(2, 2))[: len(inputs)]
     with warnings.catch_warnings():
         # The TorchScript exporter: the graph is static (no data-dependent control flow), and it
         # needs no onnxscript; torch 2.13 warns that it is the legacy path.
@@ -59,9 +60,9 @@ def export_onnx(graph: DetectorGraph, path: Path, n_beams: int, outputs: list[st
             example,
             str(path),
             dynamo=False,
-            input_names=list(INPUTS),
+            input_names=inputs,
             output_names=outputs,
-            dynamic_axes={name: {0: "batch"} for name in [*INPUTS, *outputs]},
+            dynamic_axes={name: {0: "batch"} for name in [*inputs, *outputs]},
             opset_version=OPSET,
         )
 
@@ -80,8 +81,8 @@ def write_bundle(
     pre = graph.preprocessing
     stats = FeatureStats(pre.mean.tolist(), pre.std.tolist())
     expected = Preprocessing.for_robot(robot, stats, pre.sector_features)
-    mine = (pre.n_beams, pre.clip_m, pre.sector_beams)
-    if mine != (expected.n_beams, expected.clip_m, expected.sector_beams):
+    mine = (pre.n_beams, pre.clip_m, pre.sector_beams, pre.wheel_speeds)
+    if mine != (expected.n_beams, expected.clip_m, expected.sector_beams, expected.wheel_speeds):
         raise ValueError(f"the graph's preprocessing is not that of robot '{robot.name}'")
     spec = DetectorSpec.for_robot(
         robot,

@@ -2,6 +2,7 @@
 
     core = NodeCore(detector, robot, warn=print, error=print)
     core.on_wheel(message, stamp_ns)          # a `ros.wheel_type` message (stamp None: no header)
+                                              # (none for a LiDAR-only robot: scans alone)
     core.on_reset()                           # a message on `ros.reset_topic`
     answer = core.on_scan(ScanMessage(...))   # None: between two system steps, or not scored
     answer.raw_class, answer.probs, answer.decision
@@ -87,7 +88,16 @@ def robot_with_overrides(
         raise ValueError(f"{where}: no such robot key {unknown}; the node overrides {ROBOT_KEYS}")
     merged = asdict(config)
     merged["ros"].update(overrides)
-    return load_robot(merged)
+    config = load_robot(merged)
+    detector.spec.check_robot(config, where=where)  # a wheel_topic override must fit the bundle
+    return config
+
+
+def wheels_line(ros: Any, wheel_type: str) -> str:
+    """Where a node reads the wheel speeds (messages of `wheel_type`), for its start-up line."""
+    if ros.wheel_topic is None:
+        return "no wheel speeds (LiDAR-only)"
+    return f"wheels on {ros.wheel_topic} ({wheel_type})"
 
 
 class NodeCore:
@@ -122,6 +132,8 @@ class NodeCore:
     def on_wheel(self, message: Any, stamp_ns: int | None) -> None:
         """Keep the speeds at `ros.wheel_left_field` / `wheel_right_field` of `message`."""
         ros, index = self.robot.ros, self.n_wheels
+        if ros.wheel_topic is None:
+            raise ValueError(f"robot '{self.robot.name}' is LiDAR-only (ros.wheel_topic: null)")
         self.n_wheels += 1
         where = f"{ros.wheel_topic} message {index}"
         try:

@@ -36,7 +36,14 @@ from svae_lab.data.ros_messages import BagError, normalise_type
 from svae_lab.deploy.bundle import BundleError
 from svae_lab.deploy.detector import Detector
 from svae_lab.robot import RobotConfig
-from svae_lab.ros.core import ROBOT_KEYS, LatencyLog, NodeCore, ScanMessage, robot_with_overrides
+from svae_lab.ros.core import (
+    ROBOT_KEYS,
+    LatencyLog,
+    NodeCore,
+    ScanMessage,
+    robot_with_overrides,
+    wheels_line,
+)
 
 NODE_NAME = "svae_lab_detector"
 OUTPUT_TOPICS = {
@@ -92,8 +99,8 @@ def main() -> None:
     ros = robot.ros
     core = NodeCore(detector, robot, warn=rospy.logwarn, error=rospy.logerr)
     wheel_type = normalise_type(ros.wheel_type).replace("/msg/", "/")
-    wheel_class = get_message_class(wheel_type)
-    if wheel_class is None:
+    wheel_class = get_message_class(wheel_type) if ros.wheel_topic is not None else None
+    if ros.wheel_topic is not None and wheel_class is None:
         rospy.logfatal(f"~wheel_type {wheel_type}: no such message type in this ROS install")
         sys.exit(2)
     outputs = {key: rospy.get_param(f"~{key}", default) for key, default in OUTPUT_TOPICS.items()}
@@ -143,7 +150,8 @@ def main() -> None:
     # permanent generation, so a full collection during a scan walks only what scans make
     # (62 ms before, 0.004 ms after, measured in a process that imports the Detector).
     gc.freeze()
-    rospy.Subscriber(ros.wheel_topic, wheel_class, on_wheel, queue_size=10)
+    if ros.wheel_topic is not None:  # a LiDAR-only robot (ros.wheel_topic: null): scans alone
+        rospy.Subscriber(ros.wheel_topic, wheel_class, on_wheel, queue_size=10)
     if ros.reset_topic:
         rospy.Subscriber(ros.reset_topic, Empty, on_reset, queue_size=10)
     # A large buffer, so that queue_size=1 drops old scans instead of reading them late.
@@ -152,7 +160,7 @@ def main() -> None:
     )
     rospy.loginfo(
         f"bundle {bundle} ({detector.spec.method}, robot {robot.name}): scans on "
-        f"{ros.scan_topic}, wheels on {ros.wheel_topic} ({wheel_type}), resets on "
+        f"{ros.scan_topic}, {wheels_line(ros, wheel_type)}, resets on "
         f"{ros.reset_topic}; publishing {', '.join(outputs.values())}"
     )
     rospy.on_shutdown(latency.close)

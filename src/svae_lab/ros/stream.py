@@ -14,7 +14,8 @@ node's decisions on a played bag equal `svae_lab.predict` on the imported run:
   geometry check; NaN is left to the bundle's `inputs.nan_ranges` policy (its default refuses the
   scan);
 - the wheel speeds of the latest wheel message stamped at or before the scan (`wheel_alignment:
-  latest`; a type without a header: the latest received), in m/s;
+  latest`; a type without a header: the latest received), in m/s; none for a LiDAR-only robot
+  (`ros.wheel_topic: null`), whose scans are scored alone;
 - `t`: the scan's stamp, in seconds from the first scan (as the run log's `t`);
 - `reset`: a reset message since the previous scan, or a gap in the scan stamps longer than
   `ros.reset_gap_s`. Stamps that go back (a bag played again) start a new run.
@@ -50,10 +51,18 @@ class ScanStream:
     """The node's state between messages (thread-safe: rospy calls back from several threads)."""
 
     def __init__(self, detector: Detector, robot: RobotConfig) -> None:
+        if robot.has_wheel_speeds != detector.spec.wheel_speeds:
+            takes = "takes wheel speeds" if detector.spec.wheel_speeds else "takes none"
+            raise ValueError(
+                f"robot '{robot.name}' ros.wheel_topic: {robot.ros.wheel_topic}, but bundle "
+                f"{detector.bundle} {takes}"
+            )
         self.detector, self.robot = detector, robot
         self.keep_nan = detector.spec.inputs.nan_ranges == "reject"
         self.wheel_scale = (
-            robot.encoders.wheel_radius_m if robot.ros.wheel_units == "rad/s" else 1.0
+            robot.encoders.wheel_radius_m
+            if robot.has_wheel_speeds and robot.ros.wheel_units == "rad/s"
+            else 1.0
         )
         self._wheels: deque[tuple[int | None, float, float]] = deque(maxlen=WHEEL_HISTORY)
         self._lock = threading.Lock()
@@ -102,7 +111,9 @@ class ScanStream:
             return None
         limits = [_of_beams(limit, beams) for limit in (range_min, range_max)]
         scan = scan_ranges(np.asarray(ranges, dtype=np.float32)[beams], *limits, self.keep_nan)
-        v_left, v_right = self.wheel_speeds(stamp_ns)
+        v_left = v_right = None
+        if self.robot.has_wheel_speeds:
+            v_left, v_right = self.wheel_speeds(stamp_ns)
         with self._lock:
             new_run = self._last_ns is None or stamp_ns <= self._last_ns
             gap = not new_run and stamp_ns - self._last_ns > self.robot.ros.reset_gap_s * 1e9

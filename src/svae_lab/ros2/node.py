@@ -31,7 +31,7 @@ from svae_lab.config import ConfigError
 from svae_lab.data.ros_messages import BagError, normalise_type, stamp_ns
 from svae_lab.deploy.bundle import BundleError
 from svae_lab.deploy.detector import Detector
-from svae_lab.ros.core import LatencyLog, NodeCore, ScanMessage, robot_with_overrides
+from svae_lab.ros.core import LatencyLog, NodeCore, ScanMessage, robot_with_overrides, wheels_line
 from svae_lab.ros2 import dds
 from svae_lab.ros2.messages import (
     TYPES,
@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     ros = robot.ros
     wheel_type = normalise_type(ros.wheel_type)
-    if wheel_type not in WHEEL_TYPES:
+    if ros.wheel_topic is not None and wheel_type not in WHEEL_TYPES:
         log("FATAL", f"wheel_type {wheel_type}: the ROS 2 node reads {list(WHEEL_TYPES)}")
         return 2
     core = NodeCore(
@@ -76,7 +76,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     participant = DomainParticipant(domain)
     scans = dds.subscribe(participant, ros.scan_topic, LaserScan, dds.scan_qos(core.scan_queue))
-    wheels = dds.subscribe(participant, ros.wheel_topic, TYPES[wheel_type], dds.WHEEL_QOS)
+    wheels = None  # a LiDAR-only robot (ros.wheel_topic: null): scans alone
+    if ros.wheel_topic is not None:
+        wheels = dds.subscribe(participant, ros.wheel_topic, TYPES[wheel_type], dds.WHEEL_QOS)
     resets = (
         dds.subscribe(participant, ros.reset_topic, Empty, dds.RESET_QOS)
         if ros.reset_topic
@@ -107,13 +109,13 @@ def main(argv: list[str] | None = None) -> int:
     log(
         "INFO",
         f"bundle {parameters['bundle']} ({detector.spec.method}, robot {robot.name}), domain "
-        f"{domain}: scans on {ros.scan_topic}, wheels on {ros.wheel_topic} ({wheel_type}), "
+        f"{domain}: scans on {ros.scan_topic}, {wheels_line(ros, wheel_type)}, "
         f"resets on {ros.reset_topic}; publishing {', '.join(outputs)}",
     )
     status = 0
     while not stopping:
         waitset.wait(duration(seconds=POLL_S))
-        for message in dds.take(wheels, 100):
+        for message in dds.take(wheels, 100) if wheels is not None else ():
             core.on_wheel(message, stamp_ns(message) if hasattr(message, "header") else None)
         if resets is not None and dds.take(resets, 100):
             core.on_reset()
