@@ -1,11 +1,14 @@
 """Fragmented scans (a Pilz PSENscan's 6 LaserScan messages per revolution) and LiDAR-only robots:
-assembly, the importer on a bag written like the scanner's, and svae_uni trained on it."""
+assembly, the importer on a bag written like the scanner's, svae_uni trained on it, and its bundle,
+which takes the ranges alone."""
 
 from __future__ import annotations
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
+from bundle_factory import make_toy_bundle
 from psenscan_factory import (
     REVOLUTION_NS,
     fragments,
@@ -18,6 +21,7 @@ from svae_lab.data.importers.rosbag import import_bags
 from svae_lab.data.ros_messages import BagError
 from svae_lab.data.runlog import read_dataset
 from svae_lab.data.scan_fragments import ScanAssembler
+from svae_lab.deploy import Detector
 from svae_lab.feature_layout import x_l_names
 from svae_lab.robot import load_robot
 
@@ -104,12 +108,38 @@ def test_a_wheeled_robot_still_needs_its_wheel_topic(tmp_path):
         import_bags([bag], tmp_path / "d", wheeled)
 
 
+def test_a_bundle_takes_wheel_speeds_exactly_when_its_robot_has_them(tmp_path):
+    lidar_only = tmp_path / "lidar_only"
+    make_toy_bundle(lidar_only, ROBOT)
+    wheeled = tmp_path / "wheeled"
+    make_toy_bundle(wheeled, load_robot("terrasentia"))
+    detector = Detector(lidar_only, robot=ROBOT)
+    assert detector.spec.model.inputs == {"ranges": [None, ROBOT.n_beams]}
+    scan = revolution_ranges(0)
+    np.testing.assert_allclose(
+        detector.step(scan).probs, detector.predict_proba(scan[None])["probs"][0], atol=1e-6
+    )
+    with pytest.raises(ValueError, match=r"is LiDAR-only: its graph takes no wheel_speeds"):
+        detector.step(scan, 0.3, 0.3)
+    with pytest.raises(ValueError, match=r"predict_proba got wheel_speeds shape \(1, 2\)"):
+        detector.predict_proba(scan[None], np.zeros((1, 2)))
+    beams = np.full(load_robot("terrasentia").n_beams, 2.0)
+    with pytest.raises(ValueError, match=r"takes the wheel speeds; step got v_left=None"):
+        Detector(wheeled).step(beams)
+    with pytest.raises(ValueError, match=r"takes the wheel speeds; predict_proba got .* none"):
+        Detector(wheeled).predict_proba(beams[None])
+
+
 @pytest.mark.slow
-def test_a_lidar_only_robot_trains_svae_uni_for_an_epoch_on_assembled_scans(tmp_path, new_store):
-    """The issue's "done when": PSENscan-shaped bags → a dataset → svae_uni trains an epoch."""
+def test_a_lidar_only_robot_trained_on_assembled_scans_exports_and_predicts(tmp_path, new_store):
+    """The issue's "done when", exported: PSENscan-shaped bags → a dataset → svae_uni trains an
+    epoch → a bundle whose graph takes the ranges alone → predict equals the platform's own
+    test predictions of the run."""
     from mlflow.tracking import MlflowClient
 
-    from svae_lab.export import ExportError, export_run
+    from svae_lab.export import export_run
+    from svae_lab.parity import verify_parity
+    from svae_lab.predict import predict
     from svae_lab.train import compose_config, train
 
     classes = list(ROBOT.class_names)
@@ -130,6 +160,20 @@ def test_a_lidar_only_robot_trains_svae_uni_for_an_epoch_on_assembled_scans(tmp_
     assert 0.0 <= metrics["test/avg_acc"] <= 1.0
     client = MlflowClient(uri)
     (run,) = client.search_runs([client.get_experiment_by_name("svae_lab").experiment_id])
-    with pytest.raises(ExportError, match=r"'psenscan_rover' is LiDAR-only .* wheel_speeds"):
-        export_run(client, run.info.run_id, tmp_path / "bundle")
-    assert not (tmp_path / "bundle").exists()
+    spec = export_run(client, run.info.run_id, tmp_path / "bundle")
+    assert spec.model.inputs == {"ranges": [None, ROBOT.n_beams]} and not spec.wheel_speeds
+    assert spec.x_l == x_l_names(ROBOT)
+    parity = verify_parity(client, run.info.run_id, tmp_path / "bundle")
+    assert parity["n_steps"] > 0 and parity["argmax_agreement"] == 1.0
+    assert parity["max_abs_diff"] < 1e-5
+    assert parity["kappa"] == pytest.approx(parity["logged_kappa"], abs=1e-6)
+    summary = predict(tmp_path / "bundle", dataset, tmp_path / "preds.parquet", progress=False)
+    table = pq.read_table(tmp_path / "preds.parquet")
+    probs = np.stack(table.column("probs").to_numpy(zero_copy_only=False))
+    detector = Detector(tmp_path / "bundle")
+    for one in read_dataset(dataset, ROBOT).runs:  # predict's rows are the bundle's, speeds unread
+        rows = table.column("run_id").to_numpy(zero_copy_only=False) == one.run_id
+        np.testing.assert_allclose(
+            probs[rows], detector.predict_proba(one.ranges)["probs"], atol=1e-6
+        )
+    assert summary["raw"]["n_steps"] == int((table.column("label").to_numpy() >= 0).sum())
