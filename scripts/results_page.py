@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"{args.report / 'report.md'}: no section {missing[0]!r}")
     stamp = f"Machine: {cpu_name()}, 2 cores, no GPU; PyTorch 2.13.0 (CPU)."
     if args.wall:
-        stamp += f" `make reproduce` took {args.wall} of wall time."
+        stamp += f" Wall time of `make reproduce`: {args.wall}."
     text = INTRO + "## The sweep\n\n" + header_table(report) + "\n" + stamp + "\n\n"
     text += "\n".join(found[head] for head in SECTIONS)
     args.out.write_text(text)
