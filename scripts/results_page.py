@@ -50,7 +50,11 @@ def sections(report: str) -> dict[str, str]:
     for part in parts:
         for head in SECTIONS:
             if part.startswith(head):
-                lines = [line for line in part.splitlines() if not line.startswith("![")]
+                lines = [  # the report's figures and its links to its own files stay there
+                    line
+                    for line in part.splitlines()
+                    if not line.startswith(("![", "Files: ", "Every run of the sweep"))
+                ]
                 found[head] = "\n".join(lines).strip() + "\n"
     return found
 
@@ -94,9 +98,11 @@ def readme_table(readme: Path, report_dir: Path, report: str, stamp: str) -> Non
     rows = [line for line in table.splitlines() if line.startswith("|")]
     facts = dict(re.findall(r"^\| ([^|]+?) \| (.+?) \|$", header_table(report), flags=re.M))
     held = re.search(r"(\d+ of \d+) findings hold", report)
+    reported = re.search(r"report (\S+ \S+) UTC", facts.get("date", ""))  # one date: the report's
     lines = [
         "<!-- table1 begin -->",
-        f"Git commit {facts.get('git commit', 'unknown')}; {facts.get('date', '')}. {stamp}",
+        f"Git commit {facts.get('git commit', 'unknown')}, {reported.group(1) if reported else ''}"
+        f" UTC. {stamp}",
         "",
         *rows,
         "| SVAE, paper (field data) | 98.94 | 82.19 | 58.45 | 88.42 | 82.00 | 0.840 | 10 |",
