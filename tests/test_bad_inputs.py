@@ -195,7 +195,7 @@ def system_rate_other_than_the_robot(tmp_path):
     return _info_with(tmp_path, system_rate_hz=10.0)
 
 
-# ---- files that cannot be decoded (issue 30) ---------------------------------------------------
+# ---- files that cannot be decoded -------------------------------------------------------------
 
 
 LATIN_1 = '{"robot": "terrasentia", "note": "Feld S\u00fcd"}\n'.encode("latin-1")
@@ -372,7 +372,7 @@ CASES = [
     (step_count_as_string, r"dataset.json: field 'runs', run 'run_000': '20' steps"),
     (run_id_escaping_the_folder, r"dataset.json: field 'runs': run id '../run_000' is not a plain"),
     (system_rate_other_than_the_robot, r"field 'system_rate_hz' is 10.0 but robot 'terrasentia'"),
-    # issue 30 item 4: a file that cannot be decoded is named, with why
+    # a file that cannot be decoded is named, with why
     (dataset_json_not_utf8, r"ds/dataset.json: line 1: not UTF-8 text \(byte 0xfc at offset 40\)"),
     (dataset_json_a_symlink_loop, r"ds/dataset.json: cannot be read \(a loop of symlinks\)"),
     (run_file_a_symlink_loop, r"runs/run_001.parquet: cannot be read \(a loop of symlinks\)"),
@@ -389,7 +389,7 @@ CASES = [
     (seed_not_a_number, r"seed: 'abc' is not an integer"),
     (zero_epochs, r"trainer.max_epochs: 0, expected a positive integer"),
     (all_steps_as_test_fraction, r"data.test_fraction: 1.0, expected a fraction strictly between"),
-    # issue 30 item 3: no number may be nan or inf, and each key is in its range, when composed
+    # no number may be nan or inf, and each key is in its range, when composed
     (infinite_alpha_factor, r"model.loss.alpha_factor: inf, expected a finite number"),
     (nan_range_noise, r"data.range_noise: nan, expected a finite number"),
     (infinite_robot_range, r"robot.lidar.range_max_m: inf, expected a finite number"),
