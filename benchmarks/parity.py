@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from svae_lab.evaluation.confusion import scores
+
 PROTOCOLS = {
     "reference": ["experiment=reference"],
     "paper": ["experiment=paper"],
@@ -117,17 +119,11 @@ def episode_confusions(run_index, y, predicted, n_classes: int) -> tuple[np.ndar
     return classes, counts
 
 
-def scores(confusion: np.ndarray) -> np.ndarray:
-    """(..., C, C) counts → (..., C + 2): recall of each class (%), their mean (%), kappa."""
-    confusion = confusion.astype(np.float64)
-    recall = np.diagonal(confusion, axis1=-2, axis2=-1) / confusion.sum(-1)
-    total = confusion.sum((-2, -1))
-    observed = np.diagonal(confusion, axis1=-2, axis2=-1).sum(-1) / total
-    expected = (confusion.sum(-1) * confusion.sum(-2)).sum(-1) / total**2
-    kappa = (observed - expected) / (1 - expected)
-    return np.concatenate(
-        [100 * recall, 100 * np.nanmean(recall, -1, keepdims=True), kappa[..., None]], -1
-    )
+def table_row(confusion: np.ndarray) -> np.ndarray:
+    """(C, C) counts → (C + 2,): recall of each class (%), their mean (%), kappa, by the
+    platform's own scores (`svae_lab.evaluation.confusion.scores`)."""
+    result = scores(confusion)
+    return np.r_[100 * result["recall"], 100 * result["avg_acc"], result["kappa"]]
 
 
 def bootstrap(runs: list[dict], rng: np.random.Generator) -> np.ndarray:
@@ -139,12 +135,14 @@ def bootstrap(runs: list[dict], rng: np.random.Generator) -> np.ndarray:
         members = np.flatnonzero(classes == c)
         picks.append(members[rng.integers(0, len(members), (N_BOOTSTRAP, len(members)))])
     picks = np.concatenate(picks, axis=1)  # (N_BOOTSTRAP, E)
-    per_seed = [scores(run["episodes"][1][picks].sum(axis=1)) for run in runs]
+    per_seed = [
+        [table_row(matrix) for matrix in run["episodes"][1][picks].sum(axis=1)] for run in runs
+    ]
     return np.mean(per_seed, axis=0)
 
 
 def summarise(name: str, runs: list[dict], rng: np.random.Generator) -> dict:
-    per_seed = np.array([scores(run["episodes"][1].sum(axis=0)) for run in runs])  # (S, C + 2)
+    per_seed = np.array([table_row(run["episodes"][1].sum(axis=0)) for run in runs])  # (S, C+2)
     low, high = np.percentile(bootstrap(runs, rng), [2.5, 97.5], axis=0)
     return {"name": name, "per_seed": per_seed, "low": low, "high": high,
             "epochs": [run["epoch"] for run in runs]}  # fmt: skip

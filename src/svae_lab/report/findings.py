@@ -188,8 +188,10 @@ def add_findings(doc, client, groups, table, class_names: list[str]) -> None:
         artifacts = figures.Artifacts(client, Path(scratch))
         confusions = {}
         for group in groups:
+            if group.label != "pca_mlr":  # the one claim on a matrix
+                continue
             percent = seed_confusions(group, artifacts, class_names)[0]
-            if group.label == "pca_mlr" and len(percent):  # the one claim on a matrix
+            if len(percent):
                 confusions[group.label] = percent.mean(axis=0)
     doc.add(
         "### Findings of the paper on this sweep",

@@ -50,16 +50,22 @@ def best_per_column(mean: np.ndarray) -> np.ndarray:
     return np.isclose(mean, top, rtol=0.0, atol=1e-12) & ~np.isnan(mean)
 
 
+def seed_values(group: Group, class_names: list[str]) -> np.ndarray:
+    """(S, C + 2) Table 1's values of each counted seed: accuracy per class and average in %,
+    then kappa."""
+    keys = [f"test/acc/{name}" for name in class_names] + ["test/avg_acc", "test/kappa"]
+    scale = np.array([100.0] * (len(class_names) + 1) + [1.0])
+    values = np.array([[run.metrics[key] for key in keys] for run in group.counted])
+    return values.reshape(len(group.counted), len(keys)) * scale
+
+
 def results_table(
     groups: list[Group], class_names: list[str], ddof: int, corner: str = "method"
 ) -> Table:
     """Paper Table 1: per-class accuracy and average in %, Cohen's kappa, over seeds."""
-    keys = [f"test/acc/{name}" for name in class_names] + ["test/avg_acc", "test/kappa"]
-    scale = np.array([100.0] * (len(class_names) + 1) + [1.0])
     mean, std = [], []
     for group in groups:
-        values = np.array([[run.metrics[key] for key in keys] for run in group.counted])
-        m, s = mean_std(values.reshape(len(group.counted), len(keys)) * scale, ddof)
+        m, s = mean_std(seed_values(group, class_names), ddof)
         mean.append(m)
         std.append(s)
     mean, std = np.array(mean), np.array(std)
@@ -79,20 +85,18 @@ def results_table(
 def worst_seed_table(groups: list[Group], class_names: list[str], corner: str = "method") -> Table:
     """Table 1's columns at each row's worst seed (lowest accuracy or kappa), with that seed,
     so that a collapsed seed shows without opening MLflow."""
-    keys = [f"test/acc/{name}" for name in class_names] + ["test/avg_acc", "test/kappa"]
-    scale = np.array([100.0] * (len(class_names) + 1) + [1.0])
+    n_columns = len(class_names) + 2
     worst = []
     for group in groups:
-        values = np.array([[run.metrics[key] for key in keys] for run in group.counted])
-        values = values.reshape(len(group.counted), len(keys)) * scale
-        worst.append(np.nanmin(values, axis=0) if len(values) else np.full(len(keys), np.nan))
+        values = seed_values(group, class_names)
+        worst.append(np.nanmin(values, axis=0) if len(values) else np.full(n_columns, np.nan))
     return Table(
         title="Worst seed of each row: the lowest accuracy per class, average (%) and kappa",
         corner=corner,
         columns=[*(name.replace("_", " ") for name in class_names), "average", "kappa"],
         rows=[group.label for group in groups],
         mean=np.array(worst),
-        std=np.full((len(groups), len(keys)), np.nan),
+        std=np.full((len(groups), n_columns), np.nan),
         digits=[1] * (len(class_names) + 1) + [3],
         n=[len(group.counted) for group in groups],
     )
