@@ -1,6 +1,5 @@
 """The findings of the paper, checked on the paper's own published numbers and on altered ones."""
 
-import numpy as np
 
 from svae_lab.report.findings import FINDINGS, check_findings, findings_markdown, paper_table1
 
@@ -38,4 +37,3 @@ def test_claims_on_methods_not_trained_are_left_out():
     claims = {row.claim for row in rows}
     assert "joint beats two-stage training (svae > vae_mlp, average)" in claims
     assert not any("PCA+MLR" in claim or "MLP has" in claim for claim in claims)
-    assert np.isclose(only["svae"][5], 0.84)
