@@ -46,9 +46,11 @@ def test_balancing_follows_the_rules(setup_module_for_robot):
     robot, _, dm = setup_module_for_robot
     counts = dm.train_class_counts()
     raw = np.bincount(dm.train_split.y, minlength=robot.n_classes)
+    assert dm.settings.undersampling == "stride"  # the default: every k-th step, k = 1 / keep
     for label, name in enumerate(robot.class_names):
         rule = robot.balance[name]
-        assert counts[name] == max(1, round(rule.keep * raw[label])) * rule.copies
+        kept = -(-raw[label] // round(1 / rule.keep)) if rule.keep < 1 else raw[label]  # ceil
+        assert counts[name] == kept * rule.copies
     assert dm.n_train == sum(counts.values())
     # the test set is never balanced: every labelled step of the test runs, once
     assert sum(len(b["y"]) for b in dm.test_dataloader()) == len(dm.test_split)

@@ -69,8 +69,8 @@ def limit_threads(threads: int) -> threadpool_limits:
     OpenMP pools of numpy, SciPy and scikit-learn (threadpoolctl), which otherwise start one
     thread per core in every parallel job, and OpenBLAS threads spin while they wait: parallel
     jobs oversubscribed the cores (docs/results/benchmarks.md#training-throughput). Returns
-    threadpoolctl's
-    limiter, whose `restore_original_limits()` gives the BLAS and OpenMP pools back their sizes."""
+    threadpoolctl's limiter, whose `restore_original_limits()` gives the BLAS and OpenMP pools
+    back their sizes."""
     torch.set_num_threads(threads)
     return threadpool_limits(threads)
 
