@@ -4,8 +4,8 @@
                                              [sector_features=mean|authors_flags]
 
 The calibration protocol (docs/simulator.md#calibration-protocol): the simulator is tuned only with
-what this script prints and the physics tests (tests/test_simulate.py), never with the learned
-methods, which are its test. It generates (or reuses) the benchmark, splits it by run as
+what this script prints and the physics tests (tests/unit/simulate/test_simulate.py), never with the
+learned methods, which are its test. It generates (or reuses) the benchmark, splits it by run as
 training does (`split_runs(..., seed=0)`), and prints
 
 1. the physics per class, as the sensors show it: how close the nearest return ahead is, how
@@ -45,15 +45,15 @@ from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 from tqdm import tqdm
 
+from svae_lab.core.feature_layout import SECTOR_FEATURES
+from svae_lab.core.robot import load_robot
 from svae_lab.data.features import authors_clearance_flags, run_features
 from svae_lab.data.runlog import read_dataset
 from svae_lab.data.splits import split_runs
 from svae_lab.evaluation.confusion import percent_predicted_by_actual
-from svae_lab.feature_layout import SECTOR_FEATURES
-from svae_lab.robot import load_robot
 from svae_lab.simulate.benchmark import ensure_benchmark, generate_runs
-from svae_lab.simulate.config import load_simulator
 from svae_lab.simulate.motion import encoder_quantum
+from svae_lab.simulate.simulator_config import load_simulator
 
 PAPER_CLASSES = ["normal", "row_collision", "untraversable_obstacle", "traversable_obstacle"]
 # Paper, appendix A, "Confusion matrix for PCA+MLR": rows predicted, columns actual, % of actual.

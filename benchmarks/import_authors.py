@@ -35,9 +35,9 @@ import pyarrow as pa
 import pyarrow.csv as pa_csv
 from tqdm import tqdm
 
+from svae_lab.core.robot import load_robot
 from svae_lab.data.importers.authors import AUTHORS_TO_PAPER_LABEL
 from svae_lab.data.runlog import Dataset, read_dataset
-from svae_lab.robot import load_robot
 from svae_lab.simulate.benchmark import ensure_benchmark
 
 REPO = Path(__file__).resolve().parents[1]

@@ -45,25 +45,25 @@ import numpy as np
 import onnxruntime as ort
 import torch
 
-from svae_lab.builders import build_model
+from svae_lab.core.feature_layout import FeatureStats
+from svae_lab.core.robot import RobotConfig, load_robot
 from svae_lab.data.bag_writer import write_bag
 from svae_lab.data.features import run_features
 from svae_lab.deploy import Detector
 from svae_lab.deploy.bundle import read_spec
 from svae_lab.deploy.decision import DecisionState
 from svae_lab.deploy.detector import check_scans
-from svae_lab.deploy.graph import DetectorGraph
-from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.deploy.spec import DetectorSpec, Source
-from svae_lab.deploy.writer import write_bundle
-from svae_lab.feature_layout import FeatureStats
+from svae_lab.export.bundle_writer import write_bundle
+from svae_lab.export.graph import DetectorGraph
+from svae_lab.export.preprocessing import Preprocessing
 from svae_lab.models.task import TaskSpec
-from svae_lab.robot import RobotConfig, load_robot
 from svae_lab.ros.demo import ros_unavailable, run_demo
 from svae_lab.simulate.benchmark import generate_runs
-from svae_lab.simulate.config import load_simulator
 from svae_lab.simulate.drive import simulate_run
+from svae_lab.simulate.simulator_config import load_simulator
 from svae_lab.train import compose_config
+from svae_lab.training.builders import build_model
 
 WARMUP = 300
 STEP_RATIO_TARGET = 0.25

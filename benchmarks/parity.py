@@ -70,15 +70,15 @@ def run_one(overrides: list[str], seed: int) -> dict:
     import lightning as L
     import torch
 
-    from svae_lab.builders import (
+    from svae_lab.core.robot import load_robot
+    from svae_lab.train import compose_config
+    from svae_lab.training.builders import (
         build_datamodule,
         build_model,
         build_task,
         build_trainer,
         limit_threads,
     )
-    from svae_lab.robot import load_robot
-    from svae_lab.train import compose_config
 
     cfg = compose_config(["model=svae", f"seed={seed}", "trainer.enable_progress_bar=false",
                           *overrides])  # fmt: skip

@@ -14,9 +14,9 @@ import resource
 import sys
 import time
 
+from svae_lab.core.robot import load_robot
 from svae_lab.data.datamodule import FieldDataModule
 from svae_lab.data.runlog import read_dataset
-from svae_lab.robot import load_robot
 from svae_lab.simulate.benchmark import ensure_benchmark
 
 

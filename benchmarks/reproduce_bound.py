@@ -32,9 +32,9 @@ import time
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from svae_lab.builders import build_datamodule, build_model, build_task, planned_epochs
-from svae_lab.robot import load_robot
+from svae_lab.core.robot import load_robot
 from svae_lab.train import compose_config
+from svae_lab.training.builders import build_datamodule, build_model, build_task, planned_epochs
 
 METHODS = ("svae_uni", "mlp", "vae_mlp", "svae", "pca_mlr")
 BATCH = 64

@@ -24,11 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
+from svae_lab.core.robot import load_robot
 from svae_lab.deploy.bundle import read_spec
-from svae_lab.robot import load_robot
 from svae_lab.ros2.demo import run_demo, steps_of
-from svae_lab.simulate.config import load_simulator
 from svae_lab.simulate.drive import simulate_run
+from svae_lab.simulate.simulator_config import load_simulator
 
 TARGET_P99_MS = 2.0
 

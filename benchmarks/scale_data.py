@@ -47,9 +47,9 @@ def peak_rss_mib() -> float:
 
 def datasets(scale: int) -> list[tuple[str, Path, float | None]]:
     """(label, root, simulation seconds or None when cached) of the default and scaled data."""
-    from svae_lab.robot import load_robot
+    from svae_lab.core.robot import load_robot
     from svae_lab.simulate.benchmark import benchmark_dir, ensure_benchmark
-    from svae_lab.simulate.config import load_simulator
+    from svae_lab.simulate.simulator_config import load_simulator
 
     robot, default = load_robot("terrasentia"), load_simulator("default")
     scaled = dataclasses.replace(default, name=f"default_x{scale}", n_runs=default.n_runs * scale)
@@ -68,10 +68,10 @@ def read_times(root: Path, fresh_cache: bool, in_memory: bool) -> dict[str, floa
     and (`in_memory`) to `read_dataset` the run logs into float32 arrays."""
     import numpy as np
 
+    from svae_lab.core.robot import load_robot
     from svae_lab.data.features import scan_features
     from svae_lab.data.runlog import read_dataset
     from svae_lab.data.scan_cache import CACHE_DIR, ScanStore, ensure_scan_cache
-    from svae_lab.robot import load_robot
 
     robot, times = load_robot("terrasentia"), {}
     if fresh_cache:
@@ -102,10 +102,10 @@ def train_one_epoch(root: str, threads: int, overrides: list[str]) -> dict:
     import torch
     from lightning.pytorch.callbacks import Callback
 
-    from svae_lab.allocator import reuse_freed_memory
-    from svae_lab.builders import build_datamodule, build_model, build_task, build_trainer
-    from svae_lab.robot import load_robot
+    from svae_lab.core.robot import load_robot
     from svae_lab.train import compose_config
+    from svae_lab.training.allocator import reuse_freed_memory
+    from svae_lab.training.builders import build_datamodule, build_model, build_task, build_trainer
 
     cfg = compose_config(
         ["model=svae", f"data.path={root}", "trainer.max_epochs=1", "seed=0", *overrides]

@@ -26,11 +26,11 @@ import time
 
 import torch
 
-from svae_lab.allocator import reuse_freed_memory
-from svae_lab.builders import build_datamodule, build_task
+from svae_lab.core.robot import load_robot
 from svae_lab.models.svae_uni.lightning_model import SVAEUni
-from svae_lab.robot import load_robot
 from svae_lab.train import compose_config
+from svae_lab.training.allocator import reuse_freed_memory
+from svae_lab.training.builders import build_datamodule, build_task
 
 WARMUP = 2
 

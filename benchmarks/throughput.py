@@ -56,9 +56,9 @@ class Worker:
     """One process's side: the data once, then the loop it times (platform or bare) on request."""
 
     def __init__(self, loop: str, overrides: list[str]):
-        from svae_lab.builders import build_datamodule, build_task
-        from svae_lab.robot import load_robot
+        from svae_lab.core.robot import load_robot
         from svae_lab.train import compose_config
+        from svae_lab.training.builders import build_datamodule, build_task
 
         self.loop, self.overrides = loop, overrides
         # Model keys exist only in their method's config; the data and robot ones apply here.
@@ -67,7 +67,7 @@ class Worker:
         self.datamodule = build_datamodule(self.base, robot)
         self.datamodule.setup()
         if loop == "platform" and self.base.reuse_freed_memory:  # as train() does, after setup
-            from svae_lab.allocator import reuse_freed_memory
+            from svae_lab.training.allocator import reuse_freed_memory
 
             reuse_freed_memory()
         self.task = build_task(robot, self.datamodule)
@@ -78,7 +78,7 @@ class Worker:
         return compose_config([f"model={method}", *self.overrides])
 
     def model(self, cfg):
-        from svae_lab.builders import build_model
+        from svae_lab.training.builders import build_model
 
         return build_model(cfg, self.task)
 
@@ -98,7 +98,7 @@ class Worker:
         from lightning.pytorch.callbacks import Callback
         from omegaconf import OmegaConf
 
-        from svae_lab.builders import progress_callbacks
+        from svae_lab.training.builders import progress_callbacks
 
         starts: list[float] = []
 

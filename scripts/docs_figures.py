@@ -94,11 +94,11 @@ def table1(out: Path, table: Path) -> Path:
 
 def timeline(out: Path, epochs: int = 80) -> Path:
     """Train, export and stream: the Detector's raw classes and held decisions on a test run."""
+    from svae_lab.core.robot import load_robot
     from svae_lab.data.runlog import read_dataset
     from svae_lab.data.splits import split_runs
     from svae_lab.deploy import Detector
     from svae_lab.figures.timeline import plot_timeline
-    from svae_lab.robot import load_robot
 
     with tempfile.TemporaryDirectory(prefix="svae_lab-docs-") as scratch:
         work = Path(scratch)

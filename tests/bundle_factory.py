@@ -6,14 +6,14 @@ from pathlib import Path
 
 import torch
 
+from svae_lab.core.feature_layout import FeatureStats
+from svae_lab.core.robot import RobotConfig
 from svae_lab.deploy.decision import DecisionSettings
-from svae_lab.deploy.graph import DetectorGraph
-from svae_lab.deploy.preprocessing import Preprocessing
 from svae_lab.deploy.spec import Source
-from svae_lab.deploy.writer import write_bundle
-from svae_lab.feature_layout import FeatureStats
+from svae_lab.export.bundle_writer import write_bundle
+from svae_lab.export.graph import DetectorGraph
+from svae_lab.export.preprocessing import Preprocessing
 from svae_lab.models.svae.torch_model import SVAENetwork
-from svae_lab.robot import RobotConfig
 
 
 def toy_graph(robot: RobotConfig, seed: int = 0, mean: float = 0.2) -> DetectorGraph:

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from svae_lab.robot import load_robot
+from svae_lab.core.robot import load_robot
 from svae_lab.simulate.benchmark import ensure_benchmark
-from svae_lab.simulate.config import load_simulator
+from svae_lab.simulate.simulator_config import load_simulator
 
 
 @pytest.fixture(autouse=True)
@@ -21,7 +21,7 @@ def _lightning_as_a_run_sets_it() -> Iterator[None]:
     out (`builders.quiet_lightning`); pytest resets warning filters for every test, so they are
     set again for each one whose session has loaded Lightning. Other warnings still show."""
     if "lightning" in sys.modules:
-        from svae_lab.builders import quiet_lightning
+        from svae_lab.training.builders import quiet_lightning
 
         quiet_lightning()
     yield
@@ -47,8 +47,8 @@ def new_store(tmp_path_factory: pytest.TempPathFactory) -> Callable[[Path], str]
 
     The first open of a new SQLite store runs MLflow's whole chain of schema migrations, seconds
     of CPU every time; this makes one such store per session, by MLflow's own first open, and
-    copies it. A test about that first open (tests/test_sweep_bookkeeping.py: two sweeps start
-    together on a new store) leaves the store to MLflow instead.
+    copies it. A test about that first open (tests/unit/training/test_sweep_bookkeeping.py: two
+    sweeps start together on a new store) leaves the store to MLflow instead.
     """
     from mlflow.tracking import MlflowClient
 

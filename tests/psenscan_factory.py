@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import yaml
 
+from svae_lab.core.paths import CONF_DIR
+from svae_lab.core.robot import RobotConfig
 from svae_lab.data.bag_writer import BAG_START_NS, FRAME_ID, write_messages
 from svae_lab.data.ros_messages import LABEL_TYPE, SCAN_TYPE
-from svae_lab.paths import CONF_DIR
-from svae_lab.robot import RobotConfig
 
 STARTS_DEG = (-137.5, -87.5, -37.5, 12.5, 62.5, 112.5)  # the PSENscan's fragments
 SIZES = (500, 500, 500, 500, 500, 250)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from svae_lab.core.robot import RobotConfig
 from svae_lab.data.runlog import DatasetInfo, RunLog, write_dataset
-from svae_lab.robot import RobotConfig
 
 
 def make_run(robot: RobotConfig, run_id: str, n_steps: int, seed: int) -> RunLog:

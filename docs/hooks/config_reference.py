@@ -1,5 +1,5 @@
 """The configuration reference page, generated from the structured configs and the YAML of
-the package's config tree (`src/svae_lab/conf/`, `svae_lab.paths.CONF_DIR`).
+the package's config tree (`src/svae_lab/conf/`, `svae_lab.core.paths.CONF_DIR`).
 
     python docs/hooks/config_reference.py > /tmp/configuration.md   # the page on its own
     mkdocs build                                                    # the hook adds it to the site
@@ -28,18 +28,18 @@ import yaml
 ROOT = Path(__file__).resolve().parents[2]
 PAGE = "reference/configuration.md"
 
-# Schemas the config loader applies without Hydra's store (svae_lab.config.load_config).
-LOADER_SCHEMAS = {"simulate": "svae_lab.simulate.config:SimulatorConfig"}
+# Schemas the config loader applies without Hydra's store (svae_lab.core.config.load_config).
+LOADER_SCHEMAS = {"simulate": "svae_lab.simulate.simulator_config:SimulatorConfig"}
 # Nodes inside an option whose type is a dataclass of their own.
 NODE_SCHEMAS = {"model.loss": "svae_lab.models.losses:LossConfig"}
 # Modules whose import registers the Hydra config store's schemas.
-REGISTERING = ("svae_lab.data.datamodule", "svae_lab.tracking")
+REGISTERING = ("svae_lab.data.datamodule", "svae_lab.tracking.store")
 # Groups whose keys are the arguments of a class the code builds from them.
 GROUP_TARGETS = {"trainer": "lightning.Trainer"}
 
 
 def conf_dir() -> Path:
-    from svae_lab.paths import CONF_DIR
+    from svae_lab.core.paths import CONF_DIR
 
     return Path(CONF_DIR)
 

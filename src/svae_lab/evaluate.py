@@ -30,18 +30,18 @@ from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from svae_lab import tracking
-from svae_lab.builders import build_datamodule, limit_threads, thread_count
+from svae_lab.core.feature_layout import FeatureStats
+from svae_lab.core.paths import CONF_DIR
+from svae_lab.core.robot import RobotConfig, load_robot
 from svae_lab.data.runlog import RunLog
 from svae_lab.evaluation.corruptions import check_fault
-from svae_lab.evaluation.robustness import score_under_fault
+from svae_lab.evaluation.fault_scores import score_under_fault
 from svae_lab.evaluation.scoring import EvaluationSettings
-from svae_lab.feature_layout import FeatureStats
 from svae_lab.models.networks import read_network
-from svae_lab.paths import CONF_DIR
 from svae_lab.report.robustness import ROLE
 from svae_lab.report.runs import RunRecord, group_runs, load_sweep, sweep_class_names
-from svae_lab.robot import RobotConfig, load_robot
+from svae_lab.tracking import store as tracking
+from svae_lab.training.builders import build_datamodule, limit_threads, thread_count
 
 
 def _download(client: MlflowClient, run_id: str, name: str, scratch: Path) -> Path:

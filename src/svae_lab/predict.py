@@ -10,14 +10,14 @@ bundle's robot. The Parquet file has one row per step: `run_id`, `step`, `t`, `p
 `label` (-1: unlabelled). Where labels exist it prints, and writes beside the Parquet file as
 `<out>.metrics.json`, the report's scores of the raw classes (kappa, per-class accuracy,
 confusion normalised per actual class) and the same of the held decisions. Both files are
-written whole and renamed into place (`svae_lab.outputs.replace_files`), so a reader finds the
+written whole and renamed into place (`svae_lab.core.outputs.replace_files`), so a reader finds the
 old pair or the new one, never a half-written file; where DATA has no labels, a metrics file of
 an earlier prediction to the same `--out` is removed, so no scores of other data stay beside the
 new predictions. An `--out` that is a folder, or is or lies inside BUNDLE or DATA, is refused
 before anything is read (exit status 2); a failed write (a full disk) exits with 1.
 
 With DATA given it needs numpy, ONNX Runtime, pyarrow and tqdm, not torch, Lightning, MLflow or
-Hydra (tests/test_deploy_imports.py), so it runs where the detector runs.
+Hydra (tests/unit/deploy/test_deploy_imports.py), so it runs where the detector runs.
 """
 
 from __future__ import annotations
@@ -33,15 +33,15 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from tqdm import tqdm
 
-from svae_lab.cli import run_command
-from svae_lab.config_error import ConfigError
+from svae_lab.core.cli import run_command
+from svae_lab.core.config_error import ConfigError
+from svae_lab.core.outputs import check_file_output, replace_files
 from svae_lab.data.dataset_json import first_mismatch
 from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, read_info, read_runs
 from svae_lab.deploy.bundle import BundleError, DetectorSpec, read_spec
 from svae_lab.deploy.decision import decide
 from svae_lab.deploy.detector import Detector, ScanError
 from svae_lab.evaluation.confusion import percent_predicted_by_actual, scores
-from svae_lab.outputs import check_file_output, replace_files
 
 CHUNK = 4096  # scans per ONNX Runtime call: large enough to amortise the call, small in memory
 
@@ -192,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
     def run() -> str:
         data = args.data
         if data is None:  # the simulator and robot configs: not needed with a dataset
-            from svae_lab.robot import load_robot
+            from svae_lab.core.robot import load_robot
             from svae_lab.simulate.benchmark import ensure_benchmark
 
             robot = load_robot(read_spec(args.bundle).robot.name)

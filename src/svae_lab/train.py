@@ -28,9 +28,17 @@ import lightning as L
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig, OmegaConf
 
-from svae_lab.allocator import release_freed_memory, reuse_freed_memory
-from svae_lab.artifacts import write_artifacts
-from svae_lab.builders import (
+from svae_lab.core.config import ConfigError
+from svae_lab.core.outputs import OutputError, WriteError, writing
+from svae_lab.core.paths import CONF_DIR
+from svae_lab.core.robot import load_robot
+from svae_lab.data.runlog import RunLogError
+from svae_lab.evaluation.run_scores import run_test_scores
+from svae_lab.tracking.stale_runs import close_stale_runs
+from svae_lab.tracking.store import RunRecord, artifact_location
+from svae_lab.training.allocator import release_freed_memory, reuse_freed_memory
+from svae_lab.training.artifacts import write_artifacts
+from svae_lab.training.builders import (
     RunLogger,
     build_datamodule,
     build_model,
@@ -41,17 +49,9 @@ from svae_lab.builders import (
     method_name,
     thread_count,
 )
-from svae_lab.config import ConfigError
-from svae_lab.config_checks import check_config
-from svae_lab.data.runlog import RunLogError
-from svae_lab.evaluation.run_scores import run_test_scores
-from svae_lab.outputs import OutputError, WriteError, writing
-from svae_lab.paths import CONF_DIR
-from svae_lab.robot import load_robot
-from svae_lab.stale_runs import close_stale_runs
-from svae_lab.sweep import sweep_record
-from svae_lab.sweep_progress import progress_line
-from svae_lab.tracking import RunRecord, artifact_location
+from svae_lab.training.config_checks import check_config
+from svae_lab.training.sweep import sweep_record
+from svae_lab.training.sweep_progress import progress_line
 
 FAILED_NOTE = "; the MLflow run is marked FAILED"
 

@@ -18,7 +18,7 @@ seed: 0
 # Intra-op threads per job; null shares the machine's cores among the parallel jobs of a sweep.
 threads: null
 # Keep freed memory in the process (glibc) instead of page-faulting svae_uni's 62 MB gradients
-# afresh every step; same results, faster svae_uni steps, more peak memory (svae_lab/allocator.py).
+# afresh every step; same results, faster svae_uni steps, more peak memory (svae_lab/training/allocator.py).
 reuse_freed_memory: true
 # Training budget per method, in epochs, overriding trainer.max_epochs (e.g. {svae_uni: 10}).
 epochs_by_method: {}
@@ -53,4 +53,4 @@ hydra:
     subdir: ${hydra.job.num}-${hydra:runtime.choices.model}-seed${seed}
   callbacks:
     mlflow_sweep:
-      _target_: svae_lab.sweep.SweepCallback
+      _target_: svae_lab.training.sweep.SweepCallback

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
+from svae_lab.core.robot import RobotConfig
 from svae_lab.data.ros_messages import BagError, where
 from svae_lab.data.run_checks import first_row
-from svae_lab.robot import RobotConfig
 
 
 def align_wheels(

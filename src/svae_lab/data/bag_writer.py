@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from svae_lab.config import ConfigError
+from svae_lab.core.config import ConfigError
+from svae_lab.core.robot import RobotConfig
 from svae_lab.data.ros_messages import (
     LABEL_TYPE,
     RESET_TYPE,
@@ -34,7 +35,6 @@ from svae_lab.data.ros_messages import (
     normalise_type,
 )
 from svae_lab.data.runlog import RunLog
-from svae_lab.robot import RobotConfig
 
 BAG_START_NS = 1_577_836_800 * 1_000_000_000
 FRAME_ID = "laser"

@@ -3,7 +3,7 @@
     python -m svae_lab.data.importers rosbag BAG... DEST --robot terrasentia [--labels CSV]
 
 One bag is one run: a ROS 1 `.bag` file, or a ROS 2 bag folder (sqlite3 or mcap). The topics and
-fields come from the robot config's `ros.*` keys (`svae_lab.robot.RosConfig`):
+fields come from the robot config's `ros.*` keys (`svae_lab.core.robot.RosConfig`):
 - Scans: `sensor_msgs/LaserScan` on `ros.scan_topic`, read per REP 117: +inf (or a finite value
   above `range_max`) is no return and stays +inf; -inf (or a finite value below `range_min`) is
   an object too close to measure and becomes `range_min`; NaN is an invalid measurement and is
@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from svae_lab.core.robot import RobotConfig
 from svae_lab.data.bag_wheels import align_wheels
 from svae_lab.data.ros_messages import (
     LABEL_TYPE,
@@ -57,7 +58,6 @@ from svae_lab.data.ros_messages import (
 )
 from svae_lab.data.runlog import UNLABELLED, RunLog
 from svae_lab.data.scan_fragments import AssembledScan, ScanAssembler
-from svae_lab.robot import RobotConfig
 
 
 @dataclass

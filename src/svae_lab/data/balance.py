@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from svae_lab.class_balance import ClassBalance, check_balance
-from svae_lab.config_error import ConfigError
+from svae_lab.core.class_balance import ClassBalance, check_balance
+from svae_lab.core.config_error import ConfigError
 
 UNDERSAMPLING_MODES = ("random", "stride")
 

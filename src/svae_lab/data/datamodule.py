@@ -28,6 +28,8 @@ import lightning as L
 import numpy as np
 import torch
 
+from svae_lab.core.feature_layout import FeatureStats
+from svae_lab.core.robot import RobotConfig
 from svae_lab.data.balance import (
     CopyNoise,
     balance_plan,
@@ -48,8 +50,6 @@ from svae_lab.data.split_steps import (
     split_batches,
 )
 from svae_lab.data.splits import RunSplit, split_runs
-from svae_lab.feature_layout import FeatureStats
-from svae_lab.robot import RobotConfig
 
 
 def storage_for(info: DatasetInfo, storage: str, mmap_threshold_gb: float) -> str:
@@ -65,7 +65,7 @@ class FieldDataModule(L.LightningDataModule):
 
     Args:
         robot: the robot whose logs these are (beam count and classes are checked on read).
-        path: a run-log directory (`svae_lab.builders.dataset_path` resolves the config's,
+        path: a run-log directory (`svae_lab.training.builders.dataset_path` resolves the config's,
             which may be the simulated benchmark).
         seed: seed of the shuffling and the augmentation noise.
         **settings: the fields of `DataSettings` (`split_seed`, `batch_size`, `balance`, …),

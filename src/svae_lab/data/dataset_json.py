@@ -11,6 +11,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from svae_lab.core.json_file import read_json_file
+from svae_lab.core.swap import recover_interrupted
 from svae_lab.data.schema import (
     FORMAT_VERSION,
     RANGE_SCALE,
@@ -18,11 +20,9 @@ from svae_lab.data.schema import (
     RunLogError,
     check_run_id,
 )
-from svae_lab.json_file import read_json_file
-from svae_lab.swap import recover_interrupted
 
 if TYPE_CHECKING:
-    from svae_lab.robot import RobotConfig
+    from svae_lab.core.robot import RobotConfig
 
 # field of dataset.json -> (accepted JSON types, what the message says is expected)
 _INFO_TYPES: dict[str, tuple[tuple[type, ...], str]] = {

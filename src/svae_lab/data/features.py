@@ -13,9 +13,9 @@
     (no return, +inf, counts as clear).
   A LiDAR-only robot (`ros.wheel_topic: null`) has no wheel speeds: its x_l is the sector
   features alone, (T, S), in either reading.
-  Its standardisation uses training-set statistics only (`svae_lab.feature_layout.FeatureStats`),
-  which are saved with every model; `data.standardize_x_l=false` keeps it as read (identity
-  statistics), as the authors' code does.
+  Its standardisation uses training-set statistics only
+  (`svae_lab.core.feature_layout.FeatureStats`), which are saved with every model;
+  `data.standardize_x_l=false` keeps it as read (identity statistics), as the authors' code does.
 """
 
 from __future__ import annotations
@@ -24,12 +24,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from svae_lab.config_error import ConfigError
-from svae_lab.feature_layout import SECTOR_FEATURES, SPEEDS, authors_sector_beams
+from svae_lab.core.config_error import ConfigError
+from svae_lab.core.feature_layout import SECTOR_FEATURES, SPEEDS, authors_sector_beams
 
 if TYPE_CHECKING:
+    from svae_lab.core.robot import RobotConfig
     from svae_lab.data.schema import RunLog
-    from svae_lab.robot import RobotConfig
 
 CLEARANCE_M = 0.25  # the authors' clearance test: 250 mm
 

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from svae_lab.core.robot import RobotConfig, robot_config_file
 from svae_lab.data.schema import RunLogError
-from svae_lab.robot import RobotConfig, robot_config_file
 
 SCAN_TYPE = "sensor_msgs/msg/LaserScan"
 LABEL_TYPE = "std_msgs/msg/String"

@@ -41,7 +41,7 @@ from svae_lab.data.schema import (
 )
 
 if TYPE_CHECKING:
-    from svae_lab.robot import RobotConfig
+    from svae_lab.core.robot import RobotConfig
 
 __all__ = [
     "COLUMNS",

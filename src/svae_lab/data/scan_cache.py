@@ -8,8 +8,8 @@ The cache is one uncompressed Arrow IPC file, `<root>/cache/scans-<key>.arrow`, 
 batch per run in `dataset.json` order, the ranges in the run logs' own units and dtype. The key
 hashes `dataset.json` and each run file's name, size and modification time, so a changed dataset
 gets a new cache; it is written to a temporary file and renamed into place
-(`svae_lab.outputs.replace_files`), so parallel jobs never read a half-written one. Every run is
-validated as `read_dataset` validates it before it is written, so reading the cache checks
+(`svae_lab.core.outputs.replace_files`), so parallel jobs never read a half-written one. Every run
+is validated as `read_dataset` validates it before it is written, so reading the cache checks
 nothing again; a cache file that cannot be read is a `RunLogError` naming it.
 
 `ScanStore` reads the file through `pyarrow.memory_map` and copies only the rows asked for. The
@@ -31,11 +31,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from svae_lab.core.outputs import replace_files
+from svae_lab.core.robot import RobotConfig
 from svae_lab.data.dataset_json import check_robot_matches, read_info
 from svae_lab.data.runlog import numeric_array, read_run_table, run_files, unreadable
 from svae_lab.data.schema import RANGE_SCALE, DatasetInfo, RunLog, RunLogError
-from svae_lab.outputs import replace_files
-from svae_lab.robot import RobotConfig
 
 CACHE_VERSION = 1  # bump when the cache's layout changes
 CACHE_DIR = "cache"

@@ -31,8 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from svae_lab.core.robot import RobotConfig
 from svae_lab.data.ros_messages import ANGLE_TOLERANCE_RAD, BagError
-from svae_lab.robot import RobotConfig
 
 SCAN_FRAGMENTS = ("single", "assemble")
 """`ros.scan_fragments`: one message per revolution, or fragments joined by `ScanAssembler`."""

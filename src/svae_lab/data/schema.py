@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from svae_lab.robot import RobotConfig
+    from svae_lab.core.robot import RobotConfig
 
 
 FORMAT_VERSION = 1

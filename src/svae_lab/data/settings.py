@@ -14,11 +14,11 @@ from typing import Any, get_type_hints
 
 from hydra.core.config_store import ConfigStore
 
-from svae_lab.class_balance import ClassBalance
-from svae_lab.config import ConfigError
+from svae_lab.core.class_balance import ClassBalance
+from svae_lab.core.config import ConfigError
+from svae_lab.core.robot import RobotConfig
 from svae_lab.data.balance import UNDERSAMPLING_MODES
 from svae_lab.data.features import check_sector_features
-from svae_lab.robot import RobotConfig
 
 AUGMENTATION_MODES = ("fresh", "fixed", "none")
 STORAGE_MODES = ("memory", "mmap", "auto")
@@ -71,7 +71,8 @@ class DataSettings:
 
 
 # The schema of conf/data/*.yaml (`defaults: [base_data, _self_]`): where the runs come from
-# (`path` / `simulator` / `cache_dir`: `svae_lab.builders.dataset_path` resolves them), then the
+# (`path` / `simulator` / `cache_dir`: `svae_lab.training.builders.dataset_path` resolves them),
+# then the
 # `DataSettings` with their defaults, in order, not written twice. Mutable, as Hydra needs it.
 _SETTINGS_TYPES = get_type_hints(DataSettings)
 DataConfig = make_dataclass(
@@ -85,5 +86,5 @@ DataConfig = make_dataclass(
 )
 ConfigStore.instance().store(group="data", name="base_data", node=DataConfig)
 # The schema of conf/robot/*.yaml (`defaults: [base_robot, _self_]`), registered here rather
-# than in svae_lab.robot, which the robot runtime imports without Hydra.
+# than in svae_lab.core.robot, which the robot runtime imports without Hydra.
 ConfigStore.instance().store(group="robot", name="base_robot", node=RobotConfig)

@@ -21,13 +21,13 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from svae_lab.core.feature_layout import FeatureStats
+from svae_lab.core.robot import RobotConfig
 from svae_lab.data.balance import CopyNoise, noisy_scans
 from svae_lab.data.batches import Batch
 from svae_lab.data.features import run_features, scan_features
 from svae_lab.data.runlog import RunLog
 from svae_lab.data.scan_cache import ScanStore
-from svae_lab.feature_layout import FeatureStats
-from svae_lab.robot import RobotConfig
 
 
 @dataclass

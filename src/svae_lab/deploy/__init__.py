@@ -7,9 +7,10 @@
 `Detector` is imported on first use, so `svae_lab.deploy.decision` does not load ONNX Runtime.
 
 The runtime (`detector`, `bundle`, `spec`, `spec_reader`, `decision`) needs numpy and ONNX
-Runtime only: no torch, Lightning, MLflow, Hydra or OmegaConf (tests/test_deploy_imports.py). The
-export side (`writer`, `graph`, `preprocessing`: the torch preprocessing that becomes the graph's
-first operators) needs torch and onnx; `svae_lab.export` uses it, the runtime never imports it.
+Runtime only: no torch, Lightning, MLflow, Hydra or OmegaConf
+(tests/unit/deploy/test_deploy_imports.py). What writes a bundle (the torch preprocessing that
+becomes the graph's first operators, the ONNX writer) is `svae_lab.export`, which needs torch and
+onnx; nothing here imports it.
 """
 
 from typing import Any

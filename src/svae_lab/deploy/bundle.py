@@ -22,9 +22,9 @@ import json
 from pathlib import Path
 from typing import Any
 
+from svae_lab.core.json_file import read_json_file
 from svae_lab.deploy.spec import METADATA_KEY, ONNX_FILE, SPEC_FILE, BundleError, DetectorSpec
 from svae_lab.deploy.spec_reader import parse_spec
-from svae_lab.json_file import read_json_file
 
 
 def write_spec(spec: DetectorSpec, bundle: Path) -> Path:

@@ -18,7 +18,7 @@ The raw decision of a step is its most probable class. The held decision, what a
    `hold_s = None` turns the hold off.
 
 `decide` (whole runs, vectorised) and `DecisionState` (streaming) are two implementations of the
-same rule; tests/test_decision.py checks them equal step for step.
+same rule; tests/unit/deploy/test_decision.py checks them equal step for step.
 """
 
 from __future__ import annotations

@@ -39,7 +39,7 @@ from svae_lab.deploy.decision import DecisionState
 from svae_lab.deploy.spec import METADATA_KEY, SPEC_FILE, BundleError, DetectorSpec, tensor_shapes
 
 if TYPE_CHECKING:
-    from svae_lab.robot import RobotConfig
+    from svae_lab.core.robot import RobotConfig
 
 FLOAT32_INF_BITS = np.float32(np.inf).view(np.uint32)
 """+inf as a uint32 (0x7F800000): the largest bit pattern of a float32 range >= 0."""
@@ -164,8 +164,8 @@ class Detector:
         self.spec, self.session = open_session(self.bundle, threads)
         if robot is not None:
             # Only here: reading a robot config needs PyYAML, which running a bundle does not
-            # (tests/test_deploy_imports.py).
-            from svae_lab.robot import load_robot
+            # (tests/unit/deploy/test_deploy_imports.py).
+            from svae_lab.core.robot import load_robot
 
             self.spec.check_robot(
                 load_robot(robot), where=f"robot '{getattr(robot, 'name', robot)}'"

@@ -17,11 +17,11 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from svae_lab.core.feature_layout import FeatureStats, robot_sector_beams, x_l_names
 from svae_lab.deploy.decision import DecisionSettings
-from svae_lab.feature_layout import FeatureStats, robot_sector_beams, x_l_names
 
 if TYPE_CHECKING:  # a RobotConfig comes from the caller: reading a bundle needs no OmegaConf
-    from svae_lab.robot import RobotConfig
+    from svae_lab.core.robot import RobotConfig
 
 FORMAT_VERSION = 2
 READABLE_FORMATS = (1, 2)

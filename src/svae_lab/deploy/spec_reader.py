@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from svae_lab.core.feature_layout import SECTOR_FEATURES
 from svae_lab.deploy.decision import DecisionSettings
 from svae_lab.deploy.spec import (
     CALIBRATIONS,
@@ -21,7 +22,6 @@ from svae_lab.deploy.spec import (
     RobotGeometry,
     Source,
 )
-from svae_lab.feature_layout import SECTOR_FEATURES
 
 
 class _Reader:

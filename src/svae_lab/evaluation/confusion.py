@@ -6,7 +6,8 @@ paper's layout (appendix A), in numpy.
     percent = percent_predicted_by_actual(counts)   # (C, C): columns actual, rows predicted
 
 The same formulas as `svae_lab.models.metrics`, which training computes on torch tensors, for
-`python -m svae_lab.predict`, which runs without torch (tests/test_metrics.py checks them equal).
+`python -m svae_lab.predict`, which runs without torch (tests/unit/models/test_metrics.py checks
+them equal).
 """
 
 from __future__ import annotations

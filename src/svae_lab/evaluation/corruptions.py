@@ -26,8 +26,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from svae_lab.core.robot import RobotConfig
 from svae_lab.data.runlog import RunLog
-from svae_lab.robot import RobotConfig
 
 MUD_RANGE_M = 0.05
 """What a beam blocked by mud on the sensor window reads."""

@@ -23,8 +23,8 @@ import numpy as np
 import torch
 
 from svae_lab.deploy.decision import DecisionSettings, decide
+from svae_lab.evaluation.anomaly_pr import PrecisionRecall, anomaly_pr_curve
 from svae_lab.evaluation.calibration import brier_score, expected_calibration_error
-from svae_lab.evaluation.curves import PrecisionRecall, anomaly_pr_curve
 from svae_lab.evaluation.events import event_metrics
 from svae_lab.evaluation.reliability import ReliabilityBins, reliability_bins
 

@@ -73,7 +73,7 @@ def _scan_panels(fig: Figure, rows: int, cols: int) -> np.ndarray:
     Every scan panel sets the same limits (`style_scan_axes`), so the axes are not shared:
     with 36 panels in one share group, matplotlib's bookkeeping of shared view limits was a
     quarter of the latent grid's drawing time. `label_outer` hides the inner panels' tick
-    labels as sharing did, to the same pixels (tests/test_figures.py).
+    labels as sharing did, to the same pixels (tests/unit/figures/test_figures.py).
     """
     axes = fig.subplots(rows, cols, squeeze=False)
     for ax in axes.ravel():

@@ -7,8 +7,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
-from svae_lab.feature_layout import FeatureStats
-from svae_lab.robot import RobotConfig
+from svae_lab.core.feature_layout import FeatureStats
+from svae_lab.core.robot import RobotConfig
 
 
 @dataclass

@@ -6,10 +6,10 @@ import argparse
 import os
 import sys
 
-from svae_lab import tracking
-from svae_lab.cli import run_command
+from svae_lab.core.cli import run_command
 from svae_lab.report.build import write_report
 from svae_lab.report.runs import SweepNotFoundError
+from svae_lab.tracking import store as tracking
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:

@@ -8,14 +8,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from svae_lab.core.robot import OBSTACLE_EVENTS
 from svae_lab.evaluation.confusion import percent_predicted_by_actual
-from svae_lab.report import figures
+from svae_lab.report import figure_files as figures
 from svae_lab.report.markdown import Markdown
 from svae_lab.report.paper import confusion_beside_paper
 from svae_lab.report.runs import Group
 from svae_lab.report.stats import merge_obstacles, simplified_classes
 from svae_lab.report.tables import confusion_table, to_markdown, write_table
-from svae_lab.robot import OBSTACLE_EVENTS
 
 
 def seed_confusions(

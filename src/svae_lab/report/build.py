@@ -7,9 +7,9 @@ Layout of `reports/<name>/`: `report.md`, `runs.csv` (every run and whether it c
 `tables/` (Table 1, each row's confusion matrix and the simplified matrix, the event-level,
 calibration and robustness tables, as .md, .csv, .tex) and `figures/` (PNG). The same files go
 to the sweep's parent run under `report/`. The folder is written beside itself and swapped in
-whole (`svae_lab.outputs.replace_folder`): after any failure the previous report is there, every
-file of it. A folder that is not a report, holds other files, or is or holds the MLflow store is
-refused (`OutputError`) before anything is written.
+whole (`svae_lab.core.outputs.replace_folder`): after any failure the previous report is there,
+every file of it. A folder that is not a report, holds other files, or is or holds the MLflow store
+is refused (`OutputError`) before anything is written.
 """
 
 from __future__ import annotations
@@ -21,11 +21,10 @@ from pathlib import Path
 import numpy as np
 from mlflow.tracking import MlflowClient
 
-from svae_lab import tracking
-from svae_lab.outputs import FolderKind, check_folder_output, replace_folder, writing
-from svae_lab.report import figures
+from svae_lab.core.outputs import FolderKind, check_folder_output, replace_folder, writing
+from svae_lab.report import figure_files as figures
 from svae_lab.report.appendix_a import add_appendix_a
-from svae_lab.report.evaluation import add_event_sections
+from svae_lab.report.beyond_paper import add_event_sections
 from svae_lab.report.findings import add_findings
 from svae_lab.report.header import STD_NOTE, header_lines, report_name
 from svae_lab.report.markdown import Markdown
@@ -46,6 +45,7 @@ from svae_lab.report.tables import (
     worst_seed_table,
     write_table,
 )
+from svae_lab.tracking import store as tracking
 
 REPORT = FolderKind(
     "a report", "report.md", frozenset({"report.md", "runs.csv", "tables", "figures"})
@@ -179,7 +179,7 @@ def write_report(
         experiment: the MLflow experiment name.
         name: the report folder's name; None for the sweep's experiment config name, else its id.
         group_by: "method", or a param key (e.g. `model.loss.alpha_factor`) for α / size sweeps.
-        tracking_uri: None for `svae_lab.tracking.tracking_uri(None)`.
+        tracking_uri: None for `svae_lab.tracking.store.tracking_uri(None)`.
         out: the folder that holds the reports.
         ddof: 1 for the sample standard deviation over seeds, 0 for the population one.
         log_to_mlflow: also log the files as artefacts of the parent run, under `report/`.

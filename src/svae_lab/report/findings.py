@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from svae_lab.report import figures
+from svae_lab.report import figure_files as figures
 from svae_lab.report.paper import PAPER_APPENDIX_A, PAPER_CLASSES, PAPER_TABLE1
 
 NORMAL, ROW_COLLISION, UNTRAVERSABLE, TRAVERSABLE, AVERAGE, KAPPA = range(6)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import re
 from datetime import UTC, datetime
 
-from svae_lab.report import figures
+from svae_lab.report import figure_files as figures
 from svae_lab.report.runs import Group, Sweep
 
 STD_NOTE = {

@@ -14,8 +14,8 @@ import numpy as np
 
 from svae_lab.evaluation.corruptions import SEVERITY_UNITS
 from svae_lab.evaluation.seeds import mean_std
-from svae_lab.figures.evaluation import plot_robustness
-from svae_lab.report import figures
+from svae_lab.figures.curves import plot_robustness
+from svae_lab.report import figure_files as figures
 from svae_lab.report.runs import EVALUATION_ROLE, Group, RunRecord
 from svae_lab.report.tables import Table, to_markdown, write_table
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from mlflow.entities import Run
 from mlflow.tracking import MlflowClient
 
-from svae_lab.robot import OBSTACLE_EVENTS
+from svae_lab.core.robot import OBSTACLE_EVENTS
 
 PAPER_ORDER = ("mlp", "pca_mlr", "vae_mlp", "svae_uni", "svae")
 """Table 1's row order; methods the paper does not have follow, by name."""

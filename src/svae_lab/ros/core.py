@@ -29,10 +29,10 @@ from typing import Any
 
 import numpy as np
 
+from svae_lab.core.robot import RobotConfig, load_robot
 from svae_lab.data.ros_messages import BagError, read_field
 from svae_lab.data.scan_fragments import ScanAssembler
 from svae_lab.deploy.detector import Detector, ScanError
-from svae_lab.robot import RobotConfig, load_robot
 from svae_lab.ros.stream import NoWheelSpeed, ScanStream
 
 ROBOT_KEYS = (

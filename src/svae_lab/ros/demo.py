@@ -35,19 +35,19 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from svae_lab.config import ConfigError
+from svae_lab.core.config import ConfigError
+from svae_lab.core.paths import PROJECT_DIR
+from svae_lab.core.robot import RobotConfig, load_robot
 from svae_lab.data.bags import read_bag
 from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, read_dataset, write_dataset
 from svae_lab.data.splits import split_runs
 from svae_lab.deploy.bundle import BundleError, read_spec
-from svae_lab.paths import PROJECT_DIR
 from svae_lab.predict import predict
-from svae_lab.robot import RobotConfig, load_robot
 from svae_lab.ros.node import NODE_NAME, OUTPUT_TOPICS
 from svae_lab.ros.session import DemoError, Session, play
 from svae_lab.simulate import __main__ as simulate_cli
 from svae_lab.simulate.benchmark import ensure_benchmark
-from svae_lab.simulate.config import load_simulator
+from svae_lab.simulate.simulator_config import load_simulator
 
 PACKAGE_PATH = PROJECT_DIR / "ros"  # the ROS package with the launch file (ros/svae_lab)
 OUTPUTS = tuple(OUTPUT_TOPICS.values())
@@ -193,7 +193,7 @@ def train_bundle(simulator: str, work: Path, epochs: int = 20) -> Path:
     (reused by later calls: delete `work/bundle` to train again)."""
     from mlflow.tracking import MlflowClient
 
-    from svae_lab.export import ExportError, export_run
+    from svae_lab.export.__main__ import ExportError, export_run
 
     bundle = work / "bundle"
     if (bundle / "detector.json").is_file():

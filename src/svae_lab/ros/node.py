@@ -31,11 +31,11 @@ import sys
 import time
 from pathlib import Path
 
-from svae_lab.config import ConfigError
+from svae_lab.core.config import ConfigError
+from svae_lab.core.robot import RobotConfig
 from svae_lab.data.ros_messages import BagError, normalise_type
 from svae_lab.deploy.bundle import BundleError
 from svae_lab.deploy.detector import Detector
-from svae_lab.robot import RobotConfig
 from svae_lab.ros.core import (
     ROBOT_KEYS,
     LatencyLog,

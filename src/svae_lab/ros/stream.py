@@ -29,9 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from svae_lab.core.robot import RobotConfig
 from svae_lab.data.ros_messages import check_scan_geometry, scan_ranges, step_spacing_ns
 from svae_lab.deploy.detector import Detector, StepOutput
-from svae_lab.robot import RobotConfig
 
 WHEEL_HISTORY = 64  # wheel messages kept to find the one at or before a scan's stamp
 

@@ -30,20 +30,20 @@ from pathlib import Path
 
 import numpy as np
 
-from svae_lab.config import ConfigError
+from svae_lab.core.config import ConfigError
+from svae_lab.core.robot import RobotConfig, load_robot
 from svae_lab.data.bag_writer import write_bag
 from svae_lab.data.bags import read_bag
 from svae_lab.data.runlog import RunLog, RunLogError, read_dataset
 from svae_lab.data.splits import split_runs
 from svae_lab.deploy.bundle import BundleError, read_spec
-from svae_lab.robot import RobotConfig, load_robot
 from svae_lab.ros.demo import DemoResult, predicted_on_bag, print_result, train_bundle
 from svae_lab.ros.node import OUTPUT_TOPICS
 from svae_lab.ros.session import DemoError, stop
 from svae_lab.ros2 import dds
 from svae_lab.ros2.messages import Float32MultiArray, Int8
 from svae_lab.simulate.benchmark import ensure_benchmark
-from svae_lab.simulate.config import load_simulator
+from svae_lab.simulate.simulator_config import load_simulator
 
 OUTPUTS = tuple(OUTPUT_TOPICS.values())
 DECISIONS = OUTPUT_TOPICS["decision_topic"]

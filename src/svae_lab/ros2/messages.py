@@ -7,10 +7,11 @@
 ROS 2's rosidl maps `pkg/msg/Type` to the DDS type `pkg::msg::dds_::Type_`, with the fields in
 the message definition's order, and rmw_cyclonedds_cpp writes it as plain (XCDR1) CDR, little
 endian, after the 4-byte encapsulation header `00 01 00 00`. A final struct without optional
-members is what Cyclone's Python binding serialises that way by default; tests/test_ros2_wire.py
-checks the bytes against `rosbags`' ROS 2 serializer. A message without fields (`Empty`) has the
-one-byte member rosidl gives it, since IDL structs cannot be empty. (No `from __future__ import
-annotations` here: the binding reads the field types from the annotations, as types.)
+members is what Cyclone's Python binding serialises that way by default;
+tests/unit/ros/test_ros2_wire.py checks the bytes against `rosbags`' ROS 2 serializer. A message
+without fields (`Empty`) has the one-byte member rosidl gives it, since IDL structs cannot be empty.
+(No `from __future__ import annotations` here: the binding reads the field types from the
+annotations, as types.)
 """
 
 from dataclasses import dataclass, field

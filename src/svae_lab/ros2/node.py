@@ -27,7 +27,7 @@ from pathlib import Path
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.util import duration
 
-from svae_lab.config import ConfigError
+from svae_lab.core.config import ConfigError
 from svae_lab.data.ros_messages import BagError, normalise_type, stamp_ns
 from svae_lab.deploy.bundle import BundleError
 from svae_lab.deploy.detector import Detector

@@ -28,14 +28,14 @@ from pathlib import Path
 
 import numpy as np
 
-from svae_lab.config import ConfigError
+from svae_lab.core.config import ConfigError
+from svae_lab.core.outputs import OutputError, WriteError, check_file_output, replace_files
+from svae_lab.core.robot import load_robot
 from svae_lab.data.bag_writer import write_bag
 from svae_lab.data.runlog import RunLogError, read_dataset, read_info, read_runs
-from svae_lab.outputs import OutputError, WriteError, check_file_output, replace_files
-from svae_lab.robot import load_robot
 from svae_lab.simulate.benchmark import benchmark_dir, ensure_benchmark, write_benchmark
-from svae_lab.simulate.config import load_simulator
 from svae_lab.simulate.preview import write_preview
+from svae_lab.simulate.simulator_config import load_simulator
 
 
 def parse(argv: list[str]) -> argparse.Namespace:

@@ -26,14 +26,14 @@ from typing import Any
 
 from tqdm import tqdm
 
-from svae_lab.data.importers.writer import DatasetWriter
+from svae_lab.core.outputs import OutputError
+from svae_lab.core.paths import PROJECT_DIR
+from svae_lab.core.robot import RobotConfig, load_robot
+from svae_lab.core.swap import recover_interrupted
+from svae_lab.data.importers.dataset_writer import DatasetWriter
 from svae_lab.data.runlog import DatasetInfo, RunLog
-from svae_lab.outputs import OutputError
-from svae_lab.paths import PROJECT_DIR
-from svae_lab.robot import RobotConfig, load_robot
-from svae_lab.simulate.config import SimulatorConfig, load_simulator
 from svae_lab.simulate.drive import simulate_run
-from svae_lab.swap import recover_interrupted
+from svae_lab.simulate.simulator_config import SimulatorConfig, load_simulator
 
 SIMULATOR_VERSION = 4  # bump when the physics changes, so cached datasets are regenerated
 CACHE_ENV = "SVAE_LAB_CACHE"

@@ -14,10 +14,9 @@ import math
 
 import numpy as np
 
+from svae_lab.core.robot import SIMULATOR_EVENTS, RobotConfig
 from svae_lab.data.runlog import RunLog
-from svae_lab.robot import SIMULATOR_EVENTS, RobotConfig
-from svae_lab.simulate.config import ANOMALIES, SimulatorConfig
-from svae_lab.simulate.events import (
+from svae_lab.simulate.anomalies import (
     Episode,
     RowCollision,
     Traversable,
@@ -30,6 +29,7 @@ from svae_lab.simulate.field import Field, Primitives
 from svae_lab.simulate.motion import Command, Robot
 from svae_lab.simulate.obstacles import lodged_plant, small_obstacle, weed_mass
 from svae_lab.simulate.raycast import BeamGeometry, cast_scan
+from svae_lab.simulate.simulator_config import ANOMALIES, SimulatorConfig
 
 PUSH_AHEAD_M = 0.25  # leaves this far ahead of the robot's front are already bent aside
 

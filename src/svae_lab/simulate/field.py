@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from svae_lab.simulate.config import FieldConfig
+from svae_lab.simulate.simulator_config import FieldConfig
 
 BLOCK_M = 8.0  # field generated this far ahead at a time
 MAX_HALF_EXTENT_M = 0.7  # no primitive reaches farther than this from its sort key

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from svae_lab.robot import RobotConfig
-from svae_lab.simulate.config import MotionConfig
+from svae_lab.core.robot import RobotConfig
+from svae_lab.simulate.simulator_config import MotionConfig
 
 
 @dataclass

@@ -14,8 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from svae_lab.core.robot import RobotConfig  # noqa: E402
 from svae_lab.data.runlog import Dataset  # noqa: E402
-from svae_lab.robot import RobotConfig  # noqa: E402
 
 N_EXAMPLES = 6
 COLOURS = ("tab:green", "tab:red", "tab:purple", "tab:orange", "tab:brown", "tab:pink")

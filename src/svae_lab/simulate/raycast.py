@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from svae_lab.robot import RobotConfig
+from svae_lab.core.robot import RobotConfig
 
 TWO_PI = 2.0 * math.pi
 

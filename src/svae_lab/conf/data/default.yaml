@@ -2,7 +2,7 @@
 # A run-log directory (docs/how-to/formats.md#run-logs); null uses the simulated default benchmark, generated and
 # cached on first use.
 defaults:
-  - base_data   # the schema (svae_lab.config): keys and types checked when composed
+  - base_data   # the schema (svae_lab.core.config): keys and types checked when composed
   - _self_
 
 path: null

@@ -1,7 +1,7 @@
 # A second, hypothetical robot: a wider platform with a 360° scanner (720 beams at 0.5°), larger
 # wheels and three classes. It exists so that nothing downstream hard-codes TerraSentia.
 defaults:
-  - base_robot   # the schema (svae_lab.config): keys and types checked when composed
+  - base_robot   # the schema (svae_lab.core.config): keys and types checked when composed
   - _self_
 
 name: orchard_scout

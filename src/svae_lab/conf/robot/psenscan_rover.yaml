@@ -2,7 +2,7 @@
 # 30 ms revolution published as 6 LaserScan fragments) and no wheel encoders. x_l is the four
 # sector means alone (svae_lab.data.features); docs/how-to/lidar-only-and-fragmented-scans.md.
 defaults:
-  - base_robot   # the schema (svae_lab.config): keys and types checked when composed
+  - base_robot   # the schema (svae_lab.core.config): keys and types checked when composed
   - _self_
 
 name: psenscan_rover

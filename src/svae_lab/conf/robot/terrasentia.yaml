@@ -1,7 +1,7 @@
 # TerraSentia (EarthSense), the robot of the paper: Hokuyo UST-10LX, 270° at 0.25°, 40 Hz;
 # Hall-effect wheel encoders with 64 counts per revolution; labels at the 5 Hz system rate.
 defaults:
-  - base_robot   # the schema (svae_lab.config): keys and types checked when composed
+  - base_robot   # the schema (svae_lab.core.config): keys and types checked when composed
   - _self_
 
 name: terrasentia

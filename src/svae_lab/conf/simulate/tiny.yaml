@@ -1,5 +1,5 @@
 # A few short runs for the test suite (built once per test session): with this seed every
-# situation occurs in at least three runs (tests/test_simulate.py checks it), and it generates
+# situation occurs in at least three runs (tests/unit/simulate/test_simulate.py checks it), and it generates
 # in well under two seconds.
 name: tiny
 seed: 23

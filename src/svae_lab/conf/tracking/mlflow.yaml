@@ -1,6 +1,6 @@
 # MLflow tracking (docs/architecture.md#tracking).
 defaults:
-  - base_tracking # the schema (svae_lab.config): keys and types checked when composed
+  - base_tracking # the schema (svae_lab.core.config): keys and types checked when composed
   - _self_
 
 tracking_uri: null        # null: $MLFLOW_TRACKING_URI, else sqlite:///<project>/mlruns/mlflow.db

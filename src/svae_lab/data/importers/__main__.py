@@ -7,11 +7,11 @@ import importlib
 import sys
 from pathlib import Path
 
-from svae_lab.cli import run_command
-from svae_lab.config import ConfigError
+from svae_lab.core.cli import run_command
+from svae_lab.core.config import ConfigError
+from svae_lab.core.outputs import check_not_an_input
 from svae_lab.data.importers import IMPORTERS
 from svae_lab.data.runlog import RunLogError
-from svae_lab.outputs import check_not_an_input
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -35,11 +35,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from svae_lab.core.robot import RobotConfig, load_robot
 from svae_lab.data.importers.csv_lines import parse_lines, parse_lines_split, read_lines
-from svae_lab.data.importers.writer import DatasetWriter, Locate
+from svae_lab.data.importers.dataset_writer import DatasetWriter, Locate
 from svae_lab.data.run_checks import first_row
 from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, RunProblem
-from svae_lab.robot import RobotConfig, load_robot
 
 NAME = "authors"
 HELP = "the authors' published CSV layout (lidar/*.csv and system/*.csv, one file each per run)"

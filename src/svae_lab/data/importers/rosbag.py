@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from svae_lab.core.robot import RobotConfig, load_robot, robot_config_file
 from svae_lab.data.bags import BagError, read_bag
-from svae_lab.data.importers.writer import DatasetWriter
+from svae_lab.data.importers.dataset_writer import DatasetWriter
 from svae_lab.data.runlog import UNLABELLED, DatasetInfo, RunLog
-from svae_lab.robot import RobotConfig, load_robot, robot_config_file
 
 NAME = "rosbag"
 HELP = "ROS 1 .bag files or ROS 2 bag folders (sqlite3, mcap), one run each (robot's ros.* keys)"
