@@ -6,7 +6,7 @@
 Datasets are cached under `<cache>/<robot>-<simulator>-<key>/`, where the key hashes the robot
 config, the simulator config and the simulator's version, so a changed config makes a new
 dataset. The cache root is `$SVAE_LAB_CACHE` if set, else `.cache/datasets` in the checkout.
-A dataset is written as the importers write one (`DatasetWriter`, `swap.py`): into a hidden
+A dataset is written as the importers write one (`DatasetWriter`, `core/swap.py`): into a hidden
 sibling that names its owning process, renamed into place when complete, so parallel jobs never
 see a half-written one; callers that generate the same dataset at once each write their own and
 the first rename wins. What a killed generation left is recovered or removed by the next call.

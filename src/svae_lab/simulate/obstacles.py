@@ -1,6 +1,6 @@
 """What an episode adds to the world, and where it meets the robot.
 
-The obstacles of the anomalous situations (events.py) as geometric primitives in the scan plane
+The obstacles of the anomalous situations (anomalies.py) as geometric primitives in the scan plane
 (world frame): a weed mass or a lodged plant across the lane (untraversable), the plants a row
 collision presses against the robot, a stone, clod or stem on the ground (traversable); and
 `path_gap`, how far the robot's front is from the part of an obstacle in its path.
