@@ -1,4 +1,5 @@
-"""Config folders that mirror the package; configs read with plain YAML as OmegaConf reads them."""
+"""Config folders that mirror the package; a config file read on its own (as the ROS node reads
+its robot) gives what Hydra composes from it, and its errors name the file and the key."""
 
 import pytest
 import yaml
@@ -30,18 +31,29 @@ def test_the_tracking_group_lives_in_conf_tracking_like_the_module():
     sorted((CONF_DIR / "robot").glob("*.yaml")) + sorted((CONF_DIR / "simulate").glob("*.yaml")),
     ids=lambda path: f"{path.parent.name}/{path.stem}",
 )
-def test_plain_yaml_reading_builds_what_omegaconf_builds(path):
-    """`load_config` reads files without OmegaConf (so the ROS node needs no Hydra); on every
-    shipped config it must give the config OmegaConf's structured merge gives."""
-    schema = RobotConfig if path.parent.name == "robot" else SimulatorConfig
-    yaml_node = OmegaConf.load(path)
-    yaml_node.pop("defaults", None)
-    expected = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(schema), yaml_node))
-    group = "robot" if schema is RobotConfig else "simulator"
-    assert load_config(schema, path, group) == expected
-    assert (
-        load_config(schema, OmegaConf.create(OmegaConf.to_container(yaml_node)), group) == expected
-    )
+def test_a_file_read_on_its_own_gives_what_its_composed_node_gives(path):
+    """`load_config` of a file (the ROS node's way, without Hydra) gives the config that the
+    node Hydra composes from the same file gives: robots through `train`'s defaults list and the
+    config store's schema, simulators (no store schema) from the file's node."""
+    if path.parent.name == "robot":
+        schema, group = RobotConfig, "robot"
+        node = compose_config([f"robot={path.stem}"]).robot
+        assert OmegaConf.to_object(node) == load_config(schema, path, group)
+    else:
+        schema, group = SimulatorConfig, "simulator"
+        node = OmegaConf.load(path)
+    config = load_config(schema, path, group)
+    assert load_config(schema, node, group) == config
+    assert config.name == path.stem
+
+
+def test_a_composed_node_is_resolved_against_its_root():
+    """Interpolations are Hydra's: in a node of a composed config they are resolved where the
+    node sits, before the schema is applied."""
+    root = OmegaConf.create({"robot": {"name": "${fleet}", "clip_m": "${clip}"}, "fleet": "scout",
+                             "clip": 1.5})  # fmt: skip
+    robot = load_config(RobotConfig, root.robot, "robot")
+    assert (robot.name, robot.clip_m) == ("scout", 1.5)
 
 
 @pytest.mark.parametrize(
@@ -50,17 +62,21 @@ def test_plain_yaml_reading_builds_what_omegaconf_builds(path):
         ({"lidar": {"rate_hz": "fast"}}, "robot.lidar.rate_hz: Value 'fast' of type 'str'"),
         ({"lidar": {"n_beams": 1080.5}}, "robot.lidar.n_beams: Value '1080.5'"),
         ({"lidar": {"n_beams": True}}, "robot.lidar.n_beams: Value 'True' of type 'bool'"),
-        ({"lidar": 3}, "robot.lidar: Merge error: int is not a LidarConfig"),
+        ({"lidar": 3}, "robot.lidar: Merge error: int is not a subclass of LidarConfig"),
+        ({"ros": {"scan_topic": "/s"}, "body": [1]}, "robot.body: Merge error: list is not a"),
         ({"lidar": {"beams": 3}}, "robot.lidar.beams: Key 'beams' not in 'LidarConfig'"),
-        ({"clip_m": None}, "robot.clip_m: field 'clip_m' is not Optional"),
-        ({"class_names": "normal"}, "robot.class_names: Invalid value assigned: str"),
+        ({"clip_m": None}, "robot.clip_m: Incompatible value 'None' for field of type 'float'"),
+        ({"class_names": "normal"}, "robot.class_names: Invalid value assigned: AnyNode is not"),
         ({"sectors_deg": [[-30, "ahead"]]}, "robot.sectors_deg[0]: must be a pair"),
         ({"balance": {"normal": {"kept": 1}}}, "robot.balance.normal.kept: Key 'kept' not in"),
         ({"name": "${oc.env:ROBOT}"}, "robot.name: '${…}' interpolation is Hydra's"),
         ({"sectors_deg": [[-30, 0], [0, "${x}"]]}, "robot.sectors_deg[1][1]: '${…}' interp"),
+        ({"lidar": {"range_max_m": float("inf")}}, "robot.lidar.range_max_m: inf, expected a"),
+        ({"sectors_deg": [[-30, float("nan")]]}, "robot.sectors_deg[0][1]: nan, expected a fin"),
+        (["normal", "row_collision"], "expected a mapping of robot keys, got a list"),
     ],
 )
-def test_plain_reading_refuses_a_wrong_key_or_type_naming_it(tmp_path, override, message):
+def test_a_wrong_key_type_or_value_is_refused_naming_file_and_key(tmp_path, override, message):
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(override))
     with pytest.raises(ConfigError) as error:

@@ -1,6 +1,6 @@
 """What the robot needs: the deploy runtime and `svae_lab.predict` on a dataset run
-with numpy, ONNX Runtime (and pyarrow for Parquet), and the ROS node with numpy, ONNX Runtime and
-PyYAML (its robot config), never importing the training stack."""
+with numpy and ONNX Runtime (and pyarrow for Parquet), and the ROS node with numpy, ONNX Runtime
+and OmegaConf (its robot config), never importing the training stack."""
 
 import json
 import os
@@ -18,8 +18,11 @@ from bundle_factory import make_toy_bundle
 from svae_lab.paths import PROJECT_DIR
 from svae_lab.robot import load_robot
 
-TRAINING_STACK = ("torch", "lightning", "mlflow", "hydra", "omegaconf", "onnx")
-"""Top-level packages the runtime must not load (`onnx`: the exporter's, not ONNX Runtime)."""
+TRAINING_STACK = ("torch", "lightning", "mlflow", "hydra", "onnx")
+"""Top-level packages the runtime must not load (`onnx`: the exporter's, not ONNX Runtime;
+OmegaConf, which reads a robot config, is no part of it)."""
+BUNDLE_FORBIDDEN = (*TRAINING_STACK, "omegaconf")
+"""Running a bundle (the Detector, predict on a dataset) reads no robot config either."""
 NODE_FORBIDDEN = (*TRAINING_STACK, "pyarrow", "tqdm")
 """The ROS node reads no Parquet and shows no progress bar either."""
 
@@ -49,8 +52,8 @@ print(json.dumps({{"imported": [name for name in {stack} if name in sys.modules]
 
 
 # What `python -m svae_lab.ros` does up to `rospy.spin()`, without a master: the node module,
-# its robot config from the parameters (plain YAML, the `ros.*` overrides), scans through the
-# node's stream; and a bad robot file refused naming the file and key, also without OmegaConf.
+# its robot config from the parameters (its YAML file, the `ros.*` overrides), scans through the
+# node's stream; and a bad robot file refused naming the file and key, also without Hydra.
 NODE = """
 import json, sys
 import numpy as np
@@ -138,13 +141,13 @@ def node_args(toy_bundle, tmp_path_factory) -> list[str]:
 
 @pytest.fixture(scope="module")
 def stream_run(toy_bundle):
-    return run_fresh(STREAM, str(toy_bundle))
+    return run_fresh(STREAM, str(toy_bundle), stack=BUNDLE_FORBIDDEN)
 
 
 @pytest.fixture(scope="module")
 def predict_run(toy_bundle, tiny_dataset, tmp_path_factory):
     args = predict_args(toy_bundle, tiny_dataset, tmp_path_factory)
-    return run_fresh(PREDICT, *args) | {"out": args[-1]}
+    return run_fresh(PREDICT, *args, stack=BUNDLE_FORBIDDEN) | {"out": args[-1]}
 
 
 @pytest.fixture(scope="module")
@@ -197,7 +200,7 @@ def test_the_runtime_runs_on_the_base_install_alone(toy_bundle, tiny_dataset, tm
     importable (what else the dev environment has fails to import, as on a robot), and the base
     install brings none of the training stack: the `train` extra cannot rot."""
     runtime = runtime_distributions()
-    assert not runtime & {"torch", "lightning", "mlflow", "hydra-core", "omegaconf", "onnx"}
+    assert not runtime & {"torch", "lightning", "mlflow", "hydra-core", "onnx"}
     providers = metadata.packages_distributions()
     installed = {name for name, dists in providers.items()
                  if {canonicalize_name(d) for d in dists} & runtime}  # fmt: skip
@@ -217,5 +220,5 @@ def test_the_runtime_runs_on_the_base_install_alone(toy_bundle, tiny_dataset, tm
         name for name in loaded - set(sys.stdlib_module_names) - {"__main__", "svae_lab"}
         if not name.startswith("_") and name != "cython_runtime"  # CPython's and Cython's own
     )  # fmt: skip
-    assert {"numpy", "onnxruntime", "pyarrow", "tqdm", "yaml"} <= set(third_party)
+    assert {"numpy", "onnxruntime", "pyarrow", "tqdm", "yaml", "omegaconf"} <= set(third_party)
     assert set(third_party) <= installed, "loaded, but from no distribution the base installs"

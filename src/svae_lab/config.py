@@ -6,28 +6,26 @@
 Each schema is a dataclass defined beside the code it configures (`RobotConfig` in
 `svae_lab.robot`, `SimulatorConfig` in `svae_lab.simulate.config`, …) and registered with Hydra's
 config store by the training side, so a wrong key or type fails when Hydra composes the config,
-with the key in the message (`data.batch_size`, `robot.lidar.n_beams`, …). `load_config` reads a
-config file with plain YAML and checks its keys and types against the schema itself, as OmegaConf
-would (a wrong key, a value that is not of the field's type; dicts merge onto their defaults,
-lists replace them), so that what runs on the robot (the ROS node reading its robot's topics)
-needs neither Hydra nor OmegaConf; a Hydra node given to it is unwrapped with OmegaConf. No float
-may be `nan` or `inf`; values are checked further where they are used (the schemas'
-`__post_init__`). Such a file holds plain values: a `${…}` interpolation, which only Hydra
-resolves, is refused with its key; a file that is not UTF-8 is refused with its line.
+with the key in the message (`data.batch_size`, `robot.lidar.n_beams`, …). `load_config` applies
+the same schema to one file, dict or node without Hydra (the ROS node reads its robot this way):
+OmegaConf merges it onto `OmegaConf.structured(schema)` (a wrong key, a value not of the field's
+type; dicts merge onto their defaults, lists replace them) and builds the dataclass with
+`OmegaConf.to_object`, which runs the schema's `__post_init__` checks. OmegaConf's errors become
+`ConfigError`s naming the file and the full key. No float may be `nan` or `inf`. Such a file
+holds plain values: a `${…}` interpolation, which would be resolved against nothing but the file
+itself, is refused with its key; a file that is not UTF-8 is refused with its line.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import sys
-import types
-import typing
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
 import yaml
+from omegaconf import DictConfig, ListConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from svae_lab.config_error import ConfigError
 from svae_lab.json_file import read_text_file
@@ -48,142 +46,97 @@ def load_config(schema: type[T], source: Any, group: str, folder: str | None = N
         return source
     origin = "<config>"
     if isinstance(source, str | Path):
-        path = Path(source)
-        folder = folder or group
-        if not path.suffix:
-            path = CONF_DIR / folder / f"{source}.yaml"
-        if not path.is_file():
-            known = sorted(p.stem for p in (CONF_DIR / folder).glob("*.yaml"))
-            raise ConfigError(f"{path}: no such {group} config (known: {known})")
+        path = _config_file(source, group, folder or group)
         origin = str(path)
-        try:
-            source = yaml.safe_load(read_text_file(path, ConfigError, "")) or {}
-        except yaml.YAMLError as error:
-            raise ConfigError(f"{path}: not readable as YAML ({error})") from None
-        if isinstance(source, dict):
-            source.pop("defaults", None)  # the Hydra schema line; the schema is applied here
-        interpolated = _interpolation(source, "")
-        if interpolated is not None:
-            raise ConfigError(
-                f"{path}: {group}.{interpolated or '?'}: '${{…}}' interpolation is Hydra's and is "
-                "not resolved in a file read without it; write the value itself"
-            )
-    elif "omegaconf" in sys.modules:  # a Hydra node exists only where OmegaConf is loaded
-        from omegaconf import DictConfig, OmegaConf
-
-        if isinstance(source, DictConfig):
-            source = OmegaConf.to_container(source, resolve=True)
+        source = read_text_file(path, ConfigError, "")
+    elif isinstance(source, DictConfig):  # a node of a composed config: resolved against its root
+        source = OmegaConf.to_container(source, resolve=True)
+    elif isinstance(source, Mapping):
+        source = dict(source)
     try:
-        config = _build(schema, source, "", None)
-    except _KeyProblem as problem:
-        raise ConfigError(f"{origin}: {group}.{problem.key}: {problem.reason}") from None
-    except ConfigError as error:
+        node = OmegaConf.create(source)
+    except yaml.YAMLError as error:
+        raise ConfigError(f"{origin}: not readable as YAML ({error})") from None
+    except OmegaConfBaseException as error:
+        raise ConfigError(f"{origin}: {_message(error)}") from None
+    if not isinstance(node, DictConfig):
+        raise ConfigError(f"{origin}: expected a mapping of {group} keys, got a list")
+    node.pop("defaults", None)  # a file's Hydra schema line; the schema is applied here
+    for key, parent, name in _entries(node):
+        if OmegaConf.is_interpolation(parent, name):
+            raise ConfigError(
+                f"{origin}: {group}.{key}: '${{…}}' interpolation is Hydra's and is not "
+                "resolved in a config read on its own; write the value itself"
+            )
+    base = OmegaConf.structured(schema)
+    try:
+        merged = OmegaConf.merge(base, node)
+    except OmegaConfBaseException as error:
+        # OmegaConf names no key when a plain value stands where a section belongs
+        key = error.full_key or _misplaced_value(base, node) or ""
+        raise ConfigError(f"{origin}: {_join(group, key)}: {_message(error)}") from None
+    for key, parent, name in _entries(merged):
+        value = parent[name]
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"{origin}: {group}.{key}: {value}, expected a finite number")
+    try:
+        config = OmegaConf.to_object(merged)
+    except OmegaConfBaseException as error:
+        key = _join(group, error.full_key)
+        raise ConfigError(f"{origin}: {key}: {_message(error)}") from None
+    except ConfigError as error:  # a schema's own check, already naming its key
         raise ConfigError(f"{origin}: {error}") from None
     assert isinstance(config, schema)
     return config
 
 
-class _KeyProblem(Exception):
-    def __init__(self, key: str, reason: str) -> None:
-        super().__init__(key, reason)
-        self.key, self.reason = key or "?", reason
+def _config_file(source: str | Path, group: str, folder: str) -> Path:
+    """The file of a config name (`conf/<folder>/<name>.yaml`) or path, which must exist."""
+    path = Path(source)
+    if not path.suffix:
+        path = CONF_DIR / folder / f"{source}.yaml"
+    if not path.is_file():
+        known = sorted(p.stem for p in (CONF_DIR / folder).glob("*.yaml"))
+        raise ConfigError(f"{path}: no such {group} config (known: {known})")
+    return path
 
 
-def _build(kind: Any, value: Any, key: str, default: Any) -> Any:
-    """`value` as the type `kind` (a schema's field type), merged onto `default` where it is a
-    dataclass or a dict; `key` is its dotted path for the error."""
-    if dataclasses.is_dataclass(kind):
-        return _build_dataclass(kind, value, key, default)
-    origin, args = typing.get_origin(kind), typing.get_args(kind)
-    if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        # an Optional section (`encoders: EncoderConfig | None`) is built as its type
-        return _build(next(arg for arg in args if arg is not type(None)), value, key, default)
-    if value is None and kind is not Any:
-        raise _KeyProblem(key, f"field '{key}' is not Optional")
-    if origin is dict or kind is dict:
-        if not isinstance(value, Mapping):
-            raise _KeyProblem(key, f"Cannot assign {type(value).__name__} to {_name(kind)}")
-        item = args[1] if args else Any
-        merged = dict(default or {})
-        for name, entry in value.items():
-            merged[name] = _build(item, entry, f"{key}.{name}", merged.get(name))
-        return merged
-    if origin is list or kind is list:
-        if not isinstance(value, list | tuple):
-            raise _KeyProblem(key, f"Invalid value assigned: {_name(type(value))} is not a list")
-        item = args[0] if args else Any
-        return [_build(item, entry, f"{key}[{i}]", None) for i, entry in enumerate(value)]
-    if kind in (int, float, bool, str):
-        return _scalar(kind, value, key)
-    return value  # Any
+def _message(error: OmegaConfBaseException) -> str:
+    """OmegaConf's message without the lines it adds (`full_key: …`, `object_type=…`)."""
+    return str(error).split("\n    full_key:")[0]
 
 
-def _build_dataclass(schema: Any, value: Any, key: str, default: Any) -> Any:
-    if isinstance(value, schema):
-        return value
-    if not isinstance(value, Mapping):
-        raise _KeyProblem(key, f"Merge error: {_name(type(value))} is not a {schema.__name__}")
-    known = {f.name: f for f in dataclasses.fields(schema) if f.init}
-    for name in value:
-        if name not in known:
-            raise _KeyProblem(_join(key, str(name)), f"Key '{name}' not in '{schema.__name__}'")
-    hints = typing.get_type_hints(schema)
-    values = {}
-    for name, field in known.items():
-        if default is not None:  # merging onto an instance: a dict's default entry
-            values[name] = getattr(default, name)
-        elif field.default is not dataclasses.MISSING:
-            values[name] = field.default
-        elif field.default_factory is not dataclasses.MISSING:
-            values[name] = field.default_factory()
-        if name in value:
-            values[name] = _build(hints[name], value[name], _join(key, name), values.get(name))
-    return schema(**values)
+def _entries(node: DictConfig | ListConfig, key: str = "") -> Iterator[tuple[str, Any, Any]]:
+    """Every entry of `node`, depth first, as (full key: `lidar.n_beams`, `sectors_deg[1][0]`;
+    its parent node; its name there). Interpolations are not resolved, nor looked into."""
+    names = range(len(node)) if isinstance(node, ListConfig) else list(node.keys())
+    for name in names:
+        if OmegaConf.is_missing(node, name):
+            continue
+        where = f"{key}[{name}]" if isinstance(node, ListConfig) else _join(key, str(name))
+        yield where, node, name
+        if not OmegaConf.is_interpolation(node, name):
+            child = node[name]
+            if isinstance(child, DictConfig | ListConfig):
+                yield from _entries(child, where)
 
 
-def _scalar(kind: type, value: Any, key: str) -> Any:
-    """A YAML scalar as `kind`, converted as OmegaConf converts it (`"5"` → 5, 1 → 1.0)."""
-    if kind is str and not isinstance(value, Mapping | list | tuple):
-        return str(value)
-    if kind is bool and isinstance(value, bool):
-        return value
-    if kind in (int, float) and not isinstance(value, bool | Mapping | list | tuple):
-        if kind is float or not isinstance(value, float):
-            try:
-                number = kind(value)
-            except (TypeError, ValueError):
-                pass
-            else:
-                if not math.isfinite(number):  # no key of any schema can be nan or inf
-                    raise _KeyProblem(key, f"{value}, expected a finite number")
-                return number
-    names = {int: "Integer", float: "Float", bool: "Boolean", str: "String"}
-    raise _KeyProblem(
-        key,
-        f"Value '{value}' of type '{type(value).__name__}' could not be converted to {names[kind]}",
-    )
-
-
-def _interpolation(value: Any, key: str) -> str | None:
-    """The dotted key of the first string holding a `${…}` interpolation in `value`, or None."""
-    if isinstance(value, str):
-        return key if "${" in value else None
-    if not isinstance(value, Mapping | list):
-        return None
-    entries = value.items() if isinstance(value, Mapping) else enumerate(value)
-    for name, entry in entries:
-        where = f"{key}[{name}]" if isinstance(value, list) else _join(key, str(name))
-        found = _interpolation(entry, where)
-        if found is not None:
-            return found
+def _misplaced_value(base: DictConfig, node: DictConfig, key: str = "") -> str | None:
+    """The full key of the first value in `node` that is not a mapping where `base` has a
+    section (`lidar: 3`)."""
+    for name in node:
+        if name not in base or not isinstance(base[name], DictConfig):
+            continue
+        where = _join(key, str(name))
+        value = node[name]
+        if not isinstance(value, DictConfig) and value is not None:
+            return where
+        if isinstance(value, DictConfig):
+            inner = _misplaced_value(base[name], value, where)
+            if inner is not None:
+                return inner
     return None
 
 
 def _join(key: str, name: str) -> str:
-    return f"{key}.{name}" if key else name
-
-
-def _name(kind: Any) -> str:
-    return getattr(kind, "__name__", None) or str(kind)
+    return f"{key}.{name}" if key and name else key or name

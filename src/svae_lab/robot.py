@@ -4,9 +4,10 @@
     robot = load_robot("terrasentia")          # or a path, a dict, or a Hydra node
 
 Model input sizes, class counts, sector features and the simulator's geometry are all derived
-from a `RobotConfig`; nothing downstream names a particular robot. The files are read with plain
-YAML (`svae_lab.config.load_config`), so the ROS node reads its robot's topics without Hydra;
-the schema is registered with Hydra's config store by `svae_lab.data.datamodule`.
+from a `RobotConfig`; nothing downstream names a particular robot. A file is read on its own
+with OmegaConf against this schema (`svae_lab.config.load_config`), so the ROS node reads its
+robot's topics without Hydra; the schema is registered with Hydra's config store by
+`svae_lab.data.settings`.
 """
 
 from __future__ import annotations

@@ -163,7 +163,7 @@ class Detector:
         self.bundle = Path(bundle)
         self.spec, self.session = open_session(self.bundle, threads)
         if robot is not None:
-            # Only here: reading a robot config needs PyYAML, which running a bundle does not
+            # Only here: reading a robot config needs OmegaConf, which running a bundle does not
             # (tests/test_deploy_imports.py).
             from svae_lab.robot import load_robot
 
