@@ -195,6 +195,40 @@ def system_rate_other_than_the_robot(tmp_path):
     return _info_with(tmp_path, system_rate_hz=10.0)
 
 
+def wheel_speeds_as_a_number(tmp_path):
+    return _info_with(tmp_path, wheel_speeds=1)
+
+
+def range_units_in_centimetres(tmp_path):
+    return _info_with(tmp_path, range_units="cm")
+
+
+def no_runs(tmp_path):
+    return _info_with(tmp_path, runs={})
+
+
+def negative_step_count(tmp_path):
+    return _info_with(tmp_path, runs={"run_000": 20, "run_001": -27})
+
+
+def a_later_format(tmp_path):
+    return _info_with(tmp_path, format_version=2)
+
+
+def unknown_dataset_field(tmp_path):
+    return _info_with(tmp_path, operator="ann")
+
+
+def infinite_system_rate(tmp_path):
+    return _info_with(tmp_path, system_rate_hz=float("inf"))  # json.dumps writes Infinity
+
+
+def dataset_json_a_list(tmp_path):
+    root, _ = make_dataset(tmp_path / "ds", TERRASENTIA, n_runs=2, n_steps=20)
+    (root / "dataset.json").write_text('["run_000"]')
+    return lambda: read_dataset(root, TERRASENTIA)
+
+
 # ---- files that cannot be decoded -------------------------------------------------------------
 
 
@@ -366,11 +400,19 @@ CASES = [
     (reset_of_two, r"run_001.parquet: row 3, field 'reset': 2, expected 0 or 1"),
     (reset_of_minus_five, r"run_001.parquet: row 8, field 'reset': -5, expected 0 or 1"),
     (float_reset, r"run_001.parquet: field 'reset' has type double, expected booleans"),
-    (angle_as_string, r"dataset.json: field 'angle_min_deg' is '-135', expected a number"),
-    (beams_as_float, r"dataset.json: field 'n_beams' is 1080.0, expected a positive integer"),
-    (class_names_not_strings, r"dataset.json: field 'class_names' is \[0, 1, 2, 3\], expected a"),
-    (step_count_as_string, r"dataset.json: field 'runs', run 'run_000': '20' steps"),
-    (run_id_escaping_the_folder, r"dataset.json: field 'runs': run id '../run_000' is not a plain"),
+    (angle_as_string, r"dataset.json: field angle_min_deg: .* valid number, got '-135'"),
+    (beams_as_float, r"dataset.json: field n_beams: .* valid integer, got 1080.0"),
+    (class_names_not_strings, r"dataset.json: field class_names\[0\]: .* valid string, got 0"),
+    (step_count_as_string, r"dataset.json: field runs.run_000: .* valid integer, got '20'"),
+    (run_id_escaping_the_folder, r"dataset.json: field runs: run id '../run_000' is not a plain"),
+    (wheel_speeds_as_a_number, r"dataset.json: field wheel_speeds: .* valid boolean, got 1"),
+    (range_units_in_centimetres, r"dataset.json: field range_units: Input should be 'm' or 'mm'"),
+    (no_runs, r"dataset.json: field runs: .* at least 1 item"),
+    (negative_step_count, r"dataset.json: field runs.run_001: .* greater than or equal to 0"),
+    (a_later_format, r"dataset.json: field format_version: this svae_lab reads version 1, got 2"),
+    (unknown_dataset_field, r"dataset.json: field operator: unknown field"),
+    (infinite_system_rate, r"dataset.json: field system_rate_hz: .* finite number, got inf"),
+    (dataset_json_a_list, r"dataset.json: top level: must be a JSON object, got \['run_000'\]"),
     (system_rate_other_than_the_robot, r"field 'system_rate_hz' is 10.0 but robot 'terrasentia'"),
     # a file that cannot be decoded is named, with why
     (dataset_json_not_utf8, r"ds/dataset.json: line 1: not UTF-8 text \(byte 0xfc at offset 40\)"),

@@ -166,21 +166,42 @@ def test_missing_or_broken_detector_json(bundle):
             r"'class_names\[0\]'.*does not match",
         ),
         (lambda d: d["robot"].update(clip_m=2.0), r"'robot.clip_m' = 2.0 does not match"),
-        (lambda d: d["robot"].update(n_beams="1080"), r"'robot.n_beams': must be an integer"),
-        (lambda d: d["decision"].update(hold_s=-1), r"'decision.hold_s': must be a finite"),
-        (lambda d: d["decision"].update(debounce_k=3), r"'decision.debounce_k': must be <="),
-        (lambda d: d["inputs"].update(nan_ranges="zero"), r"'inputs.nan_ranges': must be one of"),
-        (lambda d: d.update(colour="red"), r"'colour': unknown key"),
-        (lambda d: d.pop("x_l"), r"'x_l': missing"),
+        (lambda d: d["robot"].update(n_beams="1080"), r"field robot.n_beams: .* valid integer"),
+        (lambda d: d["decision"].update(hold_s=-1), r"field decision.hold_s: must be a finite"),
+        (lambda d: d["decision"].update(debounce_k=3), r"field decision.debounce_k: must be <="),
+        (lambda d: d["inputs"].update(nan_ranges="zero"), r"field inputs.nan_ranges: .*'reject'"),
+        (lambda d: d.update(colour="red"), r"field colour: unknown field"),
+        (lambda d: d.pop("x_l"), r"field x_l: missing"),
+        (lambda d: d.pop("format_version"), r"field format_version: missing"),
         (
             lambda d: d.update(format_version=3),
-            r"'format_version': this svae_lab reads formats 1, 2",
+            r"field format_version: this svae_lab reads formats 1, 2",
         ),
         (
             lambda d: d["calibration"].update(temperature=2.0),
-            r"must be 1 when calibration.method is 'none'",
+            r"field calibration.temperature: must be 1 when calibration.method is 'none'",
         ),
-        (lambda d: d.pop("calibration"), r"'calibration': missing"),
+        (lambda d: d.pop("calibration"), r"field calibration: missing"),
+        # refused by the models (deploy.spec) before the graph is compared
+        (
+            lambda d: d["robot"]["sector_beams"].__setitem__(2, [540, 2000]),
+            r"field robot.sector_beams\[2\]: must be \[start, stop\) with 0 <= start < stop <= 10",
+        ),
+        (lambda d: d["robot"].update(clip_m=float("nan")), r"field robot.clip_m: .* finite number"),
+        (lambda d: d["robot"].update(system_rate_hz=0), r"field robot.system_rate_hz: .* than 0"),
+        (lambda d: d["feature_stats"]["std"].__setitem__(1, 0.0), r"field feature_stats.std\[1\]"),
+        (lambda d: d["feature_stats"]["mean"].pop(), r"field feature_stats.mean: must hold 6"),
+        (lambda d: d.update(x_l=d["x_l"][2:]), r"field x_l: must name 6 features"),
+        (lambda d: d.update(class_names=["a", "a"]), r"field class_names: must be at least two"),
+        (lambda d: d.update(generative=1), r"field generative: .* valid boolean, got 1"),
+        (lambda d: d.update(latent_dim=None), r"field latent_dim: a generative method needs"),
+        (lambda d: d["model"].update(file="../m.onnx"), r"field model.file: must be a file name"),
+        (lambda d: d["model"]["inputs"]["ranges"].__setitem__(1, 1080.0), r"inputs.ranges\[1\]"),
+        (lambda d: d["source"].update(git_commit=7), r"field source.git_commit: .* valid string"),
+        (lambda d: d["decision"].update(debounce_n="3"), r"field decision.debounce_n: .* integer"),
+        (lambda d: d["decision"].update(colour=1), r"field decision.colour: unknown field"),
+        (lambda d: d.update(robot=[1080]), r"field robot: must be a JSON object, got \[1080\]"),
+        (lambda d: d["calibration"].update(method="platt"), r"field calibration.method: .*'none'"),
     ],
 )
 def test_edited_detector_json_names_the_key(bundle, change, match):
@@ -272,7 +293,7 @@ def test_format_1_bundles_are_still_read(bundle, toy):
         old.step(scan(), 0.3, 0.3).probs, new.step(scan(), 0.3, 0.3).probs
     )
     edit(bundle, lambda d: d.update(calibration={"method": "none", "temperature": 1.0}))
-    with pytest.raises(BundleError, match=r"'calibration': unknown key"):
+    with pytest.raises(BundleError, match=r"field calibration: unknown in format 1"):
         Detector(bundle)
 
 

@@ -1,6 +1,6 @@
 """What the robot needs: the deploy runtime and `svae_lab.predict` on a dataset run
-with numpy and ONNX Runtime (and pyarrow for Parquet), and the ROS node with numpy, ONNX Runtime
-and OmegaConf (its robot config), never importing the training stack."""
+with numpy, ONNX Runtime and pydantic (and pyarrow for Parquet), and the ROS node with numpy,
+ONNX Runtime, pydantic and OmegaConf (its robot config), never importing the training stack."""
 
 import json
 import os
@@ -220,5 +220,7 @@ def test_the_runtime_runs_on_the_base_install_alone(toy_bundle, tiny_dataset, tm
         name for name in loaded - set(sys.stdlib_module_names) - {"__main__", "svae_lab"}
         if not name.startswith("_") and name != "cython_runtime"  # CPython's and Cython's own
     )  # fmt: skip
-    assert {"numpy", "onnxruntime", "pyarrow", "tqdm", "yaml", "omegaconf"} <= set(third_party)
+    assert {"numpy", "onnxruntime", "pyarrow", "tqdm", "yaml", "omegaconf", "pydantic"} <= set(
+        third_party
+    )
     assert set(third_party) <= installed, "loaded, but from no distribution the base installs"

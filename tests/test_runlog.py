@@ -148,7 +148,7 @@ def test_manifest_fields(dataset, robot, tmp_path):
     info = json.loads((root / "dataset.json").read_text())
     del info["class_names"]
     (root / "dataset.json").write_text(json.dumps(info))
-    with pytest.raises(RunLogError, match=r"dataset.json: field 'class_names' is missing"):
+    with pytest.raises(RunLogError, match=r"dataset.json: field class_names: missing"):
         read_dataset(root, robot)
     (root / "dataset.json").write_text("{not json")
     with pytest.raises(RunLogError, match=r"dataset.json: line 1: not valid JSON"):

@@ -1,4 +1,4 @@
-"""`dataset.json`: read it, check every field, and check it against a robot config.
+"""`dataset.json`: read it into its model, and check it against a robot config.
 
 info = read_info(root)                        # RunLogError naming the file and the field
 check_robot_matches(info, robot, where=str(root / "dataset.json"))
@@ -11,33 +11,28 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from svae_lab.data.schema import (
-    FORMAT_VERSION,
-    RANGE_SCALE,
-    DatasetInfo,
-    RunLogError,
-    check_run_id,
-)
-from svae_lab.json_file import read_json_file
+from pydantic import Field, field_validator
+
+from svae_lab.data.schema import FORMAT_VERSION, DatasetInfo, RunLogError, StepCounts
+from svae_lab.json_file import read_json_file, validate_json
 from svae_lab.swap import recover_interrupted
 
 if TYPE_CHECKING:
     from svae_lab.robot import RobotConfig
 
-# field of dataset.json -> (accepted JSON types, what the message says is expected)
-_INFO_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
-    "robot": ((str,), "a string"),
-    "n_beams": ((int,), "a positive integer"),
-    "angle_min_deg": ((int, float), "a number"),
-    "angle_increment_deg": ((int, float), "a number"),
-    "class_names": ((list,), "a list of strings"),
-    "system_rate_hz": ((int, float), "a positive number"),
-    "runs": ((dict,), "an object mapping run ids to step counts"),
-    "range_units": ((str,), "'m' or 'mm'"),
-    "format_version": ((int,), "an integer"),
-    "source": ((dict,), "an object"),
-    "wheel_speeds": ((bool,), "true or false"),
-}
+
+class DatasetFile(DatasetInfo):
+    """`dataset.json` as a finished dataset holds it: its runs listed (a dataset being written
+    starts with none), in the format this svae_lab reads."""
+
+    runs: StepCounts = Field(min_length=1)
+
+    @field_validator("format_version")
+    @classmethod
+    def _readable(cls, version: int) -> int:
+        if version != FORMAT_VERSION:
+            raise ValueError(f"this svae_lab reads version {FORMAT_VERSION}, got {version}")
+        return version
 
 
 def read_info(root: str | Path) -> DatasetInfo:
@@ -47,49 +42,7 @@ def read_info(root: str | Path) -> DatasetInfo:
     # beside a complete dataset; siblings whose owner may still run are left alone.
     recover_interrupted(Path(root))
     raw = read_json_file(path, RunLogError, "a run-log dataset needs a dataset.json")
-    if not isinstance(raw, dict):
-        raise RunLogError(f"{path}: expected a JSON object at the top level")
-    required = ("robot", "n_beams", "angle_min_deg", "angle_increment_deg", "class_names")
-    for key in (*required, "system_rate_hz", "runs"):
-        if key not in raw:
-            raise RunLogError(f"{path}: field '{key}' is missing")
-    unknown = set(raw) - set(DatasetInfo.__dataclass_fields__)
-    if unknown:
-        raise RunLogError(f"{path}: unknown field(s) {sorted(unknown)}")
-    for key, value in raw.items():
-        types, expected = _INFO_TYPES[key]
-        if (isinstance(value, bool) and bool not in types) or not isinstance(value, types):
-            raise RunLogError(f"{path}: field '{key}' is {value!r}, expected {expected}")
-    info = DatasetInfo(**raw)
-    if info.format_version != FORMAT_VERSION:
-        raise RunLogError(
-            f"{path}: field 'format_version' is {info.format_version}, "
-            f"this svae_lab reads version {FORMAT_VERSION}"
-        )
-    if info.n_beams <= 0:
-        raise RunLogError(f"{path}: field 'n_beams' must be a positive integer, got {info.n_beams}")
-    if not math.isfinite(info.system_rate_hz) or info.system_rate_hz <= 0:
-        raise RunLogError(
-            f"{path}: field 'system_rate_hz' must be a positive number, got {info.system_rate_hz}"
-        )
-    if not info.class_names or not all(isinstance(name, str) for name in info.class_names):
-        raise RunLogError(
-            f"{path}: field 'class_names' is {info.class_names!r}, expected a list of strings"
-        )
-    if info.range_units not in RANGE_SCALE:
-        raise RunLogError(
-            f"{path}: field 'range_units' must be 'm' or 'mm', got {info.range_units}"
-        )
-    if not info.runs:
-        raise RunLogError(f"{path}: field 'runs' must map run ids to step counts, and not be empty")
-    for run_id, n_steps in info.runs.items():
-        check_run_id(run_id, f"{path}: field 'runs'")
-        if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 0:
-            raise RunLogError(
-                f"{path}: field 'runs', run {run_id!r}: {n_steps!r} steps, "
-                "expected a number of steps"
-            )
-    return info
+    return validate_json(path, raw, DatasetFile, RunLogError)
 
 
 def first_mismatch(info: DatasetInfo, expected: Mapping[str, Any]) -> tuple[str, Any] | None:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import errno
 import json
 from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -94,7 +93,7 @@ def write_dataset(root: str | Path, info: DatasetInfo, runs: Iterable[RunLog]) -
         check_run_id(run.run_id, str(root / "runs"))
         write_run(root / "runs" / f"{run.run_id}.parquet", run, info.n_beams)
         info.runs[run.run_id] = run.n_steps
-    (root / "dataset.json").write_text(json.dumps(asdict(info), indent=2) + "\n")
+    (root / "dataset.json").write_text(json.dumps(info.model_dump(), indent=2) + "\n")
     return root
 
 

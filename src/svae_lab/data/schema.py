@@ -1,5 +1,5 @@
 """What a run log is (docs/how-to/formats.md#run-logs): the records a dataset holds, in memory and
-in `dataset.json`.
+in `dataset.json` (`DatasetInfo`, its pydantic model).
 
     from svae_lab.data.schema import DatasetInfo, RunLog
     info = DatasetInfo.for_robot(robot, source={"simulator": "tiny"})
@@ -14,17 +14,18 @@ A dataset of a LiDAR-only robot (`ros.wheel_topic: null`) says `"wheel_speeds": 
 one format, and a reader checks that no speed was made up).
 
 Reading and writing it is `svae_lab.data.runlog`; the checks of a run's values are in
-`svae_lab.data.run_checks`, those of `dataset.json` in `svae_lab.data.dataset_json`.
+`svae_lab.data.run_checks`; `svae_lab.data.dataset_json` reads `dataset.json` into the model.
 """
 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 if TYPE_CHECKING:
     from svae_lab.robot import RobotConfig
@@ -35,6 +36,8 @@ COLUMNS = ("t", "ranges", "v_left", "v_right", "label", "reset")
 UNLABELLED = -1
 RANGE_SCALE = {"m": 1.0, "mm": 1e-3}  # range_units -> metres
 RUN_ID_PATTERN = re.compile(r"[A-Za-z0-9_\-][A-Za-z0-9_.\-]*")
+PLAIN_FILE_NAME = "letters, digits, '_', '-', '.'; not starting with '.'"
+"""What a run id may be made of: it becomes the name of the run's file."""
 
 
 class RunLogError(ValueError):
@@ -58,21 +61,36 @@ class RunLog:
         return len(self.t)
 
 
-@dataclass
-class DatasetInfo:
-    """The contents of `dataset.json`."""
+StepCounts = dict[str, Annotated[int, Field(ge=0)]]
+"""run_id -> number of steps, in `dataset.json`."""
+
+
+class DatasetInfo(BaseModel):
+    """The contents of `dataset.json` (`runs` fills in as the runs are written): strict types (no
+    "5" for a number, no 1080.0 for an integer, no 0 for a boolean), no unknown field, finite
+    numbers."""
+
+    model_config = ConfigDict(strict=True, extra="forbid", allow_inf_nan=False)
 
     robot: str
-    n_beams: int
+    n_beams: int = Field(gt=0)
     angle_min_deg: float
     angle_increment_deg: float
-    class_names: list[str]
-    system_rate_hz: float
-    runs: dict[str, int] = field(default_factory=dict)  # run_id -> number of steps
-    range_units: str = "m"
+    class_names: list[str] = Field(min_length=1)
+    system_rate_hz: float = Field(gt=0)
+    runs: StepCounts = Field(default_factory=dict)
+    range_units: Literal["m", "mm"] = "m"  # the keys of RANGE_SCALE
     format_version: int = FORMAT_VERSION
-    source: dict[str, Any] = field(default_factory=dict)  # where the data came from
+    source: dict[str, Any] = Field(default_factory=dict)  # where the data came from
     wheel_speeds: bool = True  # false: a LiDAR-only robot, v_left and v_right NaN throughout
+
+    @field_validator("runs")
+    @classmethod
+    def _run_ids_are_file_names(cls, runs: dict[str, int]) -> dict[str, int]:
+        for run_id in runs:
+            if not RUN_ID_PATTERN.fullmatch(run_id):
+                raise ValueError(f"run id {run_id!r} is not a plain file name ({PLAIN_FILE_NAME})")
+        return runs
 
     @classmethod
     def for_robot(cls, robot: RobotConfig, source: dict[str, Any] | None = None) -> DatasetInfo:
@@ -107,6 +125,5 @@ def check_run_id(run_id: object, where: str) -> None:
     """A run id becomes a file name: letters, digits, `_`, `-`, `.`, not starting with a dot."""
     if not isinstance(run_id, str) or not RUN_ID_PATTERN.fullmatch(run_id):
         raise RunLogError(
-            f"{where}: run id {run_id!r} is not a plain file name "
-            "(letters, digits, '_', '-', '.'; not starting with '.')"
+            f"{where}: run id {run_id!r} is not a plain file name ({PLAIN_FILE_NAME})"
         )

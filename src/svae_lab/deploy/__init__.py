@@ -6,9 +6,9 @@
 
 `Detector` is imported on first use, so `svae_lab.deploy.decision` does not load ONNX Runtime.
 
-The runtime (`detector`, `bundle`, `spec`, `spec_reader`, `decision`) needs numpy and ONNX
-Runtime only: no torch, Lightning, MLflow, Hydra or OmegaConf (tests/test_deploy_imports.py;
-`Detector(robot=…)` reads a robot config with OmegaConf). The
+The runtime (`detector`, `bundle`, `spec`, `spec_reader`, `decision`) needs numpy, ONNX Runtime
+and pydantic (`detector.json`'s models) only: no torch, Lightning, MLflow, Hydra or OmegaConf
+(tests/test_deploy_imports.py; `Detector(robot=…)` reads a robot config with OmegaConf). The
 export side (`writer`, `graph`, `preprocessing`: the torch preprocessing that becomes the graph's
 first operators) needs torch and onnx; `svae_lab.export` uses it, the runtime never imports it.
 """

@@ -28,29 +28,36 @@ from collections import deque
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from pydantic import ConfigDict, StrictFloat, StrictInt
+
+from svae_lab.json_file import FieldProblem
 
 
 @dataclass(frozen=True)
 class DecisionSettings:
     """How raw classes become held decisions (saved in a bundle's `detector.json`)."""
 
-    hold_s: float | None = 0.0  # keep the previous decision this long after a discontinuity
-    max_gap_s: float | None = None  # a larger gap between steps is a discontinuity (None: no gap)
-    debounce_k: int = 1  # switch to a class only when k of the last n raw classes are it
-    debounce_n: int = 1
+    # pydantic reads this part of detector.json (`DetectorSpec.decision`); it builds a dataclass
+    # from a JSON object only outside strict mode, so the fields carry the strictness themselves.
+    __pydantic_config__ = ConfigDict(strict=False, extra="forbid", allow_inf_nan=False)
+
+    hold_s: StrictFloat | None = 0.0  # keep the previous decision this long after a discontinuity
+    max_gap_s: StrictFloat | None = None  # a longer gap between steps is a discontinuity
+    debounce_k: StrictInt = 1  # switch to a class only when k of the last n raw classes are it
+    debounce_n: StrictInt = 1
 
     def __post_init__(self) -> None:
         if self.hold_s is not None and not (math.isfinite(self.hold_s) and self.hold_s >= 0):
-            raise ValueError(f"hold_s: must be a finite number >= 0 or None, got {self.hold_s}")
+            raise FieldProblem("hold_s", f"must be a finite number >= 0 or None, got {self.hold_s}")
         if self.max_gap_s is not None and not self.max_gap_s > 0:
-            raise ValueError(f"max_gap_s: must be > 0 or None, got {self.max_gap_s}")
+            raise FieldProblem("max_gap_s", f"must be > 0 or None, got {self.max_gap_s}")
         for key in ("debounce_k", "debounce_n"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{key}: must be an integer >= 1, got {value!r}")
+                raise FieldProblem(key, f"must be an integer >= 1, got {value!r}")
         if self.debounce_k > self.debounce_n:
-            raise ValueError(
-                f"debounce_k: must be <= debounce_n={self.debounce_n}, got {self.debounce_k}"
+            raise FieldProblem(
+                "debounce_k", f"must be <= debounce_n={self.debounce_n}, got {self.debounce_k}"
             )
 
     def to_dict(self) -> dict:

@@ -1,10 +1,13 @@
-"""What `detector.json` holds (format 2): the dataclasses of a bundle's description.
+"""What `detector.json` holds (format 2): the pydantic models of a bundle's description.
 
     spec = DetectorSpec.for_robot(robot, method="svae", generative=True, latent_dim=2, ...)
 
 `DetectorSpec.for_robot` describes a graph built for a robot (the bundle writer's spec),
 `tensor_shapes` the graph's inputs and outputs that the writer declares and the detector checks;
-`svae_lab.deploy.bundle` reads and checks bundles; `spec_reader` validates the JSON into these.
+`svae_lab.deploy.bundle` reads and checks bundles (`spec_reader`: the JSON into these models,
+with the format version it names). The models are the file's schema, for what the writer builds
+and what the reader accepts alike: strict types (no 1.0 for an integer, no true for a number), no
+unknown key, finite numbers, and checks across fields that name the field they blame.
 A LiDAR-only robot's graph (`ros.wheel_topic: null`) takes no
 `wheel_speeds` input: `model.inputs` holds `ranges` alone, and `x_l` no speeds.
 Format 2 added `calibration`, the temperature the graph divides the logits by before its
@@ -14,11 +17,14 @@ softmax. Format 1 bundles are still read: their graphs apply no temperature, so 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
-from typing import TYPE_CHECKING, Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any, Literal, get_args
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from svae_lab.deploy.decision import DecisionSettings
-from svae_lab.feature_layout import FeatureStats, robot_sector_beams, x_l_names
+from svae_lab.feature_layout import SECTOR_FEATURES, FeatureStats, robot_sector_beams, x_l_names
+from svae_lab.json_file import FieldProblem
 
 if TYPE_CHECKING:  # a RobotConfig comes from the caller: reading a bundle needs no OmegaConf
     from svae_lab.robot import RobotConfig
@@ -29,10 +35,12 @@ SPEC_FILE = "detector.json"
 ONNX_FILE = "model.onnx"
 METADATA_KEY = "svae_lab.detector"
 """The key of the graph's metadata entry holding the JSON of `DetectorSpec.graph_fields()`."""
-NAN_POLICIES = ("reject", "no_return")
+NanPolicy = Literal["reject", "no_return"]
 """`reject`: a scan with a NaN range is refused (ScanError); `no_return`: NaN reads as +inf."""
-CALIBRATIONS = ("none", "temperature")
+NAN_POLICIES = get_args(NanPolicy)
+CalibrationMethod = Literal["none", "temperature"]
 """As `model.calibrate` of the run: `temperature` graphs compute softmax(logits / T)."""
+CALIBRATIONS = get_args(CalibrationMethod)
 
 
 def tensor_shapes(
@@ -54,19 +62,34 @@ class BundleError(ValueError):
     """A bundle is missing, malformed or inconsistent; the message names the file and the key."""
 
 
-@dataclass
-class RobotGeometry:
+class _Section(BaseModel):
+    """A part of `detector.json`: strict types, no unknown key, finite numbers."""
+
+    model_config = ConfigDict(strict=True, extra="forbid", allow_inf_nan=False)
+
+
+class RobotGeometry(_Section):
     """What the graph assumes about the robot's scanner and features."""
 
     name: str
-    n_beams: int
+    n_beams: int = Field(ge=1)
     angle_min_deg: float
     angle_increment_deg: float
     range_max_m: float
-    clip_m: float
-    system_rate_hz: float
+    clip_m: float = Field(gt=0)
+    system_rate_hz: float = Field(gt=0)
     sectors_deg: list[list[float]]
     sector_beams: list[list[int]]  # [start, stop) beams of each sector, as the x_l reading has it
+
+    @model_validator(mode="after")
+    def _sectors_inside_the_scan(self) -> RobotGeometry:
+        for i, beams in enumerate(self.sector_beams):
+            if len(beams) != 2 or not 0 <= beams[0] < beams[1] <= self.n_beams:
+                raise FieldProblem(
+                    f"sector_beams[{i}]",
+                    f"must be [start, stop) with 0 <= start < stop <= {self.n_beams}, got {beams}",
+                )
+        return self
 
     @classmethod
     def of(cls, robot: RobotConfig, sector_features: str = "mean") -> RobotGeometry:
@@ -83,21 +106,24 @@ class RobotGeometry:
         )
 
 
-@dataclass
-class InputPolicy:
-    nan_ranges: str = "reject"
+class InputPolicy(_Section):
+    nan_ranges: NanPolicy = "reject"
 
 
-@dataclass
-class Calibration:
+class Calibration(_Section):
     """The temperature scaling inside the graph (the run's `model/calibration.json`)."""
 
-    method: str = "none"
-    temperature: float = 1.0  # T fitted on the run's validation steps; 1 with method "none"
+    method: CalibrationMethod = "none"
+    temperature: float = Field(1.0, gt=0)  # T fitted on the run's validation steps; 1 with "none"
+
+    @model_validator(mode="after")
+    def _no_temperature_without_calibration(self) -> Calibration:
+        if self.method == "none" and self.temperature != 1.0:
+            raise FieldProblem("temperature", "must be 1 when calibration.method is 'none'")
+        return self
 
 
-@dataclass
-class GraphInfo:
+class GraphInfo(_Section):
     """The ONNX file: its name, hash, opset and tensor shapes (None: the dynamic batch)."""
 
     file: str
@@ -106,33 +132,76 @@ class GraphInfo:
     inputs: dict[str, list[int | None]]
     outputs: dict[str, list[int | None]]
 
+    @field_validator("file")
+    @classmethod
+    def _inside_the_bundle(cls, file: str) -> str:
+        if Path(file).name != file:
+            raise ValueError(f"must be a file name inside the bundle, got {file!r}")
+        return file
 
-@dataclass
-class Source:
-    run_id: str | None
+
+class Source(_Section):
+    run_id: str | None = None
     git_commit: str
-    dataset_fingerprint: str | None
+    dataset_fingerprint: str | None = None
     experiment_id: str | None = None
 
 
-@dataclass
-class DetectorSpec:
+class Standardisation(_Section):
+    """x_l's standardisation inside the graph: (x_l - mean) / std, per feature."""
+
+    mean: list[float]
+    std: list[Annotated[float, Field(gt=0)]]
+
+
+class DetectorSpec(_Section):
     """The contents of `detector.json`."""
 
     method: str
     generative: bool
-    latent_dim: int | None
+    latent_dim: int | None = None
     robot: RobotGeometry
     class_names: list[str]
     x_l: list[str]
     sector_features: str
-    feature_stats: dict[str, list[float]]
+    feature_stats: Standardisation
     source: Source
     model: GraphInfo
-    decision: DecisionSettings = field(default_factory=DecisionSettings)
-    inputs: InputPolicy = field(default_factory=InputPolicy)
-    calibration: Calibration = field(default_factory=Calibration)
+    decision: DecisionSettings = Field(default_factory=DecisionSettings)
+    inputs: InputPolicy = Field(default_factory=InputPolicy)
+    calibration: Calibration = Field(default_factory=Calibration)
     format_version: int = FORMAT_VERSION
+
+    @field_validator("class_names")
+    @classmethod
+    def _distinct_classes(cls, names: list[str]) -> list[str]:
+        if len(names) < 2 or len(set(names)) != len(names):
+            raise ValueError(f"must be at least two distinct names, got {names}")
+        return names
+
+    @field_validator("sector_features")
+    @classmethod
+    def _known_sector_features(cls, name: str) -> str:
+        if name not in SECTOR_FEATURES:
+            raise ValueError(f"must be one of {list(SECTOR_FEATURES)}, got {name!r}")
+        return name
+
+    @model_validator(mode="after")
+    def _consistent(self) -> DetectorSpec:
+        if self.generative and (self.latent_dim is None or self.latent_dim < 1):
+            raise FieldProblem("latent_dim", "a generative method needs a latent size >= 1")
+        n_low_dim = 2 * self.wheel_speeds + len(self.robot.sector_beams)
+        if len(self.x_l) != n_low_dim:
+            what = "sectors alone: model.inputs has no wheel_speeds"
+            what = "2 speeds + sectors" if self.wheel_speeds else what
+            raise FieldProblem("x_l", f"must name {n_low_dim} features ({what}), got {self.x_l}")
+        for key in ("mean", "std"):
+            values = getattr(self.feature_stats, key)
+            if len(values) != n_low_dim:
+                raise FieldProblem(
+                    f"feature_stats.{key}", f"must hold {n_low_dim} values, got {len(values)}"
+                )
+        return self
 
     @classmethod
     def for_robot(
@@ -169,7 +238,9 @@ class DetectorSpec:
             source=source,
             model=GraphInfo(file=ONNX_FILE, sha256="", opset=opset, **shapes),
             calibration=(
-                Calibration("temperature", temperature) if temperature != 1.0 else Calibration()
+                Calibration(method="temperature", temperature=temperature)
+                if temperature != 1.0
+                else Calibration()
             ),
         )
 
@@ -184,7 +255,7 @@ class DetectorSpec:
         return "wheel_speeds" in self.model.inputs
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        return self.model_dump()
 
     def graph_fields(self) -> dict[str, Any]:
         """What the graph is built on (stored in its metadata): all but decision, inputs, model."""
@@ -195,7 +266,8 @@ class DetectorSpec:
 
     def check_robot(self, robot: RobotConfig, where: str = "robot") -> None:
         """Raise BundleError unless `robot` has this bundle's name, beam geometry and classes."""
-        mine, theirs = asdict(self.robot), asdict(RobotGeometry.of(robot, self.sector_features))
+        mine = self.robot.model_dump()
+        theirs = RobotGeometry.of(robot, self.sector_features).model_dump()
         keys = ["name", "n_beams", "angle_min_deg", "angle_increment_deg", "clip_m"]
         for key in [*keys, "sector_beams"]:
             if mine[key] != theirs[key]:

@@ -23,7 +23,6 @@ import json
 import shutil
 import threading
 from collections.abc import Callable
-from dataclasses import asdict
 from pathlib import Path
 from types import TracebackType
 
@@ -153,7 +152,7 @@ class DatasetWriter:
             raise RunLogError(f"{self.destination}: nothing to write, no run was imported")
         self.info.runs = dict(sorted(self._runs.items()))
         # written last: a `dataset.json` marks the new dataset complete (`recover_interrupted`)
-        text = json.dumps(asdict(self.info), indent=2) + "\n"
+        text = json.dumps(self.info.model_dump(), indent=2) + "\n"
         with writing(self.destination, "the dataset", KEPT):
             (partial / CONTENT / "dataset.json").write_text(text)
             check_destination(self.destination, self.overwrite)  # again: time has passed
