@@ -6,11 +6,12 @@
 
 `Detector` is imported on first use, so `svae_lab.deploy.decision` does not load ONNX Runtime.
 
-The runtime (`detector`, `bundle`, `spec`, `spec_reader`, `decision`) needs numpy and ONNX
-Runtime only: no torch, Lightning, MLflow, Hydra or OmegaConf
-(tests/unit/deploy/test_deploy_imports.py). What writes a bundle (the torch preprocessing that
-becomes the graph's first operators, the ONNX writer) is `svae_lab.export`, which needs torch and
-onnx; nothing here imports it.
+The runtime (`detector`, `bundle`, `spec`, `spec_reader`, `decision`) needs numpy, ONNX Runtime
+and pydantic (`detector.json`'s models) only: no torch, Lightning, MLflow, Hydra or OmegaConf
+(tests/unit/deploy/test_deploy_imports.py; `Detector(robot=…)` reads a robot config with
+OmegaConf). What writes a bundle (the torch preprocessing that becomes the graph's first
+operators, the ONNX writer) is `svae_lab.export`, which needs torch and onnx; nothing here imports
+it.
 """
 
 from typing import Any
