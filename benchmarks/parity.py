@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from svae_lab.evaluation.confusion import scores
+from svae_lab.confusion_scores import scores
 
 PROTOCOLS = {
     "reference": ["experiment=reference"],
@@ -121,7 +121,7 @@ def episode_confusions(run_index, y, predicted, n_classes: int) -> tuple[np.ndar
 
 def table_row(confusion: np.ndarray) -> np.ndarray:
     """(C, C) counts → (C + 2,): recall of each class (%), their mean (%), kappa, by the
-    platform's own scores (`svae_lab.evaluation.confusion.scores`)."""
+    platform's own scores (`svae_lab.confusion_scores.scores`)."""
     result = scores(confusion)
     return np.r_[100 * result["recall"], 100 * result["avg_acc"], result["kappa"]]
 

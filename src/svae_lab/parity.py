@@ -16,10 +16,10 @@ from omegaconf import OmegaConf
 from tqdm import tqdm
 
 from svae_lab.builders import build_datamodule
+from svae_lab.confusion_scores import scores
 from svae_lab.deploy.detector import Detector
 from svae_lab.evaluation.run_scores import read_temperature
 from svae_lab.evaluation.scoring import probabilities
-from svae_lab.models.metrics import scores
 from svae_lab.models.networks import read_network
 from svae_lab.robot import load_robot
 
@@ -77,6 +77,6 @@ def verify_parity(client: MlflowClient, run_id: str, bundle: Path) -> dict[str, 
         "argmax_agreement": float((probs.argmax(axis=1) == platform.argmax(axis=1)).mean()),
         "max_abs_diff": float(np.abs(probs - platform).max()),
         "temperature": temperature,
-        "kappa": float(scores(torch.from_numpy(counts))["kappa"]),
+        "kappa": scores(counts)["kappa"],
         "logged_kappa": float(client.get_run(run_id).data.metrics.get("test/kappa", np.nan)),
     }

@@ -35,12 +35,13 @@ from tqdm import tqdm
 
 from svae_lab.cli import run_command
 from svae_lab.config_error import ConfigError
+from svae_lab.confusion_scores import scores
 from svae_lab.data.dataset_json import first_mismatch
 from svae_lab.data.runlog import DatasetInfo, RunLog, RunLogError, read_info, read_runs
 from svae_lab.deploy.bundle import BundleError, DetectorSpec, read_spec
 from svae_lab.deploy.decision import decide
 from svae_lab.deploy.detector import Detector, ScanError
-from svae_lab.evaluation.confusion import percent_predicted_by_actual, scores
+from svae_lab.evaluation.confusion import percent_predicted_by_actual
 from svae_lab.outputs import check_file_output, replace_files
 
 CHUNK = 4096  # scans per ONNX Runtime call: large enough to amortise the call, small in memory

@@ -18,14 +18,13 @@ from collections.abc import Callable, Iterable
 from types import SimpleNamespace
 
 import numpy as np
-import torch
 
+from svae_lab.confusion_scores import scores
 from svae_lab.data.features import run_features
 from svae_lab.data.runlog import RunLog
 from svae_lab.evaluation.corruptions import corrupt
 from svae_lab.evaluation.scoring import EvaluationSettings, score_outputs
 from svae_lab.feature_layout import FeatureStats
-from svae_lab.models.metrics import scores
 from svae_lab.robot import RobotConfig
 
 LogitsFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -85,8 +84,8 @@ def score_under_fault(
     n_classes = len(class_names)
     confusion = np.zeros((n_classes, n_classes), np.int64)
     np.add.at(confusion, (split.y, logits.argmax(axis=1)), 1)
-    paper = scores(torch.from_numpy(confusion))
-    metrics = {"kappa": float(paper["kappa"]), "avg_acc": float(paper["avg_acc"])}
+    paper = scores(confusion)
+    metrics = {"kappa": paper["kappa"], "avg_acc": paper["avg_acc"]}
     for name, recall in zip(class_names, paper["recall"].tolist(), strict=True):
         if recall == recall:  # NaN: the class has no step in these runs
             metrics[f"acc/{name}"] = recall

@@ -2,9 +2,10 @@
 
 A method's LightningModule subclasses `FailureIdentifier` (or `GenerativeFailureIdentifier` when
 its network has a decoder), sets `self.network` (its plain `Network`, `<method>/torch_model.py`)
-and provides `loss_terms`; the base class logs the loss terms, the paper's scores
-(docs/architecture.md#tracking)
-and keeps the test confusion matrix for the training code's artefacts.
+and provides `loss_terms`; the base class logs the loss terms and the paper's scores
+(docs/architecture.md#tracking), which `svae_lab.confusion_scores.scores` computes from each
+stage's torchmetrics `MulticlassConfusionMatrix`, and keeps the test confusion matrix for the
+training code's artefacts.
 """
 
 from __future__ import annotations
@@ -19,9 +20,9 @@ from lightning import LightningModule
 from torch import Tensor, nn
 from torchmetrics.classification import MulticlassConfusionMatrix
 
+from svae_lab.confusion_scores import scores
 from svae_lab.models.components import GenerativeNetwork, Network
 from svae_lab.models.losses import LossConfig
-from svae_lab.models.metrics import scores
 from svae_lab.models.task import TaskSpec
 
 Batch = Mapping[str, Tensor]
@@ -119,26 +120,33 @@ class FailureIdentifier(LightningModule, ABC):
         self.log_terms(stage, terms, len(batch["y"]))
         self.confusion[stage].update(logits.argmax(dim=1), batch["y"])
 
+    def _take_confusion(self, stage: str) -> np.ndarray:
+        """The stage's (C, C) counts of the epoch, rows = actual class; the state is reset."""
+        confusion = self.confusion[stage].compute().cpu().numpy()
+        self.confusion[stage].reset()
+        return confusion
+
+    def _log_scores(self, metrics: Mapping[str, float]) -> None:
+        # In float32, as the loss terms are; the scores themselves are computed in float64.
+        as_tensors = {
+            key: torch.tensor(value, dtype=torch.float32, device=self.device)
+            for key, value in metrics.items()
+        }
+        self.log_dict(as_tensors, on_step=False, on_epoch=True)
+
     def on_validation_epoch_end(self) -> None:
         self._log_epoch_means("val")
-        result = scores(self.confusion["val"].compute())
-        self.confusion["val"].reset()
-        self.log_dict(
-            {"val/kappa": result["kappa"].float(), "val/avg_acc": result["avg_acc"].float()},
-            on_step=False,
-            on_epoch=True,
-        )
+        result = scores(self._take_confusion("val"))
+        self._log_scores({"val/kappa": result["kappa"], "val/avg_acc": result["avg_acc"]})
 
     def on_test_epoch_end(self) -> None:
         self._log_epoch_means("test")
-        confusion = self.confusion["test"].compute()  # (C, C), rows = actual class
-        self.confusion["test"].reset()
-        self.test_confusion = confusion.cpu().numpy()
-        result = scores(confusion)
+        self.test_confusion = self._take_confusion("test")
+        result = scores(self.test_confusion)
         metrics = {"test/kappa": result["kappa"], "test/avg_acc": result["avg_acc"]}
         for name, recall in zip(self.task.class_names, result["recall"], strict=True):
             metrics[f"test/acc/{name}"] = recall
-        self.log_dict({k: v.float() for k, v in metrics.items()}, on_step=False, on_epoch=True)
+        self._log_scores(metrics)
 
 
 class GenerativeFailureIdentifier(FailureIdentifier):
