@@ -40,11 +40,12 @@ from dataclasses import replace
 import numpy as np
 from sklearn.decomposition import PCA
 from sklearn.linear_model import LogisticRegression
-from sklearn.metrics import cohen_kappa_score, confusion_matrix
+from sklearn.metrics import confusion_matrix
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 from tqdm import tqdm
 
+from svae_lab.confusion_scores import scores
 from svae_lab.data.features import authors_clearance_flags, run_features
 from svae_lab.data.runlog import read_dataset
 from svae_lab.data.splits import split_runs
@@ -116,14 +117,14 @@ def percent_of_actual(actual: np.ndarray, predicted: np.ndarray, n_classes: int)
 
 
 def score(name: str, actual: np.ndarray, predicted: np.ndarray, class_names) -> np.ndarray:
-    """Print the headline scores; returns the confusion matrix, % of actual (rows actual)."""
-    percent = percent_of_actual(actual, predicted, len(class_names))
-    recall = np.diag(percent)
-    kappa = cohen_kappa_score(actual, predicted)
+    """Print the headline scores (the platform's own, `svae_lab.confusion_scores.scores`);
+    returns the confusion matrix, % of actual (rows actual)."""
+    result = scores(confusion_matrix(actual, predicted, labels=range(len(class_names))))
+    recall = 100 * result["recall"]
     per_class = "  ".join(f"{SHORT.get(c, c)} {r:.1f}" for c, r in zip(class_names, recall))
-    print(f"{name}: avg per-class acc {recall.mean():.1f} %, kappa {kappa:.3f}")
+    print(f"{name}: avg per-class acc {100 * result['avg_acc']:.1f} %, kappa {result['kappa']:.3f}")
     print(f"    per class: {per_class}")
-    return percent
+    return percent_of_actual(actual, predicted, len(class_names))
 
 
 def print_beside_paper(percent: np.ndarray, class_names: list[str]) -> None:
