@@ -145,7 +145,7 @@ def test_random_faults_are_seeded_and_bad_severities_named():
 
 def test_a_fault_reaches_the_detector_through_the_features(tiny_dataset):
     from svae_lab.data.runlog import read_dataset
-    from svae_lab.evaluation.robustness import faulty_outputs, score_under_fault
+    from svae_lab.evaluation.robustness import faulty_outputs, score_faulty_outputs
     from svae_lab.evaluation.scoring import EvaluationSettings
     from svae_lab.feature_layout import FeatureStats
 
@@ -165,11 +165,10 @@ def test_a_fault_reaches_the_detector_through_the_features(tiny_dataset):
     assert clean.logits.shape == (sum(labelled), 4)
     assert clean.run_index[0] == 0 and clean.run_index[-1] == 3
     settings = EvaluationSettings()
-    before = score_under_fault(logits_of, runs, ROBOT, stats, "blocked_sector", 0.0, names,
-                               settings)  # fmt: skip
+    before = score_faulty_outputs(clean, names, settings)
     # Mud over the whole window: every sector reads 0.05 m, so every step says "untraversable".
-    after = score_under_fault(logits_of, runs, ROBOT, stats, "blocked_sector", 1.0, names,
-                              settings)  # fmt: skip
+    muddy = faulty_outputs(logits_of, iter(runs), ROBOT, stats, "blocked_sector", 1.0)
+    after = score_faulty_outputs(muddy, names, settings)
     assert after["acc/normal"] == 0.0 and after["acc/untraversable_obstacle"] == 1.0
     assert after["event/raw/alarm_share_normal"] == 1.0
     assert before["acc/normal"] > 0.5 and after["kappa"] == pytest.approx(0.0)

@@ -34,7 +34,7 @@ from svae_lab import tracking
 from svae_lab.builders import build_datamodule, limit_threads, thread_count
 from svae_lab.data.runlog import RunLog
 from svae_lab.evaluation.corruptions import check_fault
-from svae_lab.evaluation.robustness import score_under_fault
+from svae_lab.evaluation.robustness import faulty_outputs, score_faulty_outputs
 from svae_lab.evaluation.scoring import EvaluationSettings
 from svae_lab.feature_layout import FeatureStats
 from svae_lab.models.networks import read_network
@@ -115,11 +115,11 @@ def evaluate_run(client, sweep, run: RunRecord, cfg: DictConfig, test_runs: Test
 
     node = trained.get("evaluation")  # runs trained before the event metrics have none
     settings = EvaluationSettings(**(OmegaConf.to_container(node) if node else {}))
-    metrics = score_under_fault(
+    outputs = faulty_outputs(
         logits_of, data.logs(), data.robot, stats, cfg.corruption, cfg.severity,
-        list(data.robot.class_names), settings, seed=cfg.fault_seed,
-        sector_features=data.sector_features,
+        seed=cfg.fault_seed, sector_features=data.sector_features,
     )  # fmt: skip
+    metrics = score_faulty_outputs(outputs, list(data.robot.class_names), settings)
     severity = f"{float(cfg.severity):g}"
     tags = {
         "mlflow.parentRunId": sweep.parent.run_id,

@@ -1,7 +1,8 @@
 """Score a trained detector again on test runs with a sensor fault, without retraining.
 
-    metrics = score_under_fault(logits_of, test_runs, robot, stats, "blocked_sector", 0.1,
-                                class_names, settings, sector_features="mean")
+    outputs = faulty_outputs(logits_of, test_runs, robot, stats, "blocked_sector", 0.1,
+                             sector_features="mean")
+    metrics = score_faulty_outputs(outputs, class_names, settings)
 
 The fault is applied to the raw run logs (`svae_lab.evaluation.corruptions`), then the features
 are computed as in training (`svae_lab.data.features`) and standardised with the run's saved
@@ -63,31 +64,21 @@ def faulty_outputs(
     return SimpleNamespace(**{key: np.concatenate(value) for key, value in parts.items()})
 
 
-def score_under_fault(
-    logits_of: LogitsFunction,
-    runs: Iterable[RunLog],
-    robot: RobotConfig,
-    stats: FeatureStats,
-    corruption: str,
-    severity: float,
+def score_faulty_outputs(
+    outputs: SimpleNamespace,
     class_names: list[str],
     settings: EvaluationSettings,
-    seed: int = 0,
     temperature: float = 1.0,
-    sector_features: str = "mean",
 ) -> dict[str, float]:
-    """Paper scores and event-level scores of one detector on the faulty test runs (read one
-    at a time: `faulty_outputs`)."""
-    split = faulty_outputs(logits_of, runs, robot, stats, corruption, severity, seed,
-                           sector_features)  # fmt: skip
-    logits = split.logits
+    """Paper scores and event-level scores of one detector's `faulty_outputs`."""
+    logits = outputs.logits
     n_classes = len(class_names)
     confusion = np.zeros((n_classes, n_classes), np.int64)
-    np.add.at(confusion, (split.y, logits.argmax(axis=1)), 1)
+    np.add.at(confusion, (outputs.y, logits.argmax(axis=1)), 1)
     paper = scores(confusion)
     metrics = {"kappa": paper["kappa"], "avg_acc": paper["avg_acc"]}
     for name, recall in zip(class_names, paper["recall"].tolist(), strict=True):
         if recall == recall:  # NaN: the class has no step in these runs
             metrics[f"acc/{name}"] = recall
-    metrics |= score_outputs(logits, split, class_names, settings, temperature).metrics
+    metrics |= score_outputs(logits, outputs, class_names, settings, temperature).metrics
     return metrics
