@@ -233,3 +233,20 @@ def test_node_against_a_real_master_answers_every_scan_like_predict(
     assert len(result.latency_ms) == played_run["run"].n_steps
     with capsys.disabled():  # the latency figures show in the suite's output
         print(f"\nROS node against roscore, the bag played in real time: {result.summary()}")
+
+
+@pytest.mark.parametrize("std_msgs", ["std_msgs.msg", "svae_lab.ros2.messages"])
+def test_an_answer_is_published_as_class_probabilities_and_decision(std_msgs):
+    """The same three messages in ROS 1's and ROS 2's types: what both nodes publish."""
+    from svae_lab.ros.core import Answer, AnswerMessages
+
+    types = pytest.importorskip(std_msgs)
+    answer = Answer(raw_class=2, probs=np.array([0.5, 0.125, 0.25, 0.125], np.float32), decision=1)
+    raw_class, probs, decision = AnswerMessages(types, 4)(answer)
+    assert isinstance(raw_class, types.Int8) and raw_class.data == 2
+    assert isinstance(decision, types.Int8) and decision.data == 1
+    assert isinstance(probs, types.Float32MultiArray)
+    assert probs.data == [0.5, 0.125, 0.25, 0.125]
+    (dimension,) = probs.layout.dim
+    assert (dimension.label, dimension.size, dimension.stride) == ("class", 4, 4)
+    assert probs.layout.data_offset == 0

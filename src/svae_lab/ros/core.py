@@ -7,10 +7,10 @@
     answer = core.on_scan(ScanMessage(...))   # None: between two system steps, or not scored
     answer.raw_class, answer.probs, answer.decision
 
-The transports (`svae_lab.ros.node` on rospy, `svae_lab.ros2.node` on Cyclone DDS) only
-subscribe, turn their messages into these calls and publish the `Answer`. A scan that cannot be
-scored yet (no wheel speed) or at all (a NaN the bundle refuses) is logged, at most once per
-`THROTTLE_S`, and skipped; a scan of another scanner's geometry raises `BagError`, which stops
+The transports (`svae_lab.ros.node` on rospy, `svae_lab.ros2.node` on Cyclone DDS) only subscribe,
+turn their messages into these calls and publish the `Answer` (`AnswerMessages`). A scan that
+cannot be scored yet (no wheel speed) or at all (a NaN the bundle refuses) is logged, at most once
+per `THROTTLE_S`, and skipped; a scan of another scanner's geometry raises `BagError`, which stops
 the node, since no later scan can be scored either.
 
 With `ros.scan_fragments: assemble` each scan message is a fragment, joined into revolutions by
@@ -72,6 +72,29 @@ class Answer:
     raw_class: int  # the most probable class
     probs: np.ndarray  # (C,) float32, in the bundle's class order
     decision: int  # the held (and debounced) decision
+
+
+class AnswerMessages:
+    """An `Answer` as the three messages a node publishes, in its transport's `std_msgs` types.
+
+    Args:
+        std_msgs: Where the transport's message types are: `std_msgs.msg` on ROS 1,
+            `svae_lab.ros2.messages` on ROS 2.
+        n_classes: The bundle's classes: the probabilities' one dimension, labelled `class`.
+    """
+
+    def __init__(self, std_msgs: Any, n_classes: int) -> None:
+        self.std_msgs = std_msgs
+        dimension = std_msgs.MultiArrayDimension(label="class", size=n_classes, stride=n_classes)
+        self.layout = std_msgs.MultiArrayLayout(dim=[dimension], data_offset=0)
+
+    def __call__(self, answer: Answer) -> tuple[Any, Any, Any]:
+        """The class (`Int8`), the probabilities (`Float32MultiArray`), the decision (`Int8`)."""
+        return (
+            self.std_msgs.Int8(data=answer.raw_class),
+            self.std_msgs.Float32MultiArray(layout=self.layout, data=answer.probs.tolist()),
+            self.std_msgs.Int8(data=answer.decision),
+        )
 
 
 def robot_with_overrides(

@@ -38,6 +38,7 @@ from svae_lab.deploy.detector import Detector
 from svae_lab.robot import RobotConfig
 from svae_lab.ros.core import (
     ROBOT_KEYS,
+    AnswerMessages,
     LatencyLog,
     NodeCore,
     ScanMessage,
@@ -79,7 +80,8 @@ def main() -> None:
     rospy = import_rospy()
     from roslib.message import get_message_class
     from sensor_msgs.msg import LaserScan
-    from std_msgs.msg import Empty, Float32MultiArray, Int8, MultiArrayDimension, MultiArrayLayout
+    from std_msgs import msg as std_msgs
+    from std_msgs.msg import Empty, Float32MultiArray, Int8
 
     try:
         rospy.init_node(NODE_NAME)
@@ -110,10 +112,8 @@ def main() -> None:
         outputs["probabilities_topic"], Float32MultiArray, queue_size=100
     )
     publish_decision = rospy.Publisher(outputs["decision_topic"], Int8, queue_size=100)
-    n_classes = detector.spec.n_classes
-    layout = MultiArrayLayout(
-        dim=[MultiArrayDimension(label="class", size=n_classes, stride=n_classes)], data_offset=0
-    )
+    publishers = (publish_class, publish_probs, publish_decision)
+    answer_messages = AnswerMessages(std_msgs, detector.spec.n_classes)
     latency = LatencyLog(
         rospy.loginfo, rospy.get_param("~latency_log", ""), int(rospy.get_param("~log_every", 100))
     )
@@ -141,9 +141,8 @@ def main() -> None:
             return
         if answer is None:
             return
-        publish_class.publish(Int8(data=answer.raw_class))
-        publish_probs.publish(Float32MultiArray(layout=layout, data=answer.probs.tolist()))
-        publish_decision.publish(Int8(data=answer.decision))
+        for publisher, output in zip(publishers, answer_messages(answer), strict=True):
+            publisher.publish(output)
         latency.add(stamp, time.perf_counter() - start)
 
     # What is loaded by now (torch, ONNX Runtime, the bundle: ~190 000 objects) goes to the

@@ -31,8 +31,15 @@ from svae_lab.config import ConfigError
 from svae_lab.data.ros_messages import BagError, normalise_type, stamp_ns
 from svae_lab.deploy.bundle import BundleError
 from svae_lab.deploy.detector import Detector
-from svae_lab.ros.core import LatencyLog, NodeCore, ScanMessage, robot_with_overrides, wheels_line
-from svae_lab.ros2 import dds
+from svae_lab.ros.core import (
+    AnswerMessages,
+    LatencyLog,
+    NodeCore,
+    ScanMessage,
+    robot_with_overrides,
+    wheels_line,
+)
+from svae_lab.ros2 import dds, messages
 from svae_lab.ros2.messages import (
     TYPES,
     WHEEL_TYPES,
@@ -40,8 +47,6 @@ from svae_lab.ros2.messages import (
     Float32MultiArray,
     Int8,
     LaserScan,
-    MultiArrayDimension,
-    MultiArrayLayout,
 )
 from svae_lab.ros2.parameters import ParameterError, read_parameters
 
@@ -91,10 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     publish_decision = dds.advertise(
         participant, parameters["decision_topic"], Int8, dds.OUTPUT_QOS
     )
-    n_classes = detector.spec.n_classes
-    layout = MultiArrayLayout(
-        dim=[MultiArrayDimension(label="class", size=n_classes, stride=n_classes)], data_offset=0
-    )
+    publishers = (publish_class, publish_probs, publish_decision)
+    answer_messages = AnswerMessages(messages, detector.spec.n_classes)
     latency = LatencyLog(
         lambda message: log("INFO", message), parameters["latency_log"], parameters["log_every"]
     )
@@ -134,9 +137,8 @@ def main(argv: list[str] | None = None) -> int:
                 break
             if answer is None:
                 continue
-            publish_class.write(Int8(data=answer.raw_class))
-            publish_probs.write(Float32MultiArray(layout=layout, data=answer.probs.tolist()))
-            publish_decision.write(Int8(data=answer.decision))
+            for publisher, output in zip(publishers, answer_messages(answer), strict=True):
+                publisher.write(output)
             latency.add(scan.stamp_ns, time.perf_counter() - start)
     latency.close()
     return status
