@@ -8,10 +8,10 @@
     answer.raw_class, answer.probs, answer.decision
 
 The transports (`svae_lab.ros.node` on rospy, `svae_lab.ros2.node` on Cyclone DDS) only subscribe,
-turn their messages into these calls and publish the `Answer` (`AnswerMessages`). A scan that
-cannot be scored yet (no wheel speed) or at all (a NaN the bundle refuses) is logged, at most once
-per `THROTTLE_S`, and skipped; a scan of another scanner's geometry raises `BagError`, which stops
-the node, since no later scan can be scored either.
+turn their messages into these calls and publish the `Answer` (`NodeCore.answer_messages`). A scan
+that cannot be scored yet (no wheel speed) or at all (a NaN the bundle refuses) is logged, at most
+once per `THROTTLE_S`, and skipped; a scan of another scanner's geometry raises `BagError`, which
+stops the node, since no later scan can be scored either.
 
 With `ros.scan_fragments: assemble` each scan message is a fragment, joined into revolutions by
 the importer's `ScanAssembler`, so the node scores the scans the importer makes of the same
@@ -151,6 +151,10 @@ class NodeCore:
     def dropped_revolutions(self) -> int:
         """Incomplete revolutions left out so far (`ros.scan_fragments: assemble`)."""
         return 0 if self.assembler is None else self.assembler.dropped
+
+    def answer_messages(self, std_msgs: Any) -> AnswerMessages:
+        """What the transport publishes for each answer, in its `std_msgs` types."""
+        return AnswerMessages(std_msgs, self.detector.spec.n_classes)
 
     def on_wheel(self, message: Any, stamp_ns: int | None) -> None:
         """Keep the speeds at `ros.wheel_left_field` / `wheel_right_field` of `message`."""

@@ -38,7 +38,6 @@ from svae_lab.deploy.detector import Detector
 from svae_lab.robot import RobotConfig
 from svae_lab.ros.core import (
     ROBOT_KEYS,
-    AnswerMessages,
     LatencyLog,
     NodeCore,
     ScanMessage,
@@ -113,7 +112,7 @@ def main() -> None:
     )
     publish_decision = rospy.Publisher(outputs["decision_topic"], Int8, queue_size=100)
     publishers = (publish_class, publish_probs, publish_decision)
-    answer_messages = AnswerMessages(std_msgs, detector.spec.n_classes)
+    answer_messages = core.answer_messages(std_msgs)
     latency = LatencyLog(
         rospy.loginfo, rospy.get_param("~latency_log", ""), int(rospy.get_param("~log_every", 100))
     )

@@ -31,14 +31,7 @@ from svae_lab.config import ConfigError
 from svae_lab.data.ros_messages import BagError, normalise_type, stamp_ns
 from svae_lab.deploy.bundle import BundleError
 from svae_lab.deploy.detector import Detector
-from svae_lab.ros.core import (
-    AnswerMessages,
-    LatencyLog,
-    NodeCore,
-    ScanMessage,
-    robot_with_overrides,
-    wheels_line,
-)
+from svae_lab.ros.core import LatencyLog, NodeCore, ScanMessage, robot_with_overrides, wheels_line
 from svae_lab.ros2 import dds, messages
 from svae_lab.ros2.messages import (
     TYPES,
@@ -97,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
         participant, parameters["decision_topic"], Int8, dds.OUTPUT_QOS
     )
     publishers = (publish_class, publish_probs, publish_decision)
-    answer_messages = AnswerMessages(messages, detector.spec.n_classes)
+    answer_messages = core.answer_messages(messages)
     latency = LatencyLog(
         lambda message: log("INFO", message), parameters["latency_log"], parameters["log_every"]
     )
