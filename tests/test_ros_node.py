@@ -250,3 +250,36 @@ def test_an_answer_is_published_as_class_probabilities_and_decision(std_msgs):
     (dimension,) = probs.layout.dim
     assert (dimension.label, dimension.size, dimension.stride) == ("class", 4, 4)
     assert probs.layout.data_offset == 0
+
+
+def test_a_demo_exits_1_when_it_fails_2_on_bad_input_else_by_its_comparison(tmp_path, capsys):
+    from svae_lab.deploy.bundle import BundleError
+    from svae_lab.ros.demo import demo_status
+    from svae_lab.ros.session import DemoError
+
+    def raising(error):
+        def demo():
+            raise error
+
+        return demo
+
+    class Result:
+        def __init__(self, problems):
+            self.problems = problems
+
+        def summary(self):
+            return "3 of 3 scans answered"
+
+        def mismatches(self):
+            return self.problems
+
+    logs = tmp_path / "ros"
+    assert demo_status(raising(DemoError("the node died")), (DemoError,), logs, "scan", "") == 1
+    assert capsys.readouterr().err == f"error: the node died (logs: {logs})\n"
+    assert demo_status(raising(BundleError("no bundle")), (DemoError,), logs, "scan", "") == 2
+    assert capsys.readouterr().err == "error: no bundle\n"
+    assert demo_status(lambda: Result([]), (DemoError,), logs, "scan", "outputs: here") == 0
+    out = capsys.readouterr().out
+    assert "every scan answered" in out and out.endswith("outputs: here\n")
+    assert demo_status(lambda: Result(["class: 1 step differs"]), (), logs, "scan", "") == 1
+    assert "MISMATCH: class: 1 step differs" in capsys.readouterr().err

@@ -246,18 +246,34 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     work = args.work or Path(tempfile.mkdtemp(prefix="svae_lab_ros_demo."))
     work.mkdir(parents=True, exist_ok=True)
-    try:
+
+    def demo() -> DemoResult:
         bundle = args.bundle or train_bundle(args.simulator, work)
         robot = load_robot(read_spec(bundle).robot.name)
         bag = args.bag or simulated_test_bag(robot, args.simulator, work)
-        result = run_demo(bundle, bag, work, args.rate)
-    except DemoError as error:
-        print(f"error: {error} (logs: {work / 'ros'})", file=sys.stderr)
+        return run_demo(bundle, bag, work, args.rate)
+
+    return demo_status(demo, (DemoError,), work / "ros", "scan", f"logs and outputs: {work}")
+
+
+def demo_status(
+    demo: Callable[[], DemoResult],
+    failures: tuple[type[Exception], ...],
+    logs: Path,
+    answered: str,
+    where: str,
+) -> int:
+    """Run `demo` and print its result (`print_result`) or its error: the command's exit status,
+    1 for one of `failures` (its logs are in `logs`), 2 for a bundle, run log or config refused."""
+    try:
+        result = demo()
+    except failures as error:
+        print(f"error: {error} (logs: {logs})", file=sys.stderr)
         return 1
     except (BundleError, RunLogError, ConfigError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    return print_result(result, "scan", f"logs and outputs: {work}")
+    return print_result(result, answered, where)
 
 
 def print_result(result, answered: str, where: str) -> int:

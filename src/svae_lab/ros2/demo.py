@@ -30,14 +30,13 @@ from pathlib import Path
 
 import numpy as np
 
-from svae_lab.config import ConfigError
 from svae_lab.data.bag_writer import write_bag
 from svae_lab.data.bags import read_bag
-from svae_lab.data.runlog import RunLog, RunLogError, read_dataset
+from svae_lab.data.runlog import RunLog, read_dataset
 from svae_lab.data.splits import split_runs
-from svae_lab.deploy.bundle import BundleError, read_spec
+from svae_lab.deploy.bundle import read_spec
 from svae_lab.robot import RobotConfig, load_robot
-from svae_lab.ros.demo import DemoResult, predicted_on_bag, print_result, train_bundle
+from svae_lab.ros.demo import DemoResult, demo_status, predicted_on_bag, train_bundle
 from svae_lab.ros.node import OUTPUT_TOPICS
 from svae_lab.ros.session import DemoError, stop
 from svae_lab.ros2 import dds
@@ -201,17 +200,14 @@ def main(argv: list[str] | None = None) -> int:
     work = args.work or Path(tempfile.mkdtemp(prefix="svae_lab_ros2_demo."))
     work.mkdir(parents=True, exist_ok=True)
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # the finally blocks stop the node
-    try:
+
+    def demo() -> Ros2DemoResult:
         bundle = args.bundle or train_bundle(args.simulator, work)
         robot = load_robot(read_spec(bundle).robot.name)
-        result = run_demo(bundle, simulated_test_run(robot, args.simulator, args.steps), work)
-    except (DemoError, dds.DdsError) as error:
-        print(f"error: {error} (logs: {work / 'dds'})", file=sys.stderr)
-        return 1
-    except (BundleError, RunLogError, ConfigError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    return print_result(result, "step", f"bag, logs and outputs: {work}")
+        return run_demo(bundle, simulated_test_run(robot, args.simulator, args.steps), work)
+
+    failures = (DemoError, dds.DdsError)
+    return demo_status(demo, failures, work / "dds", "step", f"bag, logs and outputs: {work}")
 
 
 if __name__ == "__main__":
