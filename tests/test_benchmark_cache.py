@@ -10,7 +10,6 @@ import sys
 
 import pytest
 
-from runlog_factory import make_dataset
 from svae_lab.data.runlog import read_dataset
 from svae_lab.provenance import process_tags
 from svae_lab.robot import load_robot
@@ -18,7 +17,7 @@ from svae_lab.simulate import benchmark
 from svae_lab.simulate.benchmark import benchmark_dir, ensure_benchmark
 from svae_lab.simulate.config import load_simulator
 from svae_lab.swap import CONTENT, OWNER_FILE
-from test_swap import KILL_POINTS, age, dead_owner, interrupted, sibling
+from test_swap import KILL_POINTS, dead_owner, interrupted, sibling
 
 ROBOT = load_robot("terrasentia")
 SIMULATOR = {"name": "tiny4", "n_runs": 4, "run_steps": [5, 8]}  # 4 runs: not a hand-made 2 or 3
@@ -124,26 +123,3 @@ def test_two_processes_generating_at_once_leave_one_whole_dataset(tmp_path):
     assert printed == [str(final), str(final)]
     assert len(read_dataset(final, ROBOT).runs) == SIM.n_runs
     assert names(tmp_path) == [final.name]
-
-
-def test_the_caches_folders_from_before_it_recorded_owners_are_recovered_once_abandoned(
-    tmp_path, monkeypatch
-):
-    # Before 731a779 a generation wrote into `.<name>.<8 random>/`, and `force` moved the cached
-    # dataset aside into `.<name>.stale.<8 random>/old/`; neither named an owner.
-    final = benchmark_dir(ROBOT, SIM, tmp_path)
-    generating = tmp_path / f".{final.name}.k1_abc99"
-    make_dataset(generating, ROBOT, n_runs=2, n_steps=12)
-    stale = tmp_path / f".{final.name}.stale.x7_q2z0m"
-    make_dataset(stale / "old", ROBOT, n_runs=SIM.n_runs, n_steps=12)  # killed before its rename
-    recent = tmp_path / f".{final.name}.zz_recnt"  # a generation of an older version, running
-    make_dataset(recent, ROBOT, n_runs=1, n_steps=12)
-    mine = tmp_path / f".{final.name}.my_notes"  # 8 characters, but not what the cache wrote
-    mine.mkdir()
-    (mine / "notes.txt").write_text("mine")
-    for folder in (generating, stale, mine):
-        age(folder)
-    simulating_fails(monkeypatch)
-    assert ensure_benchmark(ROBOT, SIM, cache_dir=tmp_path) == final  # the stale one, restored
-    assert len(read_dataset(final, ROBOT).runs) == SIM.n_runs
-    assert names(tmp_path) == sorted([final.name, recent.name, mine.name])

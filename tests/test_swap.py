@@ -126,8 +126,8 @@ def age(folder, seconds=ABANDONED_AFTER_S + 60):
 
 
 def ownerless(parent, name, dataset_runs=0, layout=CONTENT):
-    """A sibling without an owner file, as versions before a5cf39a (or a writer killed before
-    it recorded itself) left one: `layout` `CONTENT` puts its dataset in a subfolder, `""` in it."""
+    """A sibling without an owner file, as a writer killed before it recorded itself leaves one:
+    `layout` `CONTENT` puts its dataset in a subfolder, `""` in the sibling itself."""
     folder = parent / name
     folder.mkdir()
     if dataset_runs:
@@ -135,9 +135,9 @@ def ownerless(parent, name, dataset_runs=0, layout=CONTENT):
     return folder
 
 
-def test_ownerless_siblings_left_by_older_versions_are_recovered_once_abandoned(tmp_path):
+def test_ownerless_siblings_are_recovered_once_abandoned(tmp_path):
     destination = tmp_path / "dataset"
-    # An import of an older version killed between its renames: the old dataset aside, no DEST.
+    # An import killed between its renames, no owner recorded: the old dataset aside, no DEST.
     age(ownerless(tmp_path, ".dataset.old-k1", 2))
     age(ownerless(tmp_path, ".dataset.partial-k1", 3, layout=""))  # runs/ and dataset.json in it
     # A writer killed before it recorded itself, and one killed while it wrote its owner file.

@@ -23,23 +23,17 @@ before they write (`svae_lab.outputs.replace_folder`, `DatasetWriter`), `read_in
 opens a dataset (so a reader also clears what a dead writer left beside a complete one). A
 sibling whose owner may still run or runs on another host is left alone.
 
-A sibling without a readable owner file was made by a version that recorded none (the
-importers before 4a5e6d9 made `.partial-` siblings holding `runs/` and `dataset.json`
-themselves, before a5cf39a `.old-` ones holding `CONTENT` alone), or by a writer killed before
-it recorded itself. Its owner cannot be asked, so it is taken for abandoned only once nothing in
+A sibling without a readable owner file (its writer killed before it recorded itself, or an
+owner file cut short) names no owner to ask, so it is taken for abandoned only once nothing in
 it has changed for `ABANDONED_AFTER_S`: until then it may belong to a writer that still runs.
 An abandoned `.old-` one with no `destination` is restored (which folder replaced it is not
-recorded). With `legacy_cache`, the two folders the benchmark cache made before 731a779 are
-recovered the same way: `.<name>.<8 random characters>/` holding `runs/` and `dataset.json` (a
-generation: removed) and `.<name>.stale.<random>/old/` (a cached dataset moved aside by
-`force`: restored if `destination` is missing, else removed). Nothing else is touched.
+recorded). Nothing else is touched.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import re
 import shutil
 import tempfile
 import time
@@ -88,7 +82,6 @@ def move_into_place(partial: Path, destination: Path) -> None:
 
 ABANDONED_AFTER_S = 3600.0
 """How long a sibling without a readable owner must have been left unchanged to be recovered."""
-_LEGACY_TEMPORARY = re.compile(r"[a-z0-9_]{8}")  # `tempfile.mkdtemp`'s random part
 
 
 def _quiet(folder: Path) -> bool:
@@ -106,7 +99,7 @@ def _dead_owner(sibling: Path) -> dict[str, Any] | None:
     try:
         owner = json.loads((sibling / OWNER_FILE).read_text())
     except (OSError, ValueError):
-        owner = None  # being created, cut short, or made before owners were recorded
+        owner = None  # being created, or cut short
     if isinstance(owner, dict):
         return owner if process_gone(owner) else None
     return {} if _quiet(sibling) else None
@@ -130,13 +123,10 @@ def _siblings(destination: Path) -> list[str]:
         return []
 
 
-def recover_interrupted(
-    destination: Path, legacy_cache: bool = False, marker: str = "dataset.json"
-) -> list[Path]:
+def recover_interrupted(destination: Path, marker: str = "dataset.json") -> list[Path]:
     """Finish or undo the swap of a writer of `destination` killed during it, and remove the
-    siblings that dead writers left behind (also the benchmark cache's older leftovers, with
-    `legacy_cache`). `marker` is the file a complete folder of this kind holds. Returns the
-    siblings removed."""
+    siblings that dead writers left behind. `marker` is the file a complete folder of this kind
+    holds. Returns the siblings removed."""
     destination = destination.absolute()
     names = _siblings(destination)
     if not names:
@@ -165,34 +155,7 @@ def recover_interrupted(
     # after the `.old-` siblings: a complete new folder may be needed to finish a swap
     for name, kind in kinds.items():
         sibling = destination.parent / name
-        if kind.startswith("partial-"):
-            if sibling.is_dir() and _dead_owner(sibling) is not None:
-                shutil.rmtree(sibling, ignore_errors=True)
-                removed.append(sibling)
-        elif legacy_cache and _legacy_cache_leftover(sibling, kind, destination):
+        if kind.startswith("partial-") and sibling.is_dir() and _dead_owner(sibling) is not None:
+            shutil.rmtree(sibling, ignore_errors=True)
             removed.append(sibling)
     return removed
-
-
-def _legacy_cache_leftover(sibling: Path, kind: str, destination: Path) -> bool:
-    """Recover `sibling` if it is an abandoned folder of the benchmark cache before 731a779
-    (module docstring); whether it was removed."""
-    try:
-        contents = {path.name for path in sibling.iterdir()}
-    except OSError:
-        return False  # removed meanwhile
-    if kind.startswith("stale.") and contents <= {"old"}:
-        restore = sibling / "old"
-    elif _LEGACY_TEMPORARY.fullmatch(kind) and contents <= {"runs", "dataset.json"}:
-        restore = None
-    else:
-        return False  # not one of those: never touched
-    if (sibling / OWNER_FILE).exists() or not _quiet(sibling):
-        return False
-    if restore is not None and restore.is_dir() and not _holds_a_folder(destination):
-        try:
-            os.replace(restore, destination)
-        except OSError:
-            return False  # recovered by another process meanwhile
-    shutil.rmtree(sibling, ignore_errors=True)
-    return True

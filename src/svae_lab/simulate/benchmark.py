@@ -163,8 +163,8 @@ def ensure_benchmark(
     robot = load_robot(robot)
     sim = load_simulator(simulator_cfg)
     final = benchmark_dir(robot, sim, Path(cache_dir) if cache_dir is not None else None)
-    # a generation killed earlier (also by an older version): finish its swap, remove its leftovers
-    recover_interrupted(final, legacy_cache=True)
+    # a generation killed earlier: finish its swap, remove its leftovers
+    recover_interrupted(final)
     before = _completed(final)
     if before is not None and not force:
         return final
