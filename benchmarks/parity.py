@@ -15,7 +15,7 @@ The protocols are override lists of the train config: `reference` is `experiment
 `--ablation` adds, from the reference, one difference towards the platform's former default at a
 time (the `ABLATION` table): which ones cost average recall, kappa or untraversable recall.
 The authors' own code on this data (their scripts run unchanged on the benchmark written in their
-CSV layout, 3 seeds; figures as measured in the project's parity issue) is printed beside it.
+CSV layout, 3 seeds: `AUTHORS_CODE`, the row of docs/results/parity.md) is printed beside it.
 """
 
 from __future__ import annotations

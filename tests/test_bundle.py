@@ -288,8 +288,8 @@ def rewrite(bundle, seed=3):
 def test_a_failure_between_the_two_files_of_a_re_export_leaves_the_old_bundle_whole(
     bundle, monkeypatch
 ):
-    """Issue 30 case 3: `model.onnx` was replaced, then `detector.json` rewritten; an error in
-    between (injected here) left a bundle refused for its sha mismatch."""
+    """Written as two files in turn, an error between them (injected here) would leave a bundle
+    refused for its sha mismatch: the new `model.onnx` beside the old `detector.json`."""
     import svae_lab.deploy.writer as writer
 
     before = folder_bytes(bundle)
@@ -306,8 +306,8 @@ def test_a_failure_between_the_two_files_of_a_re_export_leaves_the_old_bundle_wh
 
 
 def test_a_full_disk_while_exporting_leaves_the_old_bundle_and_no_partial_file(bundle, monkeypatch):
-    """Issue 30 case 3 (a `.model.onnx.partial` was left behind). A full disk is simulated: the
-    graph's write, `onnx.save`, raises OSError(ENOSPC)."""
+    """No `.model.onnx.partial` stays behind either. A full disk is simulated: the graph's
+    write, `onnx.save`, raises OSError(ENOSPC)."""
     import svae_lab.deploy.writer as writer
 
     before = folder_bytes(bundle)
@@ -351,8 +351,8 @@ def test_a_re_export_replaces_both_files(bundle):
     ids=["a file", "a folder that is not a bundle", "a bundle with other files"],
 )
 def test_a_bundle_is_written_only_where_nothing_else_is_lost(bundle, make, message):
-    """Issue 30 case 3: export wrote into a non-empty folder that is not a bundle, and gave a
-    `FileExistsError` for an existing file."""
+    """Not into a non-empty folder that is not a bundle, and not over a file (no
+    `FileExistsError`): refused, with nothing touched."""
     shutil.move(bundle, bundle.parent / "bundle")
     out = bundle
     make(out)

@@ -155,7 +155,7 @@ def test_the_cache_validates_the_runs_it_copies(tmp_path):
 
 
 def test_a_run_file_that_is_a_symlink_loop_is_named_and_no_cache_is_left(tmp_path):
-    """Issue 30 case 8: a raw `OSError` (ELOOP), and an empty `cache/` left in the dataset."""
+    """Not a raw `OSError` (ELOOP), and no empty `cache/` left in the dataset."""
     root = write_runs(tmp_path, n_runs=3)
     run_file = root / "runs" / "run_001.parquet"
     run_file.unlink()
@@ -168,7 +168,7 @@ def test_a_run_file_that_is_a_symlink_loop_is_named_and_no_cache_is_left(tmp_pat
 
 
 def test_a_cache_that_is_not_arrow_is_named(tmp_path):
-    """Issue 30 item 4: the scan cache is a file read too."""
+    """The scan cache is a file read too: a bad one is named like a bad run log."""
     root = write_runs(tmp_path, n_runs=3)
     path = ensure_scan_cache(root, ROBOT)
     path.write_bytes(b"ARROW1 cut short")

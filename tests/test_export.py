@@ -135,8 +135,8 @@ def test_export_errors(trained, tmp_path):
 def test_an_out_that_is_not_for_a_bundle_is_refused_before_the_run_is_read(
     new_store, tmp_path, capsys, make, why
 ):
-    """Issue 30 case 3: export wrote into a non-empty folder that is not a bundle, and gave a
-    `FileExistsError` traceback for an existing file."""
+    """Not into a non-empty folder that is not a bundle, and not a `FileExistsError` traceback
+    for an existing file."""
     store = tmp_path / "store"
     uri = new_store(store / "mlflow.db")
     (store / "artifacts").mkdir()
@@ -151,8 +151,7 @@ def test_an_out_that_is_not_for_a_bundle_is_refused_before_the_run_is_read(
 
 
 def test_a_full_disk_is_one_line_and_the_bundle_there_stays(trained, tmp_path, capsys, monkeypatch):
-    """Issue 30 case 6. A full disk is simulated: the graph's write, `onnx.save`, raises
-    OSError(ENOSPC)."""
+    """A full disk is simulated: the graph's write, `onnx.save`, raises OSError(ENOSPC)."""
     import svae_lab.deploy.writer as writer
 
     run_id, out = trained["runs"]["mlp"]["run_id"], tmp_path / "bundle"

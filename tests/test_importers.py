@@ -120,7 +120,7 @@ def tree(root):
 
 
 def test_cli_refuses_a_destination_inside_its_source(tmp_path, capsys):
-    """Issue 30 item 1: DEST may not lie in what is imported."""
+    """DEST may not lie in what is imported."""
     from svae_lab.data.importers.__main__ import main
 
     source = tmp_path / "authors"
@@ -153,8 +153,8 @@ def test_cli_refuses_to_overwrite_a_dataset_that_holds_its_source(tmp_path, caps
 
 
 def test_a_full_disk_is_one_line_naming_the_destination(tmp_path, capsys, monkeypatch):
-    """Issue 30 case 6: a raw `OSError: [Errno 28]` traceback. A full disk is simulated: the
-    lowest write of a run, `pq.write_table`, raises OSError(ENOSPC)."""
+    """Not a raw `OSError: [Errno 28]` traceback. A full disk is simulated: the lowest write of
+    a run, `pq.write_table`, raises OSError(ENOSPC)."""
     import svae_lab.data.runlog as runlog
     from svae_lab.data.importers.__main__ import main
 

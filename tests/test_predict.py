@@ -170,7 +170,7 @@ def own_inputs(toy_bundle, tmp_path):
 def test_an_out_that_is_an_input_or_a_folder_is_refused_and_nothing_is_touched(
     own_inputs, tmp_path, capsys, out, why
 ):
-    """Issue 30 case 1: `--out DATA/runs/…` replaced a run log with predictions, rc 0."""
+    """`--out DATA/runs/…` must not replace a run log with predictions (and exit 0)."""
     bundle, data = own_inputs
     before = snapshot(tmp_path)
     code = main([str(bundle), str(data), "--out", str(tmp_path / out), "--no-progress"])
@@ -184,7 +184,7 @@ def test_an_out_that_is_an_input_or_a_folder_is_refused_and_nothing_is_touched(
 def test_a_full_disk_is_one_line_naming_the_file_and_exit_status_1(
     own_inputs, tmp_path, capsys, monkeypatch
 ):
-    """Issue 30 case 6. A full disk is simulated: the lowest write, `pq.write_table`, raises
+    """A full disk is simulated: the lowest write, `pq.write_table`, raises
     OSError(ENOSPC) after writing half a file, as a write on a full disk does."""
     bundle, data = own_inputs
     out = tmp_path / "preds.parquet"
@@ -208,7 +208,7 @@ def test_a_full_disk_is_one_line_naming_the_file_and_exit_status_1(
 
 @pytest.mark.parametrize("file", ["data/dataset.json", "bundle/detector.json"])
 def test_a_json_file_that_is_not_utf8_is_one_line_naming_it(own_inputs, tmp_path, capsys, file):
-    """Issue 30 case 5: a `UnicodeDecodeError` traceback."""
+    """Not a `UnicodeDecodeError` traceback."""
     bundle, data = own_inputs
     (tmp_path / file).write_bytes((tmp_path / file).read_bytes() + "\n# Süd".encode("latin-1"))
     code = main([str(bundle), str(data), "--out", str(tmp_path / "p.parquet"), "--no-progress"])

@@ -536,8 +536,8 @@ def _snapshot(root):
 
 
 def test_a_full_disk_keeps_the_previous_report_whole(store, tmp_path, capsys, monkeypatch):
-    """Issue 30 case 2: the old `report.md` and `runs.csv` were deleted first, then the report
-    failed half-way with a 0-byte `calibration.csv`. A full disk is simulated: opening
+    """Not the old `report.md` and `runs.csv` deleted first, then a report failed half-way with
+    a 0-byte `calibration.csv`. A full disk is simulated: opening
     `tables/cost.csv` for writing leaves a 0-byte file and raises OSError(ENOSPC)."""
     uri, _, _ = store
     arguments = ["--sweep", "sweep-paper", "--name", "paper", "--tracking-uri", uri]
@@ -581,7 +581,7 @@ def test_a_full_disk_keeps_the_previous_report_whole(store, tmp_path, capsys, mo
     ids=["a file", "a folder that is not a report", "a report with other files"],
 )
 def test_a_report_is_written_only_where_nothing_else_is_lost(store, tmp_path, capsys, make, why):
-    """Issue 30 item 1: the report folder is replaced whole, so one that holds anything but a
+    """The report folder is replaced whole, so one that holds anything but a
     report is refused, with nothing touched."""
     uri, _, _ = store
     report_dir = tmp_path / "paper"
@@ -601,7 +601,7 @@ def test_a_report_is_written_only_where_nothing_else_is_lost(store, tmp_path, ca
 
 
 def test_a_report_inside_the_store_is_refused(tmp_path, new_store, capsys):
-    """Issue 30 item 1: `--out` inside the MLflow store's artefacts."""
+    """`--out` inside the MLflow store's artefacts."""
     uri = new_store(tmp_path / "mlflow.db")
     out = tmp_path / "artifacts" / "reports"
     code = main(["--name", "paper", "--tracking-uri", uri, "--out", str(out)])

@@ -132,7 +132,7 @@ def test_a_bundle_takes_wheel_speeds_exactly_when_its_robot_has_them(tmp_path):
 
 @pytest.mark.slow
 def test_a_lidar_only_robot_trained_on_assembled_scans_exports_and_predicts(tmp_path, new_store):
-    """The issue's "done when", exported: PSENscan-shaped bags → a dataset → svae_uni trains an
+    """End to end, exported: PSENscan-shaped bags → a dataset → svae_uni trains an
     epoch → a bundle whose graph takes the ranges alone → predict equals the platform's own
     test predictions of the run."""
     from mlflow.tracking import MlflowClient

@@ -284,7 +284,8 @@ def test_simulate_out_writes_as_the_importers_do(tmp_path, capsys):
 def test_an_output_of_the_wrong_kind_is_refused_before_anything_is_simulated(
     tmp_path, capsys, arguments, why
 ):
-    """Issue 30 item 1, for `python -m svae_lab.simulate`."""
+    """`python -m svae_lab.simulate` refuses a file, or a folder that is not a dataset, as its
+    output."""
     from svae_lab.simulate.__main__ import main
 
     (tmp_path / "file").write_text("mine")
@@ -300,8 +301,8 @@ def test_an_output_of_the_wrong_kind_is_refused_before_anything_is_simulated(
 def test_a_full_disk_is_one_line_naming_the_dataset_and_nothing_is_left(
     tmp_path, capsys, monkeypatch
 ):
-    """Issue 30 case 6: a raw `OSError: [Errno 28]` traceback naming no path. A full disk is
-    simulated: the lowest write of a run, `pq.write_table`, raises OSError(ENOSPC)."""
+    """Not a raw `OSError: [Errno 28]` traceback naming no path. A full disk is simulated: the
+    lowest write of a run, `pq.write_table`, raises OSError(ENOSPC)."""
     import svae_lab.data.runlog as runlog
     from svae_lab.simulate.__main__ import main
 

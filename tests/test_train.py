@@ -179,8 +179,8 @@ def test_a_failing_run_is_marked_failed_with_its_error(tiny_dataset, store, monk
 def test_a_full_disk_ends_the_run_failed_with_one_line_naming_the_file(
     tiny_dataset, store, monkeypatch, capsys
 ):
-    """Issue 30 case 6: the run stayed RUNNING (until the next run marked it KILLED) and the
-    command printed a raw `OSError: [Errno 28]`. A full disk is simulated: the write of
+    """Not a run left RUNNING (until the next run marks it KILLED) and a raw
+    `OSError: [Errno 28]` printed. A full disk is simulated: the write of
     `network.pt` (`torch.save`) raises OSError(ENOSPC), and the store, on the same disk, refuses
     the long `error` tag as SQLite refuses a write it has no room for."""
     from mlflow.exceptions import MlflowException

@@ -144,9 +144,8 @@ def main() -> None:
             publisher.publish(output)
         latency.add(stamp, time.perf_counter() - start)
 
-    # What is loaded by now (torch, ONNX Runtime, the bundle: ~190 000 objects) goes to the
-    # permanent generation, so a full collection during a scan walks only what scans make
-    # (62 ms before, 0.004 ms after, measured in a process that imports the Detector).
+    # What is loaded by now (torch, ONNX Runtime, the bundle) goes to the permanent generation,
+    # so a full collection during a scan walks only what scans make (docs/how-to/ros-node.md).
     gc.freeze()
     if ros.wheel_topic is not None:  # a LiDAR-only robot (ros.wheel_topic: null): scans alone
         rospy.Subscriber(ros.wheel_topic, wheel_class, on_wheel, queue_size=10)

@@ -1,7 +1,7 @@
 """The preview figure of a simulated dataset: example scans of each class, and one run's speeds.
 
-Scans are drawn like `reference/real_decoder_latent_grid.png`: metres, the robot at the origin
-heading +y (beam angle 0 points up), ranges clipped at the robot's clip distance.
+Scans are drawn like the decoder grid (paper Fig. 5a, `svae_lab.figures.scans`): metres, the robot
+at the origin heading +y (beam angle 0 points up), ranges clipped at the robot's clip distance.
 """
 
 from __future__ import annotations

@@ -10,9 +10,9 @@ defaults:
 
 _target_: hydra_plugins.svae_lab_slurm.launcher.SlurmLauncher
 partition: null            # null: the cluster's default partition
-timeout_min: 60            # per job; svae_uni's 30 epochs take ≈ 11 min on 2 CPUs
+timeout_min: 60            # per job: room for the longest, svae_uni's (docs/how-to/slurm.md)
 cpus_per_task: 2
-mem_gb: 4                  # the largest job of the paper sweep (svae_uni) peaks at ≈ 2.1 GB
+mem_gb: 4                  # room for the paper sweep's largest job, svae_uni (docs/how-to/slurm.md)
 array_parallelism: 64      # jobs of the array running at once
 gpus_per_node: null
 name: svae_lab
