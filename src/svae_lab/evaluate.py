@@ -113,8 +113,7 @@ def evaluate_run(client, sweep, run: RunRecord, cfg: DictConfig, test_runs: Test
         ]
         return torch.cat(chunks).double().numpy()
 
-    node = trained.get("evaluation")  # runs trained before the event metrics have none
-    settings = EvaluationSettings(**(OmegaConf.to_container(node) if node else {}))
+    settings = EvaluationSettings(**OmegaConf.to_container(trained.evaluation))
     outputs = faulty_outputs(
         logits_of, data.logs(), data.robot, stats, cfg.corruption, cfg.severity,
         seed=cfg.fault_seed, sector_features=data.sector_features,
