@@ -24,10 +24,10 @@ import numpy as np
 import torch
 from torch import nn
 
+from svae_lab.deploy.spec import CALIBRATIONS
 from svae_lab.evaluation.calibration import fit_temperature
 from svae_lab.evaluation.scoring import EvaluationSettings, score_outputs
 
-CALIBRATIONS = ("none", "temperature")
 CALIBRATION_FILE = "calibration.json"
 """Beside the run's network in `model/`: {"method": "temperature", "temperature": T}."""
 

@@ -36,7 +36,7 @@ from svae_lab.data.runlog import RunLog, read_dataset
 from svae_lab.data.splits import split_runs
 from svae_lab.deploy.bundle import read_spec
 from svae_lab.robot import RobotConfig, load_robot
-from svae_lab.ros.demo import DemoResult, demo_status, predicted_on_bag, train_bundle
+from svae_lab.ros.demo import OUTPUTS, DemoResult, demo_status, predicted_on_bag, train_bundle
 from svae_lab.ros.node import OUTPUT_TOPICS
 from svae_lab.ros.session import DemoError, stop
 from svae_lab.ros2 import dds
@@ -44,7 +44,6 @@ from svae_lab.ros2.messages import Float32MultiArray, Int8
 from svae_lab.simulate.benchmark import ensure_benchmark
 from svae_lab.simulate.config import load_simulator
 
-OUTPUTS = tuple(OUTPUT_TOPICS.values())
 DECISIONS = OUTPUT_TOPICS["decision_topic"]
 
 
