@@ -15,7 +15,7 @@ The protocols are override lists of the train config: `reference` is `experiment
 `--ablation` adds, from the reference, one difference towards the platform's former default at a
 time (the `ABLATION` table): which ones cost average recall, kappa or untraversable recall.
 The authors' own code on this data (their scripts run unchanged on the benchmark written in their
-CSV layout, 3 seeds; figures as measured in the project's parity issue) is printed beside it.
+CSV layout, 3 seeds: `AUTHORS_CODE`, the row of docs/results/parity.md) is printed beside it.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from svae_lab.evaluation.confusion import scores
+from svae_lab.core.scores import scores
 
 PROTOCOLS = {
     "reference": ["experiment=reference"],
@@ -121,7 +121,7 @@ def episode_confusions(run_index, y, predicted, n_classes: int) -> tuple[np.ndar
 
 def table_row(confusion: np.ndarray) -> np.ndarray:
     """(C, C) counts → (C + 2,): recall of each class (%), their mean (%), kappa, by the
-    platform's own scores (`svae_lab.evaluation.confusion.scores`)."""
+    platform's own scores (`svae_lab.core.scores.scores`)."""
     result = scores(confusion)
     return np.r_[100 * result["recall"], 100 * result["avg_acc"], result["kappa"]]
 

@@ -35,7 +35,7 @@ from svae_lab.core.paths import CONF_DIR
 from svae_lab.core.robot import RobotConfig, load_robot
 from svae_lab.data.runlog import RunLog
 from svae_lab.evaluation.corruptions import check_fault
-from svae_lab.evaluation.fault_scores import score_under_fault
+from svae_lab.evaluation.fault_scores import faulty_outputs, score_faulty_outputs
 from svae_lab.evaluation.scoring import EvaluationSettings
 from svae_lab.models.networks import read_network
 from svae_lab.report.robustness import ROLE
@@ -113,13 +113,12 @@ def evaluate_run(client, sweep, run: RunRecord, cfg: DictConfig, test_runs: Test
         ]
         return torch.cat(chunks).double().numpy()
 
-    node = trained.get("evaluation")  # runs trained before the event metrics have none
-    settings = EvaluationSettings(**(OmegaConf.to_container(node) if node else {}))
-    metrics = score_under_fault(
+    settings = EvaluationSettings(**OmegaConf.to_container(trained.evaluation))
+    outputs = faulty_outputs(
         logits_of, data.logs(), data.robot, stats, cfg.corruption, cfg.severity,
-        list(data.robot.class_names), settings, seed=cfg.fault_seed,
-        sector_features=data.sector_features,
+        seed=cfg.fault_seed, sector_features=data.sector_features,
     )  # fmt: skip
+    metrics = score_faulty_outputs(outputs, list(data.robot.class_names), settings)
     severity = f"{float(cfg.severity):g}"
     tags = {
         "mlflow.parentRunId": sweep.parent.run_id,

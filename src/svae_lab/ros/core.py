@@ -7,11 +7,11 @@
     answer = core.on_scan(ScanMessage(...))   # None: between two system steps, or not scored
     answer.raw_class, answer.probs, answer.decision
 
-The transports (`svae_lab.ros.node` on rospy, `svae_lab.ros2.node` on Cyclone DDS) only
-subscribe, turn their messages into these calls and publish the `Answer`. A scan that cannot be
-scored yet (no wheel speed) or at all (a NaN the bundle refuses) is logged, at most once per
-`THROTTLE_S`, and skipped; a scan of another scanner's geometry raises `BagError`, which stops
-the node, since no later scan can be scored either.
+The transports (`svae_lab.ros.node` on rospy, `svae_lab.ros2.node` on Cyclone DDS) only subscribe,
+turn their messages into these calls and publish the `Answer` (`NodeCore.answer_messages`). A scan
+that cannot be scored yet (no wheel speed) or at all (a NaN the bundle refuses) is logged, at most
+once per `THROTTLE_S`, and skipped; a scan of another scanner's geometry raises `BagError`, which
+stops the node, since no later scan can be scored either.
 
 With `ros.scan_fragments: assemble` each scan message is a fragment, joined into revolutions by
 the importer's `ScanAssembler`, so the node scores the scans the importer makes of the same
@@ -74,6 +74,29 @@ class Answer:
     decision: int  # the held (and debounced) decision
 
 
+class AnswerMessages:
+    """An `Answer` as the three messages a node publishes, in its transport's `std_msgs` types.
+
+    Args:
+        std_msgs: Where the transport's message types are: `std_msgs.msg` on ROS 1,
+            `svae_lab.ros2.messages` on ROS 2.
+        n_classes: The bundle's classes: the probabilities' one dimension, labelled `class`.
+    """
+
+    def __init__(self, std_msgs: Any, n_classes: int) -> None:
+        self.std_msgs = std_msgs
+        dimension = std_msgs.MultiArrayDimension(label="class", size=n_classes, stride=n_classes)
+        self.layout = std_msgs.MultiArrayLayout(dim=[dimension], data_offset=0)
+
+    def __call__(self, answer: Answer) -> tuple[Any, Any, Any]:
+        """The class (`Int8`), the probabilities (`Float32MultiArray`), the decision (`Int8`)."""
+        return (
+            self.std_msgs.Int8(data=answer.raw_class),
+            self.std_msgs.Float32MultiArray(layout=self.layout, data=answer.probs.tolist()),
+            self.std_msgs.Int8(data=answer.decision),
+        )
+
+
 def robot_with_overrides(
     detector: Detector, robot: str | None, overrides: dict[str, Any], where: str
 ) -> RobotConfig:
@@ -128,6 +151,10 @@ class NodeCore:
     def dropped_revolutions(self) -> int:
         """Incomplete revolutions left out so far (`ros.scan_fragments: assemble`)."""
         return 0 if self.assembler is None else self.assembler.dropped
+
+    def answer_messages(self, std_msgs: Any) -> AnswerMessages:
+        """What the transport publishes for each answer, in its `std_msgs` types."""
+        return AnswerMessages(std_msgs, self.detector.spec.n_classes)
 
     def on_wheel(self, message: Any, stamp_ns: int | None) -> None:
         """Keep the speeds at `ros.wheel_left_field` / `wheel_right_field` of `message`."""

@@ -1,11 +1,7 @@
 """A writer killed while it swaps a new dataset in for an old one: the states it can
 leave on disk, built by hand with a dead owner, and what the next reader or writer makes of them."""
 
-import json
 import os
-import subprocess
-import sys
-import time
 
 import pytest
 
@@ -13,59 +9,13 @@ from runlog_factory import make_dataset
 from svae_lab.core.outputs import OutputError
 from svae_lab.core.provenance import process_tags
 from svae_lab.core.robot import load_robot
-from svae_lab.core.swap import ABANDONED_AFTER_S, CONTENT, NEW_KEY, OWNER_FILE
+from svae_lab.core.swap import CONTENT, NEW_KEY, OWNER_FILE
 from svae_lab.data.importers.dataset_writer import DatasetWriter
 from svae_lab.data.runlog import DatasetInfo, RunLogError, read_dataset
+from swap_factory import KILL_POINTS, age, interrupted, sibling
 
 ROBOT = load_robot("terrasentia")
 INFO = DatasetInfo.for_robot(ROBOT, source={"factory": "tests"})
-
-
-def dead_owner(**more: str) -> dict[str, str]:
-    """The process tags of a process of this host that has ended."""
-    ended = subprocess.Popen([sys.executable, "-c", ""])
-    ended.wait()
-    return {**process_tags(), "svae_lab.pid": str(ended.pid), **more}
-
-
-def sibling(parent, name, dataset_runs, owner):
-    """A hidden sibling `name` holding `owner` and, if `dataset_runs`, a dataset of that many."""
-    folder = parent / name
-    folder.mkdir()
-    (folder / OWNER_FILE).write_text(json.dumps(owner))
-    if dataset_runs:
-        make_dataset(folder / CONTENT, ROBOT, n_runs=dataset_runs, n_steps=12)
-    return folder
-
-
-def interrupted(tmp_path, state, owner=None, name="dataset"):
-    """`DEST` (`tmp_path / name`) and its siblings as a writer replacing a 2-run dataset by a
-    3-run one leaves them when killed at `state`."""
-    destination = tmp_path / name
-    old, partial = f".{name}.old-k1", f".{name}.partial-k1"
-    owner = owner or dead_owner(**{NEW_KEY: partial})
-    if state == "before the swap":  # `.old-` made, nothing moved yet
-        make_dataset(destination, ROBOT, n_runs=2, n_steps=12)
-        sibling(tmp_path, old, 0, owner)
-        sibling(tmp_path, partial, 3, owner)
-    elif state == "between the renames":  # the old one moved aside, the new one not yet in
-        sibling(tmp_path, old, 2, owner)
-        sibling(tmp_path, partial, 3, owner)
-    elif state == "between the renames, no new dataset":
-        sibling(tmp_path, old, 2, owner)
-    elif state == "after the swap":  # the new one in place, the old one not deleted yet
-        make_dataset(destination, ROBOT, n_runs=3, n_steps=12)
-        sibling(tmp_path, old, 2, owner)
-        sibling(tmp_path, partial, 0, owner)
-    return destination
-
-
-KILL_POINTS = [  # (state, how many runs the dataset then has)
-    ("before the swap", 2),
-    ("between the renames", 3),  # the new dataset was complete: the swap is finished
-    ("between the renames, no new dataset", 2),  # the old one is restored
-    ("after the swap", 3),
-]
 
 
 @pytest.mark.parametrize(("state", "runs"), KILL_POINTS)
@@ -117,17 +67,9 @@ def test_a_swap_whose_owner_may_still_run_is_left_alone(tmp_path):
     ]
 
 
-def age(folder, seconds=ABANDONED_AFTER_S + 60):
-    """Make `folder` and everything in it look unchanged for `seconds`."""
-    then = time.time() - seconds
-    for path in sorted(folder.rglob("*"), reverse=True) + [folder]:
-        os.utime(path, (then, then), follow_symlinks=False)
-    return folder
-
-
 def ownerless(parent, name, dataset_runs=0, layout=CONTENT):
-    """A sibling without an owner file, as versions before a5cf39a (or a writer killed before
-    it recorded itself) left one: `layout` `CONTENT` puts its dataset in a subfolder, `""` in it."""
+    """A sibling without an owner file, as a writer killed before it recorded itself leaves one:
+    `layout` `CONTENT` puts its dataset in a subfolder, `""` in the sibling itself."""
     folder = parent / name
     folder.mkdir()
     if dataset_runs:
@@ -135,9 +77,9 @@ def ownerless(parent, name, dataset_runs=0, layout=CONTENT):
     return folder
 
 
-def test_ownerless_siblings_left_by_older_versions_are_recovered_once_abandoned(tmp_path):
+def test_ownerless_siblings_are_recovered_once_abandoned(tmp_path):
     destination = tmp_path / "dataset"
-    # An import of an older version killed between its renames: the old dataset aside, no DEST.
+    # An import killed between its renames, no owner recorded: the old dataset aside, no DEST.
     age(ownerless(tmp_path, ".dataset.old-k1", 2))
     age(ownerless(tmp_path, ".dataset.partial-k1", 3, layout=""))  # runs/ and dataset.json in it
     # A writer killed before it recorded itself, and one killed while it wrote its owner file.
