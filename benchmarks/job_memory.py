@@ -7,9 +7,9 @@ Each case is a subprocess that calls `svae_lab.train.train` for seeds 0 … jobs
 budget of `--batches` training batches and one epoch (the memory of a job peaks in its first
 steps, its test pass and its artefacts, not later), logging to a throw-away SQLite store. Cases:
 `released`, the platform as it is (a garbage collection, then `release_freed_memory`, at the end
-of each job), and `before`, with both made no-ops, which is how the jobs ran before. It prints
-the process's peak resident memory (ru_maxrss) after each job. The numbers computed do not
-depend on the case.
+of each job: `svae_lab.allocator.released_after`), and `before`, with both made no-ops, which is
+how the jobs ran before. It prints the process's peak resident memory (ru_maxrss) after each
+job. The numbers computed do not depend on the case.
 """
 
 from __future__ import annotations
@@ -23,11 +23,12 @@ from pathlib import Path
 
 JOBS = """
 import os, resource, sys
+import svae_lab.allocator as allocator
 import svae_lab.train as train_module
 case, method, jobs, batches = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
 if case == "before":  # as the jobs ran before: no collection and no trim at a job's end
-    train_module.release_freed_memory = lambda: None
-    train_module.gc = type("NoCollection", (), {"collect": staticmethod(lambda: 0)})
+    allocator.release_freed_memory = lambda: None
+    allocator.gc = type("NoCollection", (), {"collect": staticmethod(lambda: 0)})
 for seed in range(jobs):
     cfg = train_module.compose_config([
         f"model={method}", f"seed={seed}", "threads=1", "trainer.max_epochs=1",

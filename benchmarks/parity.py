@@ -69,13 +69,14 @@ def run_one(overrides: list[str], seed: int) -> dict:
     """Train one SVAE as `train` would and return its test confusion per episode."""
     import lightning as L
     import torch
+    from hydra.utils import instantiate
 
     from svae_lab.builders import (
         build_datamodule,
         build_model,
         build_task,
-        build_trainer,
         limit_threads,
+        trainer_args,
     )
     from svae_lab.robot import load_robot
     from svae_lab.train import compose_config
@@ -88,11 +89,11 @@ def run_one(overrides: list[str], seed: int) -> dict:
     datamodule = build_datamodule(cfg, robot)
     datamodule.setup()
     model = build_model(cfg, build_task(robot, datamodule))
+    best = instantiate(cfg.callbacks.best_weights)  # the selection `train` makes, if any
     with tempfile.TemporaryDirectory() as tmp:
-        trainer, best = build_trainer(cfg, "svae", model, False, Path(tmp))
-        trainer.fit(model, datamodule=datamodule)
-    if best is not None:
-        best.restore(model)
+        args = trainer_args(cfg, model, root_dir=tmp)
+        trainer = instantiate(cfg.trainer, callbacks=[best], logger=False, **args)
+        trainer.fit(model, datamodule=datamodule)  # the selected weights restored at its end
     test = datamodule.test_split
     model.eval()
     with torch.no_grad():
@@ -101,7 +102,7 @@ def run_one(overrides: list[str], seed: int) -> dict:
         predicted = model.network(x_h, x_l).argmax(dim=1).numpy()
     return {
         "episodes": episode_confusions(test.run_index, test.y, predicted, robot.n_classes),
-        "epoch": None if best is None else best.best_epoch,
+        "epoch": best.best_epoch,  # None without selection
         "class_names": list(robot.class_names),
     }
 

@@ -100,10 +100,11 @@ def train_one_epoch(root: str, threads: int, overrides: list[str]) -> dict:
     """One svae epoch and the test pass as `svae_lab.train` builds them (subprocess side)."""
     import lightning as L
     import torch
+    from hydra.utils import instantiate
     from lightning.pytorch.callbacks import Callback
 
     from svae_lab.allocator import reuse_freed_memory
-    from svae_lab.builders import build_datamodule, build_model, build_task, build_trainer
+    from svae_lab.builders import build_datamodule, build_model, build_task, trainer_args
     from svae_lab.robot import load_robot
     from svae_lab.train import compose_config
 
@@ -135,8 +136,8 @@ def train_one_epoch(root: str, threads: int, overrides: list[str]) -> dict:
             marks["val_end"] = time.perf_counter()
 
     with tempfile.TemporaryDirectory(prefix="svae_lab-scale-") as tmp:
-        trainer, _ = build_trainer(cfg, "svae", model, logger=False, root_dir=Path(tmp))
-        trainer.callbacks.append(Marks())
+        args = trainer_args(cfg, model, root_dir=tmp)
+        trainer = instantiate(cfg.trainer, callbacks=[Marks()], logger=False, **args)
         trainer.fit(model, datamodule=datamodule)
         start = time.perf_counter()
         (tested,) = trainer.test(model, datamodule=datamodule, verbose=False)

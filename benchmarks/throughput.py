@@ -94,11 +94,8 @@ class Worker:
         return [b - a for a, b in zip(starts[:-1], starts[1:])]
 
     def _platform(self, cfg, n_batches: int) -> list[float]:
-        import lightning as L
+        from hydra.utils import instantiate
         from lightning.pytorch.callbacks import Callback
-        from omegaconf import OmegaConf
-
-        from svae_lab.builders import progress_callbacks
 
         starts: list[float] = []
 
@@ -106,16 +103,16 @@ class Worker:
             def on_train_batch_start(self, trainer, module, batch, batch_idx):
                 starts.append(time.perf_counter())
 
-        trainer_args = OmegaConf.to_container(cfg.trainer, resolve=True)
-        trainer_args.update(
+        # The run's progress bar as `train` builds it (conf/callbacks), where the trainer has one.
+        bar = [instantiate(cfg.callbacks.progress_bar)] if cfg.trainer.enable_progress_bar else []
+        trainer = instantiate(
+            cfg.trainer,
+            callbacks=[BatchStarts(), *bar],
             max_epochs=1,
             logger=False,
-            enable_checkpointing=False,
             limit_val_batches=0,
             limit_train_batches=WARMUP + n_batches + 1,
         )
-        callbacks = [BatchStarts(), *progress_callbacks(trainer_args)]
-        trainer = L.Trainer(callbacks=callbacks, **trainer_args)
         trainer.fit(self.model(cfg), datamodule=self.datamodule)
         return starts
 

@@ -12,8 +12,8 @@ from lightning.pytorch.callbacks import TQDMProgressBar
 
 from conftest import killed_at_exit
 from svae_lab.builders import build_datamodule, build_model, build_task
+from svae_lab.callbacks import ThrottledProgressBar
 from svae_lab.paths import CONF_DIR
-from svae_lab.progress_bar import ThrottledProgressBar
 from svae_lab.robot import load_robot
 from svae_lab.sweep import method_work
 from svae_lab.sweep_progress import time_left

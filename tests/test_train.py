@@ -66,13 +66,13 @@ def artifact_names(client, run_id, path=None):
 def test_selection_on_validation_runs_tests_the_best_epoch(tiny_dataset, store, monkeypatch):
     """select_metric=val/avg_acc: validation runs, their curves, and the best epoch's weights are
     the ones tested; without it the last epoch's are (`select_metric: null`, the default)."""
-    from svae_lab import selection
+    from svae_lab.callbacks import BestWeights
 
     uri, artifacts = store
     restored = []
-    original = selection.BestWeights.restore
+    original = BestWeights.restore
     monkeypatch.setattr(
-        selection.BestWeights, "restore", lambda self, m: restored.append(self) or original(self, m)
+        BestWeights, "restore", lambda self, m: restored.append(self) or original(self, m)
     )
     overrides = ["model=mlp", "trainer.max_epochs=3", "data.val_fraction=0.2"]
     metrics = train(make_cfg(tiny_dataset, artifacts, *overrides, "select_metric=val/avg_acc"))
@@ -162,13 +162,13 @@ def test_same_seed_gives_the_same_test_metrics(tiny_dataset, store):
 
 
 def test_a_failing_run_is_marked_failed_with_its_error(tiny_dataset, store, monkeypatch):
-    import svae_lab.train as training
+    import svae_lab.callbacks
 
     def write_artifacts(*args, **kwargs):
         raise OSError("no space left for the artefacts")
 
     uri, artifacts = store
-    monkeypatch.setattr(training, "write_artifacts", write_artifacts)
+    monkeypatch.setattr(svae_lab.callbacks, "write_artifacts", write_artifacts)
     with pytest.raises(OSError, match="no space left"):
         train(make_cfg(tiny_dataset, artifacts, "model=mlp"))
     _, run = the_run(uri)
@@ -237,7 +237,7 @@ def test_a_bad_config_value_fails_before_any_run(tiny_dataset, store):
 
 
 def test_a_run_is_not_finished_before_its_artefacts_are_written(tiny_dataset, store, monkeypatch):
-    import svae_lab.train as training
+    import svae_lab.callbacks
 
     uri, artifacts = store
     seen = []
@@ -247,7 +247,7 @@ def test_a_run_is_not_finished_before_its_artefacts_are_written(tiny_dataset, st
         seen.append((run.info.status, "test/kappa" in run.data.metrics))
         out.mkdir(parents=True)
 
-    monkeypatch.setattr(training, "write_artifacts", write_artifacts)
+    monkeypatch.setattr(svae_lab.callbacks, "write_artifacts", write_artifacts)
     train(make_cfg(tiny_dataset, artifacts, "model=mlp"))
     assert seen == [("RUNNING", True)]
     assert the_run(uri)[1].info.status == "FINISHED"

@@ -2,6 +2,9 @@
 
     from svae_lab.allocator import reuse_freed_memory; reuse_freed_memory()
 
+    @released_after          # each call's garbage collected and the heap's free pages returned
+    def train(cfg): ...
+
 glibc always serves a block over 32 MiB with a fresh `mmap` and returns it to the kernel on `free`.
 svae_uni's first encoder and last decoder layers have 15.5 M weights each, so every training step
 allocates and frees their 62 MB gradients, and the kernel zero-fills
@@ -16,11 +19,18 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
+import gc
+from collections.abc import Callable
+from typing import ParamSpec, TypeVar
 
 # mallopt parameters from glibc's <malloc.h>.
 M_TRIM_THRESHOLD = -1
 M_MMAP_MAX = -4
 INT_MAX = 2**31 - 1
+
+P = ParamSpec("P")
+T = TypeVar("T")
 
 _applied = False
 _libc = None
@@ -36,7 +46,8 @@ def reuse_freed_memory() -> bool:
     shrinking, so the pages of last step's gradients serve the next step's. The cost is that a
     process keeps its peak memory until it exits, and fragments it more (a higher peak RSS,
     most of all for the largest job process of the paper sweep; benchmarks/job_memory.py).
-    `release_freed_memory` at the end of each job gives the heap back before the next one.
+    `release_freed_memory` at the end of each job (`released_after`) gives the heap back before
+    the next one.
 
     Returns:
         True where the setting is in force (glibc), False where the C library has no `mallopt`.
@@ -66,3 +77,19 @@ def release_freed_memory() -> None:
     process runs starts from the memory it needs, not from the last job's peak."""
     if _libc is not None:
         _libc.malloc_trim(0)
+
+
+def released_after(job: Callable[P, T]) -> Callable[P, T]:
+    """`job`, then a garbage collection (Lightning's trainer and module refer to each other, so
+    only a collection frees them) and `release_freed_memory`, however the job ends: a reused
+    worker process's next job starts from the memory it needs."""
+
+    @functools.wraps(job)
+    def run(*args: P.args, **kwargs: P.kwargs) -> T:
+        try:
+            return job(*args, **kwargs)
+        finally:
+            gc.collect()
+            release_freed_memory()
+
+    return run

@@ -1,14 +1,13 @@
 """The objects of one run, built from its config: threads, dataset, data module, task, model,
-trainer.
+the trainer's arguments.
 
     datamodule = build_datamodule(cfg, robot); datamodule.setup()   # on dataset_path(cfg.data)
     model = build_model(cfg, build_task(robot, datamodule))
-    logger = RunLogger(run_id=run.run_id, tracking_uri=run.client.tracking_uri)  # or False
-    trainer, best = build_trainer(cfg, method, model, logger, root_dir=tmp)
+    trainer = instantiate(cfg.trainer, callbacks=..., logger=..., **trainer_args(cfg, model, tmp))
 
 Used by `svae_lab.train`, by the sweep's cost model (`svae_lab.sweep`) and by the benchmarks, so
-all of them build a run the same way. `svae_lab.tracking` is MLflow alone: Lightning's logger is
-here, so that what only reads the store (the report, export) does not import Lightning.
+all of them build a run the same way; its callbacks and MLflow logger are in
+`svae_lab.callbacks`.
 """
 
 from __future__ import annotations
@@ -19,11 +18,9 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-import lightning as L
 import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
-from lightning.pytorch.loggers import MLFlowLogger
 from omegaconf import DictConfig, OmegaConf
 from threadpoolctl import threadpool_limits
 
@@ -31,9 +28,7 @@ from svae_lab.cluster import job_cpus
 from svae_lab.data.datamodule import FieldDataModule
 from svae_lab.models.base import FailureIdentifier
 from svae_lab.models.task import TaskSpec
-from svae_lab.progress_bar import ThrottledProgressBar
 from svae_lab.robot import RobotConfig
-from svae_lab.selection import BestWeights
 from svae_lab.simulate.benchmark import ensure_benchmark
 
 
@@ -92,11 +87,15 @@ def dataset_path(data: DictConfig, robot: RobotConfig) -> Path:
 
 
 def build_datamodule(cfg: DictConfig, robot: RobotConfig) -> FieldDataModule:
-    """The data module on `dataset_path(cfg.data, robot)`."""
+    """The data module of `cfg.data` (its `_target_`) on `dataset_path(cfg.data, robot)`; a
+    run's config recorded before `data` named its class builds a `FieldDataModule`."""
     data = OmegaConf.to_container(cfg.data, resolve=True)
     for key in ("path", "simulator", "cache_dir"):  # what dataset_path has resolved
         data.pop(key)
-    return FieldDataModule(robot, dataset_path(cfg.data, robot), seed=cfg.seed, **data)
+    data.setdefault("_target_", f"{FieldDataModule.__module__}.{FieldDataModule.__name__}")
+    # A partial, called with the robot: a dataclass given to `instantiate` would become a config.
+    build = instantiate(data, _partial_=True, _convert_="all")
+    return build(robot, dataset_path(cfg.data, robot), seed=cfg.seed)
 
 
 def build_task(robot: RobotConfig, datamodule: FieldDataModule) -> TaskSpec:
@@ -115,11 +114,6 @@ def build_model(cfg: DictConfig, task: TaskSpec) -> FailureIdentifier:
     return instantiate(model, task=task, _convert_="object")
 
 
-def progress_callbacks(trainer_args: dict[str, Any]) -> list[ThrottledProgressBar]:
-    """The progress bar, throttled, where the trainer config enables one (Lightning's default)."""
-    return [ThrottledProgressBar()] if trainer_args.get("enable_progress_bar", True) else []
-
-
 def planned_epochs(cfg: DictConfig, method: str, model: FailureIdentifier) -> int:
     """Epochs the Trainer runs: the method's budget (`epochs_by_method`, else
     `trainer.max_epochs`) as the method plans it (vae_mlp runs two stages, pca_mlr one epoch)."""
@@ -128,8 +122,8 @@ def planned_epochs(cfg: DictConfig, method: str, model: FailureIdentifier) -> in
 
 class _LightningNotices(logging.Filter):
     """Drops Lightning's per-run notices that say nothing about this run: a run prints its own
-    start and end lines (`sweep_progress`), and a sweep of 50 runs would repeat these 50 times.
-    A GPU found, and every warning, still show."""
+    start and end lines (`callbacks.ProgressLines`), and a sweep of 50 runs would repeat these
+    50 times. A GPU found, and every warning, still show."""
 
     DROPPED = ("💡 Tip:", "GPU available: False", "TPU available: False", "`Trainer.fit` stopped:")
 
@@ -161,37 +155,16 @@ def quiet_lightning() -> None:
         warnings.filterwarnings("ignore", message=f".*{message}")
 
 
-class RunLogger(MLFlowLogger):
-    """Lightning's MLflow logger on an existing run, leaving the run's status to `train`.
-
-    `MLFlowLogger.finalize` marks the run FINISHED at the end of `fit`, before the test metrics
-    and the artefacts are written: a job killed in between would look finished, and a restarted
-    sweep would skip it. `train` sets FINISHED (or FAILED) itself, as its last step
-    (`tracking.RunRecord.running`). Here rather than in `tracking`, so that the commands that
-    read the store without training (the report, export) do not import Lightning.
-    """
-
-    def finalize(self, status: str = "success") -> None:
-        """Leave the run open (no checkpoints are logged as models here)."""
-
-
-def build_trainer(
-    cfg: DictConfig, method: str, model: FailureIdentifier, logger: Any, root_dir: Path
-) -> tuple[L.Trainer, BestWeights | None]:
-    """The Trainer of `cfg.trainer` with the selection of `cfg.select_metric`; without one
-    (`select_metric: null`, the paper's protocol) no selection: the last epoch is tested."""
+def trainer_args(cfg: DictConfig, model: FailureIdentifier, root_dir: str | Path) -> dict[str, Any]:
+    """What `instantiate(cfg.trainer, ...)` takes beyond the config: the epochs the method plans
+    (`planned_epochs`), the run's folder `root_dir` (`default_root_dir`: where its callbacks
+    write its files) and, without validation runs, no validation loop. Lightning's notices that
+    do not apply are left out from here on (`quiet_lightning`)."""
     quiet_lightning()
-    trainer_args = OmegaConf.to_container(cfg.trainer, resolve=True)
-    trainer_args.pop("max_epochs")
-    best = BestWeights(cfg.select_metric) if cfg.select_metric is not None else None
-    if not cfg.data.val_fraction and trainer_args.get("limit_val_batches") is None:
-        trainer_args["limit_val_batches"] = 0  # no validation runs: no validation loop
-    trainer = L.Trainer(
-        max_epochs=planned_epochs(cfg, method, model),
-        logger=logger,
-        callbacks=[*([best] if best else []), *progress_callbacks(trainer_args)],
-        enable_checkpointing=False,
-        default_root_dir=root_dir,
-        **trainer_args,
-    )
-    return trainer, best
+    args = {
+        "max_epochs": planned_epochs(cfg, method_name(cfg), model),
+        "default_root_dir": root_dir,
+    }
+    if not cfg.data.val_fraction and cfg.trainer.get("limit_val_batches") is None:
+        args["limit_val_batches"] = 0  # no validation runs: no validation loop
+    return args

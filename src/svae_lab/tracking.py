@@ -176,10 +176,13 @@ def log_metrics(client: MlflowClient, run_id: str, metrics: Mapping[str, float],
 
 
 # Keys that change how a run is watched, where it is stored or where its scans are held
-# (`data.storage`: the same batches either way), not what it computes.
+# (`data.storage`: the same batches either way), not what it computes. The callbacks compute
+# from keys hashed where they are (`select_metric`, `evaluation`, …); the `_target_`s of the data
+# and the trainer name the classes that build them: code, as the commit is.
 NOT_IN_CONFIG_HASH = (
     *("tracking", "threads", "reuse_freed_memory", "skip_finished", "sweep_key", "profile"),
     *("trainer.enable_progress_bar", "data.storage", "data.mmap_threshold_gb"),
+    *("callbacks", "logger", "data._target_", "trainer._target_", "trainer.enable_checkpointing"),
 )
 
 
@@ -239,6 +242,7 @@ class RunRecord:
         if sweep:
             self.tags["mlflow.parentRunId"] = sweep["run_id"]
         self.run_id: str | None = None
+        self._marked = False  # FINISHED by `mark_finished`
 
     def finished(self):
         """A FINISHED run with the same identity (under the same parent in a sweep), if any."""
@@ -252,9 +256,9 @@ class RunRecord:
 
     @contextmanager
     def running(self) -> Iterator[RunRecord]:
-        """Create the run (tags, params); FINISHED when the block ends, FAILED with the error's
-        traceback in the `error` tag when it raises. The run is FINISHED only after everything
-        the block logs, so a job killed before its artefacts are written never looks done."""
+        """Create the run (tags, params); FINISHED by `mark_finished()` or when the block ends,
+        FAILED with the error's traceback in the `error` tag when it raises. FINISHED only after
+        everything it logs: a job killed before its artefacts are written never looks done."""
         run_name = f"{self.method}-seed{self.cfg.seed}"
         run = retry(
             lambda: self.client.create_run(self.experiment_id, run_name=run_name, tags=self.tags)
@@ -274,7 +278,13 @@ class RunRecord:
                 with contextlib.suppress(MlflowException, OSError):
                     retry(call)
             raise
-        retry(lambda: self.client.set_terminated(run_id, "FINISHED"))
+        self.mark_finished()
+
+    def mark_finished(self) -> None:
+        """FINISHED, once: the last of what the run logs."""
+        if not self._marked:
+            retry(lambda: self.client.set_terminated(self.run_id, "FINISHED"))
+            self._marked = True
 
     def log_metrics(self, metrics: Mapping[str, float], step: int = 0) -> None:
         log_metrics(self.client, self.run_id, metrics, step)

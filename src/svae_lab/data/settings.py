@@ -70,13 +70,15 @@ class DataSettings:
             raise ConfigError(f"data.batch_size: must be a positive integer, got {self.batch_size}")
 
 
-# The schema of conf/data/*.yaml (`defaults: [base_data, _self_]`): where the runs come from
-# (`path` / `simulator` / `cache_dir`: `svae_lab.builders.dataset_path` resolves them), then the
-# `DataSettings` with their defaults, in order, not written twice. Mutable, as Hydra needs it.
+# The schema of conf/data/*.yaml (`defaults: [base_data, _self_]`): the data module's class,
+# where the runs come from (`path` / `simulator` / `cache_dir`: `svae_lab.builders.dataset_path`
+# resolves them), then the `DataSettings` with their defaults, in order, not written twice.
+# Mutable, as Hydra needs it.
 _SETTINGS_TYPES = get_type_hints(DataSettings)
 DataConfig = make_dataclass(
     "DataConfig",
     [
+        ("_target_", str, "svae_lab.data.datamodule.FieldDataModule"),
         ("path", str | None, None),
         ("simulator", Any, "default"),
         ("cache_dir", str | None, None),

@@ -5,6 +5,7 @@ defaults:
   - base_data   # the schema (svae_lab.config): keys and types checked when composed
   - _self_
 
+_target_: svae_lab.data.datamodule.FieldDataModule  # given the robot, the resolved path and the seed
 path: null
 simulator: default        # conf/simulate/<name>.yaml, used when path is null
 cache_dir: null           # null: $SVAE_LAB_CACHE or .cache/datasets in the project
