@@ -2,20 +2,20 @@
 # this order; an entry set to null is left out (e.g. callbacks.progress_lines=null). Their values
 # come from the keys that say what a run computes (select_metric, evaluation, model.calibrate) and
 # how it is tracked (tracking.*): set those, not these.
-best_weights:             # with select_metric, the weights of the best validation epoch are tested
-  _target_: svae_lab.callbacks.BestWeights
+best_weights:
+  _target_: svae_lab.callbacks.BestWeights     # with a monitor, the best validation epoch is tested
   monitor: ${select_metric}
-progress_bar:             # a single run's bar; none with trainer.enable_progress_bar=false
-  _target_: svae_lab.callbacks.ThrottledProgressBar
+progress_bar:
+  _target_: svae_lab.callbacks.ThrottledProgressBar  # none with trainer.enable_progress_bar=false
   interval_s: 0.1         # least time between two redraws of the training bar
-run_scores:               # the test's scores beyond the paper (docs/how-to/evaluation.md)
-  _target_: svae_lab.callbacks.RunScores
+run_scores:
+  _target_: svae_lab.callbacks.RunScores       # the scores beyond the paper (how-to/evaluation.md)
   settings: ${evaluation}
   calibrate: ${oc.select:model.calibrate,none}
-  write_files: ${tracking.log_artifacts}
-run_recorder:             # the run's metrics, config and artefacts logged to MLflow, then FINISHED
-  _target_: svae_lab.callbacks.RunRecorder
+  write_files: ${tracking.log_artifacts}      # the PR curve and reliability bins, for the artefacts
+run_recorder:
+  _target_: svae_lab.callbacks.RunRecorder     # the run's metrics, config, artefacts; then FINISHED
   log_artifacts: ${tracking.log_artifacts}
   figures: ${tracking.log_figures}
-progress_lines:           # "[svae_lab] svae seed=3: …" when a run starts, is skipped and ends
-  _target_: svae_lab.callbacks.ProgressLines
+progress_lines:
+  _target_: svae_lab.callbacks.ProgressLines   # a line as a run starts, is skipped, ends (after run_recorder)
