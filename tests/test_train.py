@@ -396,3 +396,36 @@ def test_a_job_limits_blas_as_well_as_torch_to_its_threads():
     finally:
         limiter.restore_original_limits()
         torch.set_num_threads(torch_threads)
+
+
+def test_the_callbacks_come_from_their_config_in_order():
+    """`conf/callbacks/default.yaml` in order; the bar only where the trainer shows one, and an
+    entry set to null left out."""
+    from lightning.pytorch.callbacks import ProgressBar
+
+    from svae_lab.callbacks import instantiate_callbacks
+    from svae_lab.train import compose_config
+
+    names = [type(c).__name__ for c in instantiate_callbacks(compose_config([]))]
+    assert names == ["BestWeights", "ThrottledProgressBar", "RunScores", "RunRecorder",
+                     "ProgressLines"]  # fmt: skip
+    quiet = compose_config(["trainer.enable_progress_bar=false", "callbacks.progress_lines=null"])
+    names = [type(c).__name__ for c in instantiate_callbacks(quiet)]
+    assert names == ["BestWeights", "RunScores", "RunRecorder"]
+    selected = compose_config(["data.val_fraction=0.1", "select_metric=val/kappa"])
+    (best, *_) = instantiate_callbacks(selected)
+    assert best.monitor == "val/kappa" and not isinstance(best, ProgressBar)
+
+
+def test_how_a_run_is_watched_is_not_part_of_its_identity():
+    """The callbacks, the logger and the classes that build the data and the trainer leave the
+    config hash as it was, so a restarted sweep still recognises what finished before; what a
+    run computes changes it."""
+    from svae_lab.tracking import config_hash
+    from svae_lab.train import compose_config
+
+    base = config_hash(compose_config([]), "data")
+    for watched in ("callbacks.progress_bar.interval_s=1", "callbacks.progress_lines=null",
+                    "trainer.enable_checkpointing=true"):  # fmt: skip
+        assert config_hash(compose_config([watched]), "data") == base, watched
+    assert config_hash(compose_config(["evaluation.tolerance_s=2"]), "data") != base

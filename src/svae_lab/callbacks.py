@@ -1,5 +1,6 @@
-"""What a training run does besides fitting and testing: Lightning callbacks and the MLflow logger,
-built from `conf/callbacks/` and `conf/logger/` (`_target_`), in the order the config lists them.
+"""What a training run does besides fitting and testing: Lightning callbacks, built from
+`conf/callbacks/` (`_target_`) in the order it lists them, and its MLflow logger
+(`tracking.logger`).
 
     callbacks = instantiate_callbacks(cfg)              # cfg.callbacks, in order
     record = run_record(cfg, datamodule)                # the run's identity; nothing written yet

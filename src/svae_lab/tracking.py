@@ -52,6 +52,7 @@ class TrackingConfig:
     artifact_location: str | None = None
     log_artifacts: bool = True
     log_figures: bool = True
+    logger: Any = None  # Lightning's logger of a training run (`_target_`), given the run's record
 
 
 ConfigStore.instance().store(group="tracking", name="base_tracking", node=TrackingConfig)
@@ -176,13 +177,12 @@ def log_metrics(client: MlflowClient, run_id: str, metrics: Mapping[str, float],
 
 
 # Keys that change how a run is watched, where it is stored or where its scans are held
-# (`data.storage`: the same batches either way), not what it computes. The callbacks compute
-# from keys hashed where they are (`select_metric`, `evaluation`, …); the `_target_`s of the data
-# and the trainer name the classes that build them: code, as the commit is.
+# (`data.storage`: the same batches either way), not what it computes; the callbacks compute from
+# keys hashed where they are (`select_metric`, …), `_target_`s name code, as the commit does.
 NOT_IN_CONFIG_HASH = (
     *("tracking", "threads", "reuse_freed_memory", "skip_finished", "sweep_key", "profile"),
     *("trainer.enable_progress_bar", "data.storage", "data.mmap_threshold_gb"),
-    *("callbacks", "logger", "data._target_", "trainer._target_", "trainer.enable_checkpointing"),
+    *("callbacks", "data._target_", "trainer._target_", "trainer.enable_checkpointing"),
 )
 
 

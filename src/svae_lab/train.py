@@ -49,7 +49,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
     # Built after the skip check: a restarted sweep need not allocate svae_uni's 35 M weights.
     model = builders.build_model(cfg, builders.build_task(datamodule.robot, datamodule))
     with record.running(), tempfile.TemporaryDirectory(prefix="svae_lab-") as folder:
-        logger = instantiate(cfg.logger, record=record)
+        logger = instantiate(cfg.tracking.logger, record=record)
         args = builders.trainer_args(cfg, model, root_dir=folder)  # the run's files go there
         trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=logger, **args)
         trainer.fit(model, datamodule=datamodule)  # the selected weights restored at its end

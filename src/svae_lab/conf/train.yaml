@@ -7,7 +7,6 @@ defaults:
   - model: svae
   - trainer: default
   - callbacks: default
-  - logger: mlflow
   - tracking: mlflow
   - experiment: null
   # Parallel local jobs (joblib; hydra.launcher.n_jobs, default -1: one job per core, each with
