@@ -13,6 +13,8 @@
 `RunScores` adds the test's scores beyond the paper, `RunRecorder` logs the run's metrics, config
 and artefacts, `ProgressLines` prints a line when a run starts, is skipped or ends. The run's
 final metrics gather in `RunLogger.metrics`; its files go to the trainer's `default_root_dir`.
+What follows the test runs in `teardown`, once the test loop has ended: outside its inference
+mode (the temperature is fitted with gradients) and with the module back on the CPU.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import torch
 from hydra.utils import instantiate
 from lightning.pytorch.callbacks import Callback, ProgressBar, TQDMProgressBar
 from lightning.pytorch.loggers import MLFlowLogger
+from lightning.pytorch.trainer.states import TrainerFn
 from omegaconf import DictConfig, OmegaConf
 
 from svae_lab.artifacts import write_artifacts
@@ -138,7 +141,9 @@ class BestWeights(Callback):
         if self.monitor is not None:
             self.restore(module)
 
-    def on_test_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+    def teardown(self, trainer: L.Trainer, module: L.LightningModule, stage: str) -> None:
+        if stage != TrainerFn.TESTING:
+            return
         if self.best_score is not None and isinstance(trainer.logger, RunLogger):
             best = {f"best/{self.monitor}": self.best_score, "best/epoch": self.best_epoch}
             trainer.logger.metrics |= best
@@ -196,7 +201,9 @@ class RunScores(Callback):
     def __init__(self, settings: Mapping, calibrate: str = "none", write_files: bool = True):
         self.settings, self.calibrate, self.write_files = settings, calibrate, write_files
 
-    def on_test_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+    def teardown(self, trainer: L.Trainer, module: L.LightningModule, stage: str) -> None:
+        if stage != TrainerFn.TESTING:
+            return
         folder, datamodule = Path(trainer.default_root_dir), trainer.datamodule
         with writing(folder, "the run's scores", FAILED_NOTE):
             trainer.logger.metrics |= run_test_scores(
@@ -224,7 +231,9 @@ class RunRecorder(Callback):
         counts = trainer.datamodule.train_class_counts()
         trainer.logger.record.log_metrics({f"data/n_train/{k}": n for k, n in counts.items()})
 
-    def on_test_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+    def teardown(self, trainer: L.Trainer, module: L.LightningModule, stage: str) -> None:
+        if stage != TrainerFn.TESTING:
+            return
         logger, datamodule, folder = trainer.logger, trainer.datamodule, trainer.default_root_dir
         run, folder = logger.record, Path(folder)
         metrics = {key: float(value) for key, value in trainer.logged_metrics.items()}
@@ -256,7 +265,9 @@ class ProgressLines(Callback):
     def on_fit_start(self, trainer: L.Trainer, module: L.LightningModule) -> None:
         self.say(trainer.logger.record, f"training, {trainer.max_epochs} epochs")
 
-    def on_test_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+    def teardown(self, trainer: L.Trainer, module: L.LightningModule, stage: str) -> None:
+        if stage != TrainerFn.TESTING:
+            return
         metrics, record = trainer.logger.metrics, trainer.logger.record
         scores = f"kappa {metrics['test/kappa']:.3f}, avg acc {metrics['test/avg_acc']:.3f}"
         self.say(record, f"{scores}, {metrics['time/train_s']:.0f} s (run {record.run_id})")

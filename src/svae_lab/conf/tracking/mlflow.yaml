@@ -9,5 +9,5 @@ artifact_location: null   # null: <project>/mlruns/artifacts for the default sto
 log_artifacts: true       # figures, confusion matrices, timeline and checkpoint
 log_figures: true         # the PNG figures among them (false: the data and the model only, and
                           # the report shows no reconstructions or latent grid of the sweep)
-logger:                   # Lightning's logger of a training run: its epochs' metrics go to the
-  _target_: svae_lab.callbacks.RunLogger  # run's MLflow record, which the training code gives it
+logger:                   # Lightning's logger of a training run
+  _target_: svae_lab.callbacks.RunLogger  # epochs' metrics to the run's MLflow record
