@@ -198,7 +198,9 @@ class RunScores(Callback):
         write_files: Write those files (`tracking.log_artifacts`).
     """
 
-    def __init__(self, settings: Mapping, calibrate: str = "none", write_files: bool = True):
+    def __init__(
+        self, settings: Mapping, calibrate: str = "none", write_files: bool = True
+    ) -> None:
         self.settings, self.calibrate, self.write_files = settings, calibrate, write_files
 
     def teardown(self, trainer: L.Trainer, module: L.LightningModule, stage: str) -> None:
@@ -234,8 +236,8 @@ class RunRecorder(Callback):
     def teardown(self, trainer: L.Trainer, module: L.LightningModule, stage: str) -> None:
         if stage != TrainerFn.TESTING:
             return
-        logger, datamodule, folder = trainer.logger, trainer.datamodule, trainer.default_root_dir
-        run, folder = logger.record, Path(folder)
+        logger, datamodule = trainer.logger, trainer.datamodule
+        run, folder = logger.record, Path(trainer.default_root_dir)
         metrics = {key: float(value) for key, value in trainer.logged_metrics.items()}
         metrics |= logger.metrics
         metrics["time/train_s"] = time.perf_counter() - self.started
