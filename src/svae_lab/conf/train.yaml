@@ -6,6 +6,7 @@ defaults:
   - data: default
   - model: svae
   - trainer: default
+  - callbacks: default
   - tracking: mlflow
   - experiment: null
   # Parallel local jobs (joblib; hydra.launcher.n_jobs, default -1: one job per core, each with

@@ -15,7 +15,7 @@ from svae_lab.core.paths import CONF_DIR
 from svae_lab.core.robot import load_robot
 from svae_lab.train import compose_config
 from svae_lab.training.builders import build_datamodule, build_model, build_task
-from svae_lab.training.progress_bar import ThrottledProgressBar
+from svae_lab.training.callbacks import ThrottledProgressBar
 from svae_lab.training.sweep import method_work
 from svae_lab.training.sweep_progress import time_left
 

@@ -66,13 +66,13 @@ def artifact_names(client, run_id, path=None):
 def test_selection_on_validation_runs_tests_the_best_epoch(tiny_dataset, store, monkeypatch):
     """select_metric=val/avg_acc: validation runs, their curves, and the best epoch's weights are
     the ones tested; without it the last epoch's are (`select_metric: null`, the default)."""
-    from svae_lab.training import selection
+    from svae_lab.training.callbacks import BestWeights
 
     uri, artifacts = store
     restored = []
-    original = selection.BestWeights.restore
+    original = BestWeights.restore
     monkeypatch.setattr(
-        selection.BestWeights, "restore", lambda self, m: restored.append(self) or original(self, m)
+        BestWeights, "restore", lambda self, m: restored.append(self) or original(self, m)
     )
     overrides = ["model=mlp", "trainer.max_epochs=3", "data.val_fraction=0.2"]
     metrics = train(make_cfg(tiny_dataset, artifacts, *overrides, "select_metric=val/avg_acc"))
@@ -162,13 +162,13 @@ def test_same_seed_gives_the_same_test_metrics(tiny_dataset, store):
 
 
 def test_a_failing_run_is_marked_failed_with_its_error(tiny_dataset, store, monkeypatch):
-    import svae_lab.train as training
+    import svae_lab.training.callbacks
 
     def write_artifacts(*args, **kwargs):
         raise OSError("no space left for the artefacts")
 
     uri, artifacts = store
-    monkeypatch.setattr(training, "write_artifacts", write_artifacts)
+    monkeypatch.setattr(svae_lab.training.callbacks, "write_artifacts", write_artifacts)
     with pytest.raises(OSError, match="no space left"):
         train(make_cfg(tiny_dataset, artifacts, "model=mlp"))
     _, run = the_run(uri)
@@ -237,7 +237,7 @@ def test_a_bad_config_value_fails_before_any_run(tiny_dataset, store):
 
 
 def test_a_run_is_not_finished_before_its_artefacts_are_written(tiny_dataset, store, monkeypatch):
-    import svae_lab.train as training
+    import svae_lab.training.callbacks
 
     uri, artifacts = store
     seen = []
@@ -247,7 +247,7 @@ def test_a_run_is_not_finished_before_its_artefacts_are_written(tiny_dataset, st
         seen.append((run.info.status, "test/kappa" in run.data.metrics))
         out.mkdir(parents=True)
 
-    monkeypatch.setattr(training, "write_artifacts", write_artifacts)
+    monkeypatch.setattr(svae_lab.training.callbacks, "write_artifacts", write_artifacts)
     train(make_cfg(tiny_dataset, artifacts, "model=mlp"))
     assert seen == [("RUNNING", True)]
     assert the_run(uri)[1].info.status == "FINISHED"
@@ -396,3 +396,36 @@ def test_a_job_limits_blas_as_well_as_torch_to_its_threads():
     finally:
         limiter.restore_original_limits()
         torch.set_num_threads(torch_threads)
+
+
+def test_the_callbacks_come_from_their_config_in_order():
+    """`conf/callbacks/default.yaml` in order; the bar only where the trainer shows one, and an
+    entry set to null left out."""
+    from lightning.pytorch.callbacks import ProgressBar
+
+    from svae_lab.train import compose_config
+    from svae_lab.training.callbacks import instantiate_callbacks
+
+    names = [type(c).__name__ for c in instantiate_callbacks(compose_config([]))]
+    assert names == ["BestWeights", "ThrottledProgressBar", "RunScores", "RunRecorder",
+                     "ProgressLines"]  # fmt: skip
+    quiet = compose_config(["trainer.enable_progress_bar=false", "callbacks.progress_lines=null"])
+    names = [type(c).__name__ for c in instantiate_callbacks(quiet)]
+    assert names == ["BestWeights", "RunScores", "RunRecorder"]
+    selected = compose_config(["data.val_fraction=0.1", "select_metric=val/kappa"])
+    (best, *_) = instantiate_callbacks(selected)
+    assert best.monitor == "val/kappa" and not isinstance(best, ProgressBar)
+
+
+def test_how_a_run_is_watched_is_not_part_of_its_identity():
+    """The callbacks, the logger and the classes that build the data and the trainer leave the
+    config hash as it was, so a restarted sweep still recognises what finished before; what a
+    run computes changes it."""
+    from svae_lab.tracking.store import config_hash
+    from svae_lab.train import compose_config
+
+    base = config_hash(compose_config([]), "data")
+    for watched in ("callbacks.progress_bar.interval_s=1", "callbacks.progress_lines=null",
+                    "trainer.enable_checkpointing=true"):  # fmt: skip
+        assert config_hash(compose_config([watched]), "data") == base, watched
+    assert config_hash(compose_config(["evaluation.tolerance_s=2"]), "data") != base

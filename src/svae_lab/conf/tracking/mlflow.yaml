@@ -9,3 +9,5 @@ artifact_location: null   # null: <project>/mlruns/artifacts for the default sto
 log_artifacts: true       # figures, confusion matrices, timeline and checkpoint
 log_figures: true         # the PNG figures among them (false: the data and the model only, and
                           # the report shows no reconstructions or latent grid of the sweep)
+logger:                   # Lightning's logger of a training run
+  _target_: svae_lab.training.callbacks.RunLogger  # epochs' metrics to the run's MLflow record
