@@ -1,12 +1,15 @@
 """The documentation cannot drift from the code: the site builds strictly, README stays a front
 page, the architecture page's picture and layout match the source, and the commands the README
-tour and the how-tos mark `<!-- runnable -->` run (on the tiny benchmark, one epoch)."""
+tour and the how-tos mark `<!-- runnable -->` run (on the tiny benchmark, one epoch): each page's
+blocks in one shell, in order, as a reader runs them, and the pages side by side."""
 
 import os
 import re
 import shlex
+import signal
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import grimp
@@ -54,6 +57,16 @@ def pages_with_runnable_blocks() -> list[Path]:
     return [page for page in pages if runnable_blocks(page)]
 
 
+def page_script(page: Path) -> str:
+    """The page's runnable blocks as one bash script, in order; it stops at the first command
+    that fails and names it."""
+    lines = ["set -e", "trap 'echo \"failed: $BASH_COMMAND\" >&2' ERR"]
+    for language, code in runnable_blocks(page):
+        commands = shell_commands(code) if language == "bash" else [[sys.executable, "-c", code]]
+        lines += [shlex.join(command) for command in commands]
+    return "\n".join(lines) + "\n"
+
+
 def test_readme_is_a_front_page():
     text = (ROOT / "README.md").read_text()
     assert len(text.splitlines()) <= 250
@@ -79,24 +92,50 @@ def test_the_site_builds_strictly(tmp_path):
     assert 'class="mermaid"' in (tmp_path / "architecture" / "index.html").read_text()
 
 
+@pytest.fixture(scope="module")
+def page_runs(request, tmp_path_factory, new_store) -> Iterator[dict[str, tuple]]:
+    """The script of every page whose test is selected, all started at once: the pages share
+    nothing, so they share the cores instead of taking turns. Each runs in a folder of its own
+    with its own MLflow store and dataset cache, its output in a file (a pipe left unread while
+    another page is awaited would fill and stall it), in a process group of its own, killed
+    whole if it is still running at the end."""
+    pages = {
+        item.callspec.params["page"]
+        for item in request.session.items
+        if getattr(item, "originalname", None) == "test_runnable_commands_run"
+    }
+    runs = {}
+    try:
+        for page in sorted(pages):
+            folder = tmp_path_factory.mktemp(page.stem)
+            env = dict(
+                os.environ,
+                MLFLOW_TRACKING_URI=new_store(folder / "mlruns" / "mlflow.db"),
+                SVAE_LAB_CACHE=str(folder / "cache"),
+                PYTHONPATH=os.pathsep.join([str(ROOT / "src"), os.environ.get("PYTHONPATH", "")]),
+            )
+            log = folder / "output.log"
+            with log.open("w") as output:
+                process = subprocess.Popen(
+                    ["bash", "-c", page_script(page)], cwd=folder, env=env, stdout=output,
+                    stderr=subprocess.STDOUT, start_new_session=True,
+                )  # fmt: skip
+            runs[page.name] = (process, log)
+        yield runs
+    finally:
+        for process, _ in runs.values():
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.wait()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("page", pages_with_runnable_blocks(), ids=lambda page: page.name)
-def test_runnable_commands_run(page: Path, tmp_path: Path, new_store) -> None:
-    """Each page's runnable blocks, in order, in a folder of their own with their own MLflow
-    store and dataset cache."""
-    env = dict(
-        os.environ,
-        MLFLOW_TRACKING_URI=new_store(tmp_path / "mlruns" / "mlflow.db"),
-        SVAE_LAB_CACHE=str(tmp_path / "cache"),
-        PYTHONPATH=os.pathsep.join([str(ROOT / "src"), os.environ.get("PYTHONPATH", "")]),
-    )
-    for language, code in runnable_blocks(page):
-        commands = shell_commands(code) if language == "bash" else [[sys.executable, "-c", code]]
-        for command in commands:
-            done = subprocess.run(
-                command, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600
-            )
-            assert done.returncode == 0, f"{shlex.join(command)}\n{done.stderr[-3000:]}"
+def test_runnable_commands_run(page: Path, page_runs) -> None:
+    """Each page's runnable blocks, in order, in one shell."""
+    process, log = page_runs[page.name]
+    process.wait(timeout=1800)
+    assert process.returncode == 0, log.read_text()[-4000:]
 
 
 # --- the architecture page against the source ----------------------------------------------
