@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from mlflow.tracking import MlflowClient
 
-from conftest import tiny_sweep_command
+from conftest import killed_at_exit, tiny_sweep_command
 from svae_lab.cluster import job_cpus
 from svae_lab.provenance import pid_running
 from svae_lab.tracking import PROJECT_DIR
@@ -85,8 +85,24 @@ def test_a_sweep_on_slurm_gives_the_runs_of_a_local_sweep(
         "hydra/launcher=slurm", f"hydra.launcher.cpus_per_task={cpus}", "hydra.launcher.mem_gb=2",
         "hydra.launcher.timeout_min=10", "tracking.log_artifacts=false",
     ]  # fmt: skip
-    on_slurm = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+    # The same runs launched locally: svae in tiny_sweep, mlp here, one job after the other in
+    # the launching process (no worker processes to start) with the threads of a parallel job;
+    # started beside the SLURM sweep, which leaves cores idle while it submits and polls. Its
+    # output goes to a file: a pipe unread until the SLURM sweep ends could fill and stall it.
+    local_root = tmp_path / "local"
+    local_uri = new_store(local_root / "mlflow.db")
+    local_log = tmp_path / "local.log"
+    with killed_at_exit([]) as processes, local_log.open("w") as output:
+        processes.append(subprocess.Popen(
+            [*tiny_sweep_command(tiny_dataset, local_root), "seed=0,1", "model=mlp",
+             "hydra.launcher.n_jobs=1", f"threads={cpus}", "tracking.log_artifacts=false"],
+            env=dict(os.environ, MLFLOW_TRACKING_URI=local_uri), stdout=output,
+            stderr=subprocess.STDOUT,
+        ))  # fmt: skip
+        on_slurm = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+        processes[0].wait(timeout=600)
     assert on_slurm.returncode == 0, on_slurm.stdout[-3000:] + on_slurm.stderr[-3000:]
+    assert processes[0].returncode == 0, local_log.read_text()[-3000:]
     # the jobs ran as the four tasks of one SLURM array, which the cluster saw complete
     tasks = sorted(
         p.name for p in (tmp_path / "slurm" / "multirun" / ".submitit").glob("[0-9]*_[0-9]*")
@@ -117,17 +133,6 @@ def test_a_sweep_on_slurm_gives_the_runs_of_a_local_sweep(
     (parent,) = [run for run in runs if run.data.tags.get("svae_lab.role") == "sweep"]
     assert parent.info.status == "FINISHED" and parent.data.metrics["sweep/n_finished"] == 4
 
-    # the same runs launched locally: svae in tiny_sweep, mlp here, one job after the other in
-    # the launching process (no worker processes to start) with the threads of a parallel job
-    local_root = tmp_path / "local"
-    local_uri = new_store(local_root / "mlflow.db")
-    local = subprocess.run(
-        [*tiny_sweep_command(tiny_dataset, local_root), "seed=0,1", "model=mlp",
-         "hydra.launcher.n_jobs=1", f"threads={cpus}", "tracking.log_artifacts=false"],
-        env=dict(os.environ, MLFLOW_TRACKING_URI=local_uri), capture_output=True, text=True,
-        timeout=600,
-    )  # fmt: skip
-    assert local.returncode == 0, local.stderr[-3000:]
     expected = _test_metrics(tiny_sweep["uri"]) | _test_metrics(local_uri)
     got = _test_metrics(slurm_uri)
     assert sorted(got) == ["mlp-seed0", "mlp-seed1", "svae-seed0", "svae-seed1"]
