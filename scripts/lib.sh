@@ -8,4 +8,23 @@ free_port() {  # a TCP port free on 127.0.0.1 now
     python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
 }
 
-alive() { [[ -f "$1" ]] && kill -0 "$(head -n 1 "$1")" 2>/dev/null; }  # alive PID_FILE
+# A process that has exited stays in the process table, a zombie, until its parent reaps it; a
+# daemon's parent is init, which may take seconds to. Such a process has stopped: `kill -0` alone
+# would wait for the reaping.
+running() {  # running PID|-PGID: the process, or a process of the group, has not exited
+    local target="$1" file stat state pgrp
+    if [[ ! -d /proc/self ]]; then kill -0 -- "$target" 2>/dev/null; return; fi
+    if [[ "$target" != -* ]]; then
+        read -r stat 2>/dev/null <"/proc/$target/stat" || return 1
+        [[ "${stat##*) }" != Z* ]]
+        return
+    fi
+    for file in /proc/[0-9]*/stat; do
+        read -r stat 2>/dev/null <"$file" || continue
+        read -r state _ pgrp _ <<<"${stat##*) }"
+        [[ "$pgrp" == "${target#-}" && "$state" != Z ]] && return 0
+    done
+    return 1
+}
+
+alive() { [[ -f "$1" ]] && running "$(head -n 1 "$1")"; }  # alive PID_FILE

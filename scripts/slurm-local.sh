@@ -19,16 +19,16 @@ SOCKET="$DIR/munge/munge.socket"
 
 SCRIPT_NAME=slurm-local
 # shellcheck source=scripts/lib.sh
-source "$PROJECT_DIR/scripts/lib.sh"  # die, free_port, alive
+source "$PROJECT_DIR/scripts/lib.sh"  # die, free_port, running, alive
 
 stop_pid_file() {  # stop the daemon of a PID file, waiting up to 20 s before SIGKILL
     local pid_file="$1" name="$2" pid
     [[ -f "$pid_file" ]] || return 0
     pid="$(cat "$pid_file")"
-    if kill -0 "$pid" 2>/dev/null; then
+    if running "$pid"; then
         kill -TERM "$pid"
-        for _ in $(seq 100); do kill -0 "$pid" 2>/dev/null || break; sleep 0.2; done
-        if kill -0 "$pid" 2>/dev/null; then
+        for _ in $(seq 100); do running "$pid" || break; sleep 0.2; done
+        if running "$pid"; then
             echo "slurm-local: $name (PID $pid) did not stop on SIGTERM, killing it" >&2
             kill -KILL "$pid" 2>/dev/null || true
         fi

@@ -34,7 +34,7 @@ PG_DATA="$DIR/postgres"
 
 SCRIPT_NAME=tracking-server
 # shellcheck source=scripts/lib.sh
-source "$PROJECT_DIR/scripts/lib.sh"  # die, free_port, alive
+source "$PROJECT_DIR/scripts/lib.sh"  # die, free_port, running, alive
 
 pg_bin() {
     local bin
@@ -77,9 +77,9 @@ check_password() {  # the rules MLflow's basic-auth app applies to its admin, ch
 
 stop_pid() {  # stop_pid TARGET NAME: SIGTERM, then SIGKILL after 30 s (TARGET: PID, or -PGID)
     local target="$1" name="$2"
-    kill -0 -- "$target" 2>/dev/null || return 0
+    running "$target" || return 0
     kill -TERM -- "$target"
-    for _ in $(seq 150); do kill -0 -- "$target" 2>/dev/null || return 0; sleep 0.2; done
+    for _ in $(seq 150); do running "$target" || return 0; sleep 0.2; done
     echo "tracking-server: $name ($target) did not stop on SIGTERM, killing it" >&2
     kill -KILL -- "$target" 2>/dev/null || true
 }
@@ -160,7 +160,10 @@ EOF
     echo $! >"$DIR/mlflow.pid"
     echo "$PORT" >"$DIR/mlflow.port"
     for _ in $(seq 300); do
-        if python3 -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:$PORT/health', timeout=1)" 2>/dev/null; then
+        # /health once the port takes connections (bash's /dev/tcp: no interpreter to start
+        # five times a second beside the starting server)
+        if (: <>"/dev/tcp/127.0.0.1/$PORT") 2>/dev/null &&
+            python3 -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:$PORT/health', timeout=1)" 2>/dev/null; then
             return 0
         fi
         [[ -f "$DIR/auth.db" ]] && chmod 600 "$DIR/auth.db"  # the users' password hashes
