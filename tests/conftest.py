@@ -2,6 +2,7 @@
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
@@ -87,16 +88,40 @@ def tiny_sweep_command(dataset: Path, root: Path) -> list[str]:
     ]  # fmt: skip
 
 
-@pytest.fixture(scope="session")
-def tiny_sweep(tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory, new_store) -> dict:
-    """A real two-job multirun (svae, seeds 0 and 1, one short epoch) in a store of its own."""
+@pytest.fixture(scope="session", autouse=True)
+def _tiny_sweep_started(request: pytest.FixtureRequest, tmp_path_factory) -> Iterator[dict | None]:
+    """`tiny_sweep`'s multirun, started before the first test when a selected test uses it, and
+    left to run in the background: most tests keep one core busy, the sweep takes the other
+    instead of the time of the first test that waits for it. Its output goes to files (a pipe
+    left unread would fill and stall it); still running at the end, its process group is
+    killed."""
+    if not any("tiny_sweep" in item.fixturenames for item in request.session.items):
+        yield None
+        return
+    dataset = request.getfixturevalue("tiny_dataset")
     root = tmp_path_factory.mktemp("sweep")
-    uri = new_store(root / "mlflow.db")
+    uri = request.getfixturevalue("new_store")(root / "mlflow.db")
     command = [
-        *tiny_sweep_command(tiny_dataset, root), "seed=0,1", "model=svae",
-        "hydra.launcher.n_jobs=2",
+        *tiny_sweep_command(dataset, root), "seed=0,1", "model=svae", "hydra.launcher.n_jobs=2",
     ]  # fmt: skip
     env = dict(os.environ, MLFLOW_TRACKING_URI=uri)
-    done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr[-3000:]
-    return {"uri": uri, "root": root, "stdout": done.stdout, "stderr": done.stderr}
+    with (root / "stdout.log").open("w") as stdout, (root / "stderr.log").open("w") as stderr:
+        process = subprocess.Popen(
+            command, env=env, stdout=stdout, stderr=stderr, start_new_session=True
+        )
+    try:
+        yield {"process": process, "uri": uri, "root": root}
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+
+
+@pytest.fixture(scope="session")
+def tiny_sweep(_tiny_sweep_started: dict) -> dict:
+    """A real two-job multirun (svae, seeds 0 and 1, one short epoch) in a store of its own."""
+    process, root = _tiny_sweep_started["process"], _tiny_sweep_started["root"]
+    process.wait(timeout=600)
+    stdout, stderr = (root / "stdout.log").read_text(), (root / "stderr.log").read_text()
+    assert process.returncode == 0, stderr[-3000:]
+    return {"uri": _tiny_sweep_started["uri"], "root": root, "stdout": stdout, "stderr": stderr}
