@@ -102,7 +102,7 @@ def page_runs(request, tmp_path_factory, new_store) -> Iterator[dict[str, tuple]
     pages = {
         item.callspec.params["page"]
         for item in request.session.items
-        if getattr(item, "originalname", None) == "test_runnable_commands_run"
+        if "page_runs" in item.fixturenames
     }
     runs = {}
     try:
