@@ -7,12 +7,16 @@ import os
 import signal
 import subprocess
 import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import pytest
 from mlflow.tracking import MlflowClient
 
 from conftest import killed_at_exit, tiny_sweep_command
 from svae_lab.sweep import SWEEP_FILE
+
+SIGNALS = {"SIGINT": signal.SIGINT, "SIGTERM": signal.SIGTERM}
 
 
 def _parents(uri: str) -> list:
@@ -23,17 +27,12 @@ def _parents(uri: str) -> list:
     )
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize(
-    "signal_number", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"]
-)
-def test_a_signal_ends_the_parent_killed_and_a_finished_restart_drops_the_tag(
-    signal_number, tiny_dataset, tmp_path, new_store
-):
-    uri = new_store(tmp_path / "mlflow.db")
+def _stop_and_restart(signal_number: int, dataset: Path, root: Path, uri: str) -> dict:
+    """A sweep of 40 jobs stopped by the signal once its jobs run, its parent as the stop left
+    it, then the restart of one job that reuses the parent."""
     env = dict(os.environ, MLFLOW_TRACKING_URI=uri, OMP_NUM_THREADS="1")
     command = [
-        *tiny_sweep_command(tiny_dataset, tmp_path), "model=pca_mlr", "tracking.log_figures=false",
+        *tiny_sweep_command(dataset, root), "model=pca_mlr", "tracking.log_figures=false",
         "hydra.launcher.n_jobs=1", "sweep_key=stopped",
     ]  # fmt: skip
     sweep = subprocess.Popen(
@@ -41,22 +40,49 @@ def test_a_signal_ends_the_parent_killed_and_a_finished_restart_drops_the_tag(
     )
     with killed_at_exit([sweep]):
         deadline = time.monotonic() + 120
-        while not (tmp_path / "multirun" / SWEEP_FILE).is_file():
+        while not (root / "multirun" / SWEEP_FILE).is_file():
             assert sweep.poll() is None and time.monotonic() < deadline, sweep.stderr.read()
             time.sleep(0.2)
         time.sleep(2.0)  # into the jobs
         sweep.send_signal(signal_number)
         sweep.communicate(timeout=120)
-    assert sweep.returncode != 0
-    (parent,) = _parents(uri)
-    name = signal.Signals(signal_number).name
+    stopped = _parents(uri)
+    restart = subprocess.run([*command, "seed=0"], env=env, capture_output=True, text=True,
+                             timeout=300)  # fmt: skip
+    return {"returncode": sweep.returncode, "stopped": stopped, "restart": restart,
+            "restarted": _parents(uri)}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def stopped_sweeps(request, tiny_dataset, tmp_path_factory, new_store) -> dict[str, dict]:
+    """The sweeps of the selected signals, stopped and restarted side by side, each in a store
+    of its own: each runs its jobs one after the other in one process, so each has a core."""
+    names = {
+        item.callspec.params["name"]
+        for item in request.session.items
+        if "stopped_sweeps" in item.fixturenames
+    }
+    with ThreadPoolExecutor(len(SIGNALS)) as pool:
+        futures = {}
+        for name in sorted(names):
+            root = tmp_path_factory.mktemp(name)
+            uri = new_store(root / "mlflow.db")
+            futures[name] = pool.submit(_stop_and_restart, SIGNALS[name], tiny_dataset, root, uri)
+        return {name: future.result() for name, future in futures.items()}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(SIGNALS))
+def test_a_signal_ends_the_parent_killed_and_a_finished_restart_drops_the_tag(name, stopped_sweeps):
+    result = stopped_sweeps[name]
+    assert result["returncode"] != 0
+    (parent,) = result["stopped"]
     assert parent.info.status == "KILLED"
     assert parent.data.tags["svae_lab.killed"] == f"the sweep was stopped by {name}"
 
-    done = subprocess.run([*command, "seed=0"], env=env, capture_output=True, text=True,
-                          timeout=300)  # fmt: skip
+    done = result["restart"]
     assert done.returncode == 0, done.stderr[-3000:]
-    (restarted,) = _parents(uri)
+    (restarted,) = result["restarted"]
     assert restarted.info.run_id == parent.info.run_id
     assert restarted.info.status == "FINISHED"
     assert "svae_lab.killed" not in restarted.data.tags
